@@ -1,0 +1,16 @@
+//! nutcracker: event-driven inelastic hard disks, equivalent LAMMPS/LIGGGHTS decks, and
+//! a harness that compares them on vibrated granular mixtures (Brito & Soto 2009).
+//!
+//! Pipeline, one stage per module: [`scene`] → [`physics`] → [`engine`] → [`observe`]
+//! → [`engines`] → [`compare`] → [`report`].
+
+pub mod scene;
+pub mod physics;
+pub mod engine;
+pub mod observe;
+pub mod engines;
+pub mod compare;
+pub mod report;
+
+/// Version string written into every result's provenance.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -1,0 +1,1 @@
+//! observe stage (in progress).

@@ -1,0 +1,577 @@
+//! Scene stage: a TOML file (plus `--set KEY=VALUE` overrides) → raw serde structs →
+//! a validated [`Scene`]. Every error names the key path (e.g. `species[1].mass`) and,
+//! where it comes from a file, the file.
+
+pub mod raw;
+
+use raw::RawScene;
+use serde::Serialize;
+use std::path::Path;
+
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error("{file}: {msg}")]
+    Parse { file: String, msg: String },
+    #[error("{file}: key `{key}`: {msg}")]
+    Key {
+        file: String,
+        key: String,
+        msg: String,
+    },
+    #[error("--set {arg}: {msg}")]
+    Set { arg: String, msg: String },
+    #[error("{file}: cannot read: {msg}")]
+    Io { file: String, msg: String },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Waveform {
+    Static,
+    Sine,
+    Biparabolic,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Floor {
+    pub waveform: Waveform,
+    /// Peak displacement A.
+    pub amplitude: f64,
+    /// Angular frequency ω (period 2π/ω).
+    pub omega: f64,
+    pub restitution: f64,
+}
+
+impl Floor {
+    pub fn period(&self) -> f64 {
+        2.0 * std::f64::consts::PI / self.omega
+    }
+    /// Peak floor speed: Aω (sine), 8A/T = (4/π)Aω (bi-parabolic), 0 (static).
+    pub fn peak_speed(&self) -> f64 {
+        match self.waveform {
+            Waveform::Static => 0.0,
+            Waveform::Sine => self.amplitude * self.omega,
+            Waveform::Biparabolic => 8.0 * self.amplitude / self.period(),
+        }
+    }
+    /// Time average of the squared floor speed.
+    pub fn mean_v2(&self) -> f64 {
+        let p = self.peak_speed();
+        match self.waveform {
+            Waveform::Static => 0.0,
+            Waveform::Sine => p * p / 2.0,
+            Waveform::Biparabolic => p * p / 3.0,
+        }
+    }
+    pub fn moving(&self) -> bool {
+        self.waveform != Waveform::Static && self.amplitude > 0.0
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "lowercase", tag = "kind")]
+pub enum Top {
+    Open,
+    Wall { height: f64 },
+    Periodic { height: f64 },
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Species {
+    pub name: String,
+    pub count: usize,
+    pub diameter: f64,
+    pub mass: f64,
+    pub restitution: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Run {
+    pub warmup: f64,
+    pub sampling: f64,
+    pub interval: f64,
+    pub bin_width: f64,
+    pub blocks: usize,
+    pub gr_rmax: f64,
+    pub gr_bin: f64,
+    pub gr_every: usize,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Init {
+    pub seed: u64,
+    pub temperature: f64,
+    pub height: Option<f64>,
+    pub spacing: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Dem {
+    pub kn: f64,
+    pub steps_per_contact: f64,
+    pub restitution_offset: f64,
+}
+
+/// A validated scene. Invariants: counts > 0, sizes and masses > 0, restitutions in
+/// (0, 1], `floor.is_none()` iff `top` is periodic, gravity 0 when periodic.
+#[derive(Debug, Clone, Serialize)]
+pub struct Scene {
+    pub name: String,
+    pub width: f64,
+    pub top: Top,
+    pub gravity: f64,
+    pub floor: Option<Floor>,
+    pub species: Vec<Species>,
+    /// Symmetric matrix of pair restitutions α_ij.
+    pub pair_restitution: Vec<Vec<f64>>,
+    pub tc: f64,
+    pub rest_time: f64,
+    pub init: Init,
+    pub run: Run,
+    pub dem: Dem,
+    /// Stable 64-bit hash (hex) of the canonical raw scene after overrides.
+    pub hash: String,
+    /// The raw scene after overrides, for provenance.
+    #[serde(skip)]
+    pub raw: RawScene,
+}
+
+impl Scene {
+    pub fn n_total(&self) -> usize {
+        self.species.iter().map(|s| s.count).sum()
+    }
+    pub fn max_diameter(&self) -> f64 {
+        self.species.iter().map(|s| s.diameter).fold(0.0, f64::max)
+    }
+    pub fn all_elastic(&self) -> bool {
+        self.pair_restitution.iter().flatten().all(|&a| a == 1.0)
+    }
+    /// Pair restitution with the DEM test offset applied (clamped to (0, 1]).
+    pub fn dem_restitution(&self, i: usize, j: usize) -> f64 {
+        (self.pair_restitution[i][j] + self.dem.restitution_offset).clamp(1e-6, 1.0)
+    }
+
+    /// Load a scene file with `--set` overrides (each `KEY=VALUE`).
+    pub fn load(path: &Path, sets: &[String]) -> Result<Scene, SceneError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
+            file: file.clone(),
+            msg: e.to_string(),
+        })?;
+        Self::from_str(&text, &file, sets)
+    }
+
+    pub fn from_str(text: &str, file: &str, sets: &[String]) -> Result<Scene, SceneError> {
+        let mut value: toml::Value = toml::from_str(text).map_err(|e| SceneError::Parse {
+            file: file.to_string(),
+            msg: e.to_string().trim().replace('\n', " ").replace("  ", " "),
+        })?;
+        for s in sets {
+            apply_set(&mut value, s)?;
+        }
+        let raw: RawScene = serde_path_to_error::deserialize(value.clone()).map_err(|e| {
+            let key = e.path().to_string();
+            SceneError::Key {
+                file: file.to_string(),
+                key: if key == "." { "(top level)".into() } else { key },
+                msg: e.into_inner().to_string(),
+            }
+        })?;
+        validate(raw, file)
+    }
+}
+
+/// Apply one `KEY=VALUE` override to a TOML tree. Keys are dotted paths; an array
+/// element is chosen by index (`species.1.mass`) or, for species, by name
+/// (`species.B.mass`). Values are TOML literals; a bare word is taken as a string.
+pub fn apply_set(root: &mut toml::Value, arg: &str) -> Result<(), SceneError> {
+    let err = |msg: String| SceneError::Set {
+        arg: arg.to_string(),
+        msg,
+    };
+    let (key, val) = arg
+        .split_once('=')
+        .ok_or_else(|| err("expected KEY=VALUE".into()))?;
+    let key = key.trim();
+    if key.is_empty() {
+        return Err(err("empty key".into()));
+    }
+    let val = val.trim();
+    let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {val}")) {
+        Ok(mut t) => t.remove("v").unwrap(),
+        Err(_) => toml::Value::String(val.to_string()),
+    };
+    let parts: Vec<&str> = key.split('.').collect();
+    let mut cur = root;
+    for (k, part) in parts.iter().enumerate() {
+        let last = k + 1 == parts.len();
+        cur = match cur {
+            toml::Value::Table(t) => {
+                if last {
+                    t.insert(part.to_string(), value);
+                    return Ok(());
+                }
+                t.entry(part.to_string())
+                    .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            }
+            toml::Value::Array(a) => {
+                let idx = match part.parse::<usize>() {
+                    Ok(i) => i,
+                    Err(_) => a
+                        .iter()
+                        .position(|e| e.get("name").and_then(|n| n.as_str()) == Some(part))
+                        .ok_or_else(|| err(format!("no element named `{part}`")))?,
+                };
+                let len = a.len();
+                let el = a
+                    .get_mut(idx)
+                    .ok_or_else(|| err(format!("index {idx} out of range (length {len})")))?;
+                if last {
+                    *el = value;
+                    return Ok(());
+                }
+                el
+            }
+            _ => {
+                return Err(err(format!(
+                    "`{}` is a value, not a table",
+                    parts[..k].join(".")
+                )))
+            }
+        };
+    }
+    Ok(())
+}
+
+fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf29ce484222325;
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x100000001b3);
+    }
+    h
+}
+
+fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
+    let bad = |key: &str, msg: String| SceneError::Key {
+        file: file.to_string(),
+        key: key.to_string(),
+        msg,
+    };
+    let pos = |key: &str, v: f64| -> Result<f64, SceneError> {
+        if v.is_finite() && v > 0.0 {
+            Ok(v)
+        } else {
+            Err(bad(key, format!("must be a positive number, got {v}")))
+        }
+    };
+    let nonneg = |key: &str, v: f64| -> Result<f64, SceneError> {
+        if v.is_finite() && v >= 0.0 {
+            Ok(v)
+        } else {
+            Err(bad(key, format!("must be zero or positive, got {v}")))
+        }
+    };
+    let rest = |key: &str, v: f64| -> Result<f64, SceneError> {
+        if v.is_finite() && v > 0.0 && v <= 1.0 {
+            Ok(v)
+        } else {
+            Err(bad(key, format!("restitution must lie in (0, 1], got {v}")))
+        }
+    };
+
+    if raw.version != 1 {
+        return Err(bad(
+            "version",
+            format!("unsupported scene version {}; this nutcracker reads version 1", raw.version),
+        ));
+    }
+    let width = pos("box.width", raw.box_.width)?;
+    let top = match raw.box_.top.as_deref().unwrap_or("open") {
+        "open" => {
+            if raw.box_.height.is_some() {
+                return Err(bad(
+                    "box.height",
+                    "an open top takes no height (set box.top = \"wall\" for a ceiling)".into(),
+                ));
+            }
+            Top::Open
+        }
+        "wall" => Top::Wall {
+            height: pos(
+                "box.height",
+                raw.box_
+                    .height
+                    .ok_or_else(|| bad("box.height", "required when box.top = \"wall\"".into()))?,
+            )?,
+        },
+        "periodic" => Top::Periodic {
+            height: pos(
+                "box.height",
+                raw.box_.height.ok_or_else(|| {
+                    bad("box.height", "required when box.top = \"periodic\"".into())
+                })?,
+            )?,
+        },
+        other => {
+            return Err(bad(
+                "box.top",
+                format!("unknown top `{other}`; expected \"open\", \"wall\" or \"periodic\""),
+            ))
+        }
+    };
+    let gravity = nonneg("gravity", raw.gravity.unwrap_or(0.0))?;
+
+    let floor = match (&raw.floor, top) {
+        (Some(_), Top::Periodic { .. }) => {
+            return Err(bad(
+                "floor",
+                "a periodic box (box.top = \"periodic\") has no floor".into(),
+            ))
+        }
+        (None, Top::Periodic { .. }) => None,
+        (None, _) => {
+            return Err(bad(
+                "floor",
+                "missing: a box with a floor needs a [floor] table (or box.top = \"periodic\")"
+                    .into(),
+            ))
+        }
+        (Some(f), _) => {
+            let waveform = match f.waveform.as_str() {
+                "static" => Waveform::Static,
+                "sine" => Waveform::Sine,
+                "biparabolic" | "bi-parabolic" => Waveform::Biparabolic,
+                other => {
+                    return Err(bad(
+                        "floor.waveform",
+                        format!(
+                            "unknown waveform `{other}`; expected \"static\", \"sine\" or \"biparabolic\""
+                        ),
+                    ))
+                }
+            };
+            let (amplitude, omega) = if waveform == Waveform::Static {
+                if let Some(a) = f.amplitude {
+                    if a != 0.0 {
+                        return Err(bad(
+                            "floor.amplitude",
+                            "a static floor has no amplitude (remove it or choose a waveform)"
+                                .into(),
+                        ));
+                    }
+                }
+                (0.0, f.omega.map(|w| pos("floor.omega", w)).transpose()?.unwrap_or(1.0))
+            } else {
+                let a = f.amplitude.ok_or_else(|| {
+                    bad("floor.amplitude", "required for a moving floor".into())
+                })?;
+                if !(a.is_finite() && a >= 0.0) {
+                    return Err(bad(
+                        "floor.amplitude",
+                        format!("must be zero or positive, got {a}"),
+                    ));
+                }
+                let w = f
+                    .omega
+                    .ok_or_else(|| bad("floor.omega", "required for a moving floor".into()))?;
+                (a, pos("floor.omega", w)?)
+            };
+            Some(Floor {
+                waveform,
+                amplitude,
+                omega,
+                restitution: rest("floor.restitution", f.restitution.unwrap_or(1.0))?,
+            })
+        }
+    };
+    if matches!(top, Top::Periodic { .. }) && gravity != 0.0 {
+        return Err(bad(
+            "gravity",
+            "a periodic box (box.top = \"periodic\") cannot have gravity".into(),
+        ));
+    }
+
+    if raw.species.is_empty() {
+        return Err(bad("species", "at least one [[species]] is required".into()));
+    }
+    if raw.species.len() > 8 {
+        return Err(bad("species", "at most 8 species are supported".into()));
+    }
+    let mut species = Vec::new();
+    for (i, s) in raw.species.iter().enumerate() {
+        let k = |f: &str| format!("species[{i}].{f}");
+        if s.name.is_empty() || s.name.chars().any(|c| !c.is_ascii_alphanumeric() && c != '_') {
+            return Err(bad(
+                &k("name"),
+                format!("`{}` is not a valid name (letters, digits, _)", s.name),
+            ));
+        }
+        if species.iter().any(|o: &Species| o.name == s.name) {
+            return Err(bad(&k("name"), format!("duplicate species name `{}`", s.name)));
+        }
+        if s.count <= 0 {
+            return Err(bad(&k("count"), format!("must be a positive integer, got {}", s.count)));
+        }
+        species.push(Species {
+            name: s.name.clone(),
+            count: s.count as usize,
+            diameter: pos(&k("diameter"), s.diameter)?,
+            mass: pos(&k("mass"), s.mass)?,
+            restitution: rest(&k("restitution"), s.restitution)?,
+        });
+    }
+    let ns = species.len();
+    let mut pr = vec![vec![0.0; ns]; ns];
+    for i in 0..ns {
+        for j in 0..ns {
+            pr[i][j] = 0.5 * (species[i].restitution + species[j].restitution);
+        }
+    }
+    for (p, pair) in raw.pair.iter().enumerate() {
+        let key = format!("pair[{p}].species");
+        if pair.species.len() != 2 {
+            return Err(bad(&key, "must name exactly two species".into()));
+        }
+        let idx = |n: &str| {
+            species
+                .iter()
+                .position(|s| s.name == n)
+                .ok_or_else(|| bad(&key, format!("no species named `{n}`")))
+        };
+        let (a, b) = (idx(&pair.species[0])?, idx(&pair.species[1])?);
+        let r = rest(&format!("pair[{p}].restitution"), pair.restitution)?;
+        pr[a][b] = r;
+        pr[b][a] = r;
+    }
+
+    let c = raw.collapse.clone().unwrap_or(raw::RawCollapse {
+        tc: None,
+        rest_time: None,
+    });
+    let tc = nonneg("collapse.tc", c.tc.unwrap_or(0.0))?;
+    let rest_time = nonneg("collapse.rest_time", c.rest_time.unwrap_or(tc))?;
+
+    let i = raw.init.clone().unwrap_or(raw::RawInit {
+        seed: None,
+        temperature: None,
+        height: None,
+        spacing: None,
+    });
+    let init = Init {
+        seed: i.seed.unwrap_or(1),
+        temperature: nonneg("init.temperature", i.temperature.unwrap_or(1.0))?,
+        height: i.height.map(|h| pos("init.height", h)).transpose()?,
+        spacing: {
+            let s = pos("init.spacing", i.spacing.unwrap_or(1.05))?;
+            if s < 1.0 {
+                return Err(bad(
+                    "init.spacing",
+                    format!("must be at least 1 (disks would overlap), got {s}"),
+                ));
+            }
+            s
+        },
+    };
+
+    let r = &raw.run;
+    let sigma_min = species.iter().map(|s| s.diameter).fold(f64::INFINITY, f64::min);
+    let run = Run {
+        warmup: nonneg("run.warmup", r.warmup)?,
+        sampling: nonneg("run.sampling", r.sampling)?,
+        interval: pos("run.interval", r.interval)?,
+        bin_width: pos("run.bin_width", r.bin_width.unwrap_or(0.5 * sigma_min))?,
+        blocks: match r.blocks.unwrap_or(20) {
+            b if b >= 2 => b as usize,
+            b => return Err(bad("run.blocks", format!("must be at least 2, got {b}"))),
+        },
+        gr_rmax: pos("run.gr_rmax", r.gr_rmax.unwrap_or(5.0 * sigma_min))?,
+        gr_bin: pos("run.gr_bin", r.gr_bin.unwrap_or(0.05 * sigma_min))?,
+        gr_every: r.gr_every.unwrap_or(10).max(1) as usize,
+    };
+    if run.sampling > 0.0 && run.sampling / run.interval < run.blocks as f64 {
+        return Err(bad(
+            "run.interval",
+            format!(
+                "sampling {} / interval {} gives fewer samples than run.blocks = {}",
+                run.sampling, run.interval, run.blocks
+            ),
+        ));
+    }
+    let d = raw.dem.clone().unwrap_or(raw::RawDem {
+        kn: None,
+        steps_per_contact: None,
+        restitution_offset: None,
+    });
+    let dem = Dem {
+        kn: pos("dem.kn", d.kn.unwrap_or(1e6))?,
+        steps_per_contact: pos("dem.steps_per_contact", d.steps_per_contact.unwrap_or(50.0))?,
+        restitution_offset: d.restitution_offset.unwrap_or(0.0),
+    };
+
+    // Capacity of the initial region: a lattice of spacing `spacing`·σ_max.
+    let n: usize = species.iter().map(|s| s.count).sum();
+    let smax = species.iter().map(|s| s.diameter).fold(0.0, f64::max);
+    if smax >= width {
+        return Err(bad(
+            "box.width",
+            format!("width {width} must exceed the largest diameter {smax}"),
+        ));
+    }
+    let (region_h, what) = match (top, init.height) {
+        (Top::Periodic { height }, _) => (height, "box.height"),
+        (Top::Wall { height }, None) => (height - floor.as_ref().map_or(0.0, |f| f.amplitude), "box.height"),
+        (_, Some(h)) => (h, "init.height"),
+        (Top::Open, None) => (f64::INFINITY, "init.height"),
+    };
+    if region_h.is_finite() {
+        let cap = lattice_capacity(width, region_h, smax, init.spacing, matches!(top, Top::Periodic { .. }));
+        if n > cap {
+            return Err(bad(
+                what,
+                format!(
+                    "{n} disks do not fit the initial region ({width} × {region_h}): a lattice of spacing {:.4} holds {cap}",
+                    init.spacing * smax
+                ),
+            ));
+        }
+    }
+    if let (Top::Wall { height }, Some(h)) = (top, init.height) {
+        if h > height {
+            return Err(bad("init.height", format!("{h} exceeds box.height {height}")));
+        }
+    }
+
+    let canon = serde_json::to_string(&raw).expect("raw scene serialises");
+    let hash = format!("{:016x}", fnv1a(canon.as_bytes()));
+    Ok(Scene {
+        name: raw.name.clone().unwrap_or_else(|| "scene".into()),
+        width,
+        top,
+        gravity,
+        floor,
+        species,
+        pair_restitution: pr,
+        tc,
+        rest_time,
+        init,
+        run,
+        dem,
+        hash,
+        raw,
+    })
+}
+
+/// Number of lattice sites of spacing `spacing·smax` in a `w × h` region. In a periodic
+/// box the spacing is stretched to tile the box; otherwise rows start half a spacing
+/// above the bottom and must fit below the top.
+pub fn lattice_capacity(w: f64, h: f64, smax: f64, spacing: f64, periodic: bool) -> usize {
+    let s = spacing * smax;
+    let cols = (w / s).floor() as usize;
+    let rows = if periodic {
+        (h / s).floor() as usize
+    } else {
+        ((h - smax) / s).floor() as usize + usize::from(h >= smax)
+    };
+    cols * rows
+}
