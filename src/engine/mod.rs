@@ -1,1 +1,3 @@
 //! engine stage (in progress).
+
+pub mod init;
