@@ -1,3 +1,153 @@
-//! engine stage (in progress).
+//! Engine stage: the event-driven simulation of smooth inelastic hard disks. [`build`]
+//! reads the scene once and picks the monomorphised event loop whose compile-time
+//! switches match the effects the scene asks for; [`run_scene`] drives it through
+//! warm-up and sampling.
 
 pub mod init;
+pub mod queue;
+pub mod sim;
+
+use crate::observe::Frame;
+use crate::scene::{Scene, Top, Waveform};
+use serde::Serialize;
+pub use queue::QueueKind;
+pub use sim::{SimOptions, Simulation};
+
+#[derive(Debug, thiserror::Error)]
+pub enum EngineError {
+    #[error("cannot set up the simulation: {0}")]
+    Setup(String),
+    #[error("the event loop stalled: {0}")]
+    Stalled(String),
+    #[error("invariant violated: {0}")]
+    Invariant(String),
+    #[error("interrupted")]
+    Interrupted,
+}
+
+/// Events processed, by kind. An effect the scene does not have shows zero here.
+#[derive(Clone, Debug, Default, Serialize, PartialEq, Eq)]
+pub struct EventCounts {
+    pub pair: u64,
+    pub floor: u64,
+    pub ceiling: u64,
+    pub cell: u64,
+    pub phase: u64,
+    pub sample: u64,
+    /// Pair events found stale when popped (the partner had moved on).
+    pub stale: u64,
+    /// Sine-floor root searches that asked to be resumed.
+    pub recheck: u64,
+    /// Disks put to rest on the floor, and taken off it at a phase switch.
+    pub rest: u64,
+    pub detach: u64,
+}
+
+impl EventCounts {
+    pub fn total(&self) -> u64 {
+        self.pair + self.floor + self.ceiling + self.cell + self.phase + self.sample + self.stale + self.recheck
+    }
+}
+
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct RunStats {
+    pub collisions: u64,
+    pub events: EventCounts,
+    pub tc_elastic: u64,
+    pub max_overlap: f64,
+    pub samples: u64,
+    pub sim_time: f64,
+}
+
+macro_rules! pick_rule {
+    ($g:expr, $w:expr, $mix:expr, $inel:expr, $tc:expr, $rest:expr, $scene:expr, $init:expr, $opts:expr) => {{
+        pick_rule!(@g $g, $w, $mix, $inel, $tc, $rest, $scene, $init, $opts)
+    }};
+    (@g $g:expr, $w:expr, $mix:expr, $inel:expr, $tc:expr, $rest:expr, $s:expr, $i:expr, $o:expr) => {
+        if $g { pick_rule!(@w true, $w, $mix, $inel, $tc, $rest, $s, $i, $o) }
+        else { pick_rule!(@w false, $w, $mix, $inel, $tc, $rest, $s, $i, $o) }
+    };
+    (@w $g:tt, $w:expr, $mix:expr, $inel:expr, $tc:expr, $rest:expr, $s:expr, $i:expr, $o:expr) => {
+        match $w {
+            sim::W_PERIODIC => pick_rule!(@m $g, 0, $mix, $inel, $tc, false, $s, $i, $o),
+            sim::W_STATIC => if $rest { pick_rule!(@m $g, 1, $mix, $inel, $tc, true, $s, $i, $o) }
+                             else { pick_rule!(@m $g, 1, $mix, $inel, $tc, false, $s, $i, $o) },
+            sim::W_SINE => pick_rule!(@m $g, 2, $mix, $inel, $tc, false, $s, $i, $o),
+            _ => if $rest { pick_rule!(@m $g, 3, $mix, $inel, $tc, true, $s, $i, $o) }
+                 else { pick_rule!(@m $g, 3, $mix, $inel, $tc, false, $s, $i, $o) },
+        }
+    };
+    (@m $g:tt, $w:tt, $mix:expr, $inel:expr, $tc:expr, $rest:tt, $s:expr, $i:expr, $o:expr) => {
+        if $mix { pick_rule!(@r $g, $w, true, $inel, $tc, $rest, $s, $i, $o) }
+        else { pick_rule!(@r $g, $w, false, $inel, $tc, $rest, $s, $i, $o) }
+    };
+    (@r $g:tt, $w:tt, $mix:tt, $inel:expr, $tc:expr, $rest:tt, $s:expr, $i:expr, $o:expr) => {
+        match ($inel, $tc) {
+            (false, _) => Box::new(sim::Sim::<$g, $w, $mix, false, false, $rest>::new($s, $i, $o)?) as Box<dyn Simulation>,
+            (true, false) => Box::new(sim::Sim::<$g, $w, $mix, true, false, $rest>::new($s, $i, $o)?) as Box<dyn Simulation>,
+            (true, true) => Box::new(sim::Sim::<$g, $w, $mix, true, true, $rest>::new($s, $i, $o)?) as Box<dyn Simulation>,
+        }
+    };
+}
+
+/// Build the event loop for a scene from a given state. The code path is chosen here,
+/// once: gravity, floor kind, number of species, inelasticity, TC, resting.
+pub fn build(scene: &Scene, init: &Frame, opts: SimOptions) -> Result<Box<dyn Simulation>, EngineError> {
+    let g = scene.gravity > 0.0;
+    let w = match (&scene.top, &scene.floor) {
+        (Top::Periodic { .. }, _) => sim::W_PERIODIC,
+        (_, Some(f)) if f.moving() => match f.waveform {
+            Waveform::Sine => sim::W_SINE,
+            _ => sim::W_BIPARABOLIC,
+        },
+        _ => sim::W_STATIC,
+    };
+    let mix = scene.species.len() > 1
+        && scene.species.iter().any(|s| {
+            let s0 = &scene.species[0];
+            s.diameter != s0.diameter || s.mass != s0.mass
+        })
+        || !scene.pair_restitution.iter().flatten().all(|&a| a == scene.pair_restitution[0][0]);
+    let inel = !scene.all_elastic() || scene.floor.as_ref().is_some_and(|f| f.restitution < 1.0);
+    let tc = inel && scene.tc > 0.0;
+    let rest = g && scene.floor.as_ref().is_some_and(|f| f.restitution < 1.0) && w != sim::W_SINE;
+    Ok(pick_rule!(g, w, mix, inel, tc, rest, scene, init, opts))
+}
+
+/// Result of [`run_scene`].
+pub struct RunOutcome {
+    pub stats: RunStats,
+    pub wall_seconds: f64,
+    pub variant: String,
+    pub bytes: usize,
+}
+
+/// Run a scene from its initial state: warm-up, then `sampling / interval` samples, each
+/// passed to `on_sample`. `progress` is called with the simulated time now and then.
+pub fn run_scene(
+    scene: &Scene,
+    opts: SimOptions,
+    on_sample: &mut dyn FnMut(&Frame),
+    progress: &mut dyn FnMut(f64),
+) -> Result<RunOutcome, EngineError> {
+    let init = init::initial_state(scene);
+    let start = std::time::Instant::now();
+    let mut sim = build(scene, &init, opts)?;
+    let r = &scene.run;
+    let count = (r.sampling / r.interval).round() as u64;
+    sim.schedule_samples(r.warmup + r.interval, r.interval, count);
+    let t_end = r.warmup + count as f64 * r.interval;
+    // Advance in slices so progress can be shown and a stall is caught.
+    let slices = 200;
+    for k in 1..=slices {
+        let t = t_end * k as f64 / slices as f64;
+        sim.run_until(t, on_sample)?;
+        progress(t);
+    }
+    Ok(RunOutcome {
+        stats: sim.stats(),
+        wall_seconds: start.elapsed().as_secs_f64(),
+        variant: sim.variant(),
+        bytes: sim.bytes(),
+    })
+}

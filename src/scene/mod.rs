@@ -450,7 +450,10 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
         rest_time: None,
     });
     let tc = nonneg("collapse.tc", c.tc.unwrap_or(0.0))?;
-    let rest_time = nonneg("collapse.rest_time", c.rest_time.unwrap_or(tc))?;
+    let rest_time = nonneg(
+        "collapse.rest_time",
+        c.rest_time.unwrap_or(if tc > 0.0 { tc } else { 1e-6 }),
+    )?;
 
     let i = raw.init.clone().unwrap_or(raw::RawInit {
         seed: None,

@@ -1,0 +1,196 @@
+//! Event queues with one key per leaf (each disk holds only its next event, plus one leaf
+//! for the system events). The default is a complete binary tournament tree (Marin,
+//! Risso & Cordero, J. Comput. Phys. 109, 306 (1993)): update-key and find-min in
+//! O(log N) with no stale entries. The alternative, a binary heap with lazy deletion,
+//! exists so the benchmark can measure the choice.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum QueueKind {
+    Tree,
+    Heap,
+}
+
+impl std::str::FromStr for QueueKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "tree" => Ok(QueueKind::Tree),
+            "heap" => Ok(QueueKind::Heap),
+            o => Err(format!("unknown queue `{o}` (tree, heap)")),
+        }
+    }
+}
+
+pub struct Tree {
+    m: usize,
+    keys: Vec<f64>,
+    /// node → index of the leaf with the smallest key below it (node 1 is the root).
+    node: Vec<u32>,
+}
+
+impl Tree {
+    fn new(n: usize) -> Self {
+        let m = n.next_power_of_two().max(2);
+        let keys = vec![f64::INFINITY; m];
+        let mut node = vec![0u32; 2 * m];
+        for l in 0..m {
+            node[m + l] = l as u32;
+        }
+        for k in (1..m).rev() {
+            node[k] = node[2 * k];
+        }
+        Tree { m, keys, node }
+    }
+    #[inline]
+    fn set(&mut self, leaf: usize, key: f64) {
+        self.keys[leaf] = key;
+        let mut k = (self.m + leaf) >> 1;
+        while k >= 1 {
+            let (a, b) = (self.node[2 * k], self.node[2 * k + 1]);
+            // Ties go to the lower index so the order is deterministic.
+            let w = if self.keys[b as usize] < self.keys[a as usize] { b } else { a };
+            let old = self.node[k];
+            self.node[k] = w;
+            // Unchanged winner with an unchanged key: nothing above can change.
+            if old == w && w as usize != leaf {
+                break;
+            }
+            k >>= 1;
+        }
+    }
+    #[inline]
+    fn min(&self) -> (usize, f64) {
+        let l = self.node[1] as usize;
+        (l, self.keys[l])
+    }
+}
+
+#[derive(PartialEq)]
+struct HeapEntry {
+    t: f64,
+    leaf: u32,
+    gen: u32,
+}
+impl Eq for HeapEntry {}
+impl PartialOrd for HeapEntry {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for HeapEntry {
+    fn cmp(&self, o: &Self) -> Ordering {
+        // Min-heap on (t, leaf).
+        o.t.total_cmp(&self.t).then(o.leaf.cmp(&self.leaf))
+    }
+}
+
+pub struct Heap {
+    heap: BinaryHeap<HeapEntry>,
+    gen: Vec<u32>,
+    keys: Vec<f64>,
+}
+
+impl Heap {
+    fn new(n: usize) -> Self {
+        Heap {
+            heap: BinaryHeap::with_capacity(4 * n),
+            gen: vec![0; n],
+            keys: vec![f64::INFINITY; n],
+        }
+    }
+    #[inline]
+    fn set(&mut self, leaf: usize, key: f64) {
+        self.gen[leaf] = self.gen[leaf].wrapping_add(1);
+        self.keys[leaf] = key;
+        if key.is_finite() {
+            self.heap.push(HeapEntry {
+                t: key,
+                leaf: leaf as u32,
+                gen: self.gen[leaf],
+            });
+        }
+        // Rebuild when stale entries dominate, so memory stays O(N).
+        if self.heap.len() > 8 * self.gen.len() + 64 {
+            let live: Vec<HeapEntry> = self
+                .heap
+                .drain()
+                .filter(|e| e.gen == self.gen[e.leaf as usize])
+                .collect();
+            self.heap = live.into();
+        }
+    }
+    #[inline]
+    fn min(&mut self) -> (usize, f64) {
+        while let Some(e) = self.heap.peek() {
+            if e.gen == self.gen[e.leaf as usize] {
+                return (e.leaf as usize, e.t);
+            }
+            self.heap.pop();
+        }
+        (0, f64::INFINITY)
+    }
+}
+
+/// The queue chosen at set-up. The match per call is perfectly predicted.
+pub enum Queue {
+    Tree(Tree),
+    Heap(Heap),
+}
+
+impl Queue {
+    pub fn new(kind: QueueKind, n: usize) -> Self {
+        match kind {
+            QueueKind::Tree => Queue::Tree(Tree::new(n)),
+            QueueKind::Heap => Queue::Heap(Heap::new(n)),
+        }
+    }
+    #[inline]
+    pub fn set(&mut self, leaf: usize, key: f64) {
+        match self {
+            Queue::Tree(q) => q.set(leaf, key),
+            Queue::Heap(q) => q.set(leaf, key),
+        }
+    }
+    #[inline]
+    pub fn min(&mut self) -> (usize, f64) {
+        match self {
+            Queue::Tree(q) => q.min(),
+            Queue::Heap(q) => q.min(),
+        }
+    }
+    pub fn bytes(&self) -> usize {
+        match self {
+            Queue::Tree(q) => q.keys.capacity() * 8 + q.node.capacity() * 4,
+            Queue::Heap(q) => q.heap.capacity() * 16 + q.gen.capacity() * 4 + q.keys.capacity() * 8,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn queues_agree_with_a_scan() {
+        let n = 37;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut keys = vec![f64::INFINITY; n];
+        let mut t = Queue::new(QueueKind::Tree, n);
+        let mut h = Queue::new(QueueKind::Heap, n);
+        for _ in 0..20000 {
+            let l = rng.gen_range(0..n);
+            let k = if rng.gen_bool(0.05) { f64::INFINITY } else { rng.gen::<f64>() };
+            keys[l] = k;
+            t.set(l, k);
+            h.set(l, k);
+            let best = keys.iter().cloned().fold(f64::INFINITY, f64::min);
+            assert_eq!(t.min().1, best);
+            assert_eq!(h.min().1, best);
+        }
+    }
+}

@@ -1,0 +1,1170 @@
+//! The event loop. `Sim` is generic over compile-time switches for every optional
+//! effect, so a scene without gravity, a static floor, elastic disks or one species runs
+//! code in which those branches do not exist:
+//!
+//! - `G`: gravity (parabolic flight) or straight flight;
+//! - `W`: z boundary — [`W_PERIODIC`], [`W_STATIC`], [`W_SINE`], [`W_BIPARABOLIC`];
+//! - `MIX`: more than one species (per-pair lookups of σ_ij, α_ij, masses);
+//! - `INEL`: some restitution below 1; `TC`: the TC collapse cure (Luding & McNamara);
+//! - `REST`: disks may come to rest on an inelastic floor (exact treatment).
+//!
+//! Events: pair collisions, floor and ceiling hits, cell crossings, floor phase switches
+//! (bi-parabolic), samples and the end. Each disk keeps one pair event and one non-pair
+//! event (Smallenburg, Eur. Phys. J. E 45 (2022): one event per disk); the queue holds
+//! their minimum. Disks carry their own time (Lubachevsky 1991) and are moved only when
+//! an event touches them; a pair event is stale when the partner's counter moved on.
+
+use super::queue::{Queue, QueueKind};
+use super::{EngineError, RunStats};
+use crate::observe::Frame;
+use crate::physics::roots::{self, NEVER};
+use crate::physics::{pair_impulse, FloorMotion};
+use crate::scene::{Scene, Top};
+
+pub const W_PERIODIC: u8 = 0;
+pub const W_STATIC: u8 = 1;
+pub const W_SINE: u8 = 2;
+pub const W_BIPARABOLIC: u8 = 3;
+
+const NONE: u32 = u32::MAX;
+
+// Non-pair event kinds.
+const K_NONE: u8 = 0;
+const K_XM: u8 = 1;
+const K_XP: u8 = 2;
+const K_ZM: u8 = 3;
+const K_ZP: u8 = 4;
+const K_FLOOR: u8 = 5;
+const K_CEIL: u8 = 6;
+const K_RECHECK: u8 = 7;
+
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C)]
+struct Disk {
+    x: f64,
+    z: f64,
+    vx: f64,
+    vz: f64,
+    /// Time at which (x, z, vx, vz) hold.
+    t: f64,
+    /// Collision counter: bumps whenever the trajectory changes.
+    ctr: u32,
+    /// Absolute cell row (unbounded above with an open top; hashed into `nz` rows).
+    row: i32,
+    col: u32,
+    cell: u32,
+    sp: u8,
+    resting: bool,
+}
+
+#[derive(Clone, Copy, Debug)]
+#[repr(C)]
+struct Ev {
+    tp: f64,
+    to: f64,
+    partner: u32,
+    pctr: u32,
+    kind: u8,
+}
+
+/// Options that do not change the physics.
+#[derive(Clone, Debug)]
+pub struct SimOptions {
+    pub queue: QueueKind,
+    /// Check all invariants every this many events (0 = only at samples).
+    pub check_every: u64,
+    /// Fail on an invariant violation (otherwise only record the worst overlap).
+    pub strict: bool,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        SimOptions {
+            queue: QueueKind::Tree,
+            check_every: 0,
+            strict: false,
+        }
+    }
+}
+
+pub struct Sim<
+    const G: bool,
+    const W: u8,
+    const MIX: bool,
+    const INEL: bool,
+    const TC: bool,
+    const REST: bool,
+> {
+    n: usize,
+    d: Vec<Disk>,
+    ev: Vec<Ev>,
+    q: Queue,
+    next: Vec<u32>,
+    prev: Vec<u32>,
+    head: Vec<u32>,
+    last: Vec<f64>,
+    // Species tables (ns × ns flattened) and constants for one species.
+    ns: usize,
+    mass: Vec<f64>,
+    rad: Vec<f64>,
+    sig2: Vec<f64>,
+    sig: Vec<f64>,
+    alpha: Vec<f64>,
+    m0: f64,
+    r0: f64,
+    s20: f64,
+    s0: f64,
+    a0: f64,
+    g: f64,
+    tc: f64,
+    rest_time: f64,
+    floor: FloorMotion,
+    floor_e: f64,
+    ceiling: f64,
+    // Grid.
+    lx: f64,
+    lz: f64,
+    nx: usize,
+    nz: usize,
+    hx: f64,
+    hz: f64,
+    z0: f64,
+    // Time and system events.
+    now: f64,
+    phase_k: i64,
+    next_phase: f64,
+    next_sample: f64,
+    sample_dt: f64,
+    samples_left: u64,
+    t_end: f64,
+    frame: Frame,
+    pub stats: RunStats,
+    virial: f64,
+    opts: SimOptions,
+    /// Recent events, kept only in strict mode so a violation can be explained.
+    trace: std::collections::VecDeque<(f64, u32, u32, u8)>,
+}
+
+impl<const G: bool, const W: u8, const MIX: bool, const INEL: bool, const TC: bool, const REST: bool>
+    Sim<G, W, MIX, INEL, TC, REST>
+{
+    pub fn new(scene: &Scene, init: &Frame, opts: SimOptions) -> Result<Self, EngineError> {
+        let n = init.len();
+        let ns = scene.species.len();
+        let mass: Vec<f64> = scene.species.iter().map(|s| s.mass).collect();
+        let rad: Vec<f64> = scene.species.iter().map(|s| 0.5 * s.diameter).collect();
+        let mut sig = vec![0.0; ns * ns];
+        let mut alpha = vec![0.0; ns * ns];
+        for a in 0..ns {
+            for b in 0..ns {
+                sig[a * ns + b] = rad[a] + rad[b];
+                alpha[a * ns + b] = scene.pair_restitution[a][b];
+            }
+        }
+        let sig2: Vec<f64> = sig.iter().map(|s| s * s).collect();
+        let smax = scene.max_diameter();
+        let (floor, floor_e) = match &scene.floor {
+            Some(f) => (FloorMotion::new(f), f.restitution),
+            None => (FloorMotion::static_floor(), 1.0),
+        };
+        let lx = scene.width;
+        let nx = ((lx / smax).floor() as usize).max(1);
+        if nx < 3 {
+            return Err(EngineError::Setup(format!(
+                "box.width {lx} must be at least 3 largest diameters ({smax}) for the cell grid"
+            )));
+        }
+        let hx = lx / nx as f64;
+        let (lz, nz, hz, z0, ceiling) = match scene.top {
+            Top::Periodic { height } => {
+                let nz = (height / smax).floor() as usize;
+                if nz < 3 {
+                    return Err(EngineError::Setup(format!(
+                        "box.height {height} must be at least 3 largest diameters for a periodic box"
+                    )));
+                }
+                (height, nz, height / nz as f64, 0.0, f64::INFINITY)
+            }
+            top => {
+                let a = floor.amplitude;
+                // Row 0 must hold every disk that can touch the floor: hz ≥ σ_max + 2A.
+                let hz = smax + 2.0 * a;
+                let z0 = -a;
+                let top_init = init.z.iter().cloned().fold(0.0, f64::max);
+                let ceiling = match top {
+                    Top::Wall { height } => height,
+                    _ => f64::INFINITY,
+                };
+                // The grid is hashed in z (row mod nz), so any height works; size it for
+                // the bed plus a dilute layer above.
+                let span = if ceiling.is_finite() {
+                    ceiling - z0
+                } else {
+                    (2.0 * top_init).max(20.0 * smax)
+                };
+                let nz = ((span / hz).ceil() as usize).max(3);
+                (f64::INFINITY, nz, hz, z0, ceiling)
+            }
+        };
+        let ncell = nx * nz;
+        let mut sim = Sim {
+            n,
+            d: vec![Disk::default(); n],
+            ev: vec![
+                Ev {
+                    tp: NEVER,
+                    to: NEVER,
+                    partner: NONE,
+                    pctr: 0,
+                    kind: K_NONE
+                };
+                n
+            ],
+            q: Queue::new(opts.queue, n + 1),
+            next: vec![NONE; n],
+            prev: vec![NONE; n],
+            head: vec![NONE; ncell],
+            last: if TC { vec![f64::NEG_INFINITY; n] } else { Vec::new() },
+            ns,
+            m0: mass[0],
+            r0: rad[0],
+            s20: sig2[0],
+            s0: sig[0],
+            a0: alpha[0],
+            mass,
+            rad,
+            sig2,
+            sig,
+            alpha,
+            g: scene.gravity,
+            tc: scene.tc,
+            rest_time: scene.rest_time.max(scene.tc),
+            floor,
+            floor_e,
+            ceiling,
+            lx,
+            lz,
+            nx,
+            nz,
+            hx,
+            hz,
+            z0,
+            now: init.t,
+            phase_k: floor.half_index(init.t),
+            next_phase: NEVER,
+            next_sample: NEVER,
+            sample_dt: 1.0,
+            samples_left: 0,
+            t_end: NEVER,
+            frame: init.clone(),
+            stats: RunStats::default(),
+            virial: 0.0,
+            opts,
+            trace: Default::default(),
+        };
+        if W == W_BIPARABOLIC {
+            sim.next_phase = (sim.phase_k + 1) as f64 * 0.5 * sim.floor.period;
+        }
+        for i in 0..n {
+            let (mut x, mut z) = (init.x[i], init.z[i]);
+            x = x.rem_euclid(lx);
+            if W == W_PERIODIC {
+                z = z.rem_euclid(lz);
+            }
+            let col = ((x / hx) as usize).min(nx - 1);
+            let row = if W == W_PERIODIC {
+                ((z / hz) as i32).min(nz as i32 - 1)
+            } else {
+                (((z - z0) / hz).floor() as i32).max(0)
+            };
+            sim.d[i] = Disk {
+                x,
+                z,
+                vx: init.vx[i],
+                vz: init.vz[i],
+                t: init.t,
+                ctr: 0,
+                row,
+                col: col as u32,
+                cell: 0,
+                sp: init.species[i],
+                resting: false,
+            };
+            if !(x.is_finite() && z.is_finite() && init.vx[i].is_finite() && init.vz[i].is_finite()) {
+                return Err(EngineError::Setup(format!("disk {i} has a non-finite initial state")));
+            }
+            if (init.species[i] as usize) >= ns {
+                return Err(EngineError::Setup(format!("disk {i} has unknown species {}", init.species[i])));
+            }
+            let c = sim.cell_of(row, col as u32);
+            sim.d[i].cell = c;
+            sim.link(i, c);
+        }
+        let mo = sim.max_overlap();
+        if mo > 1e-9 {
+            return Err(EngineError::Setup(format!("initial state overlaps by {mo:.3e}")));
+        }
+        for i in 0..n {
+            sim.predict_full(i);
+        }
+        sim.update_sys();
+        Ok(sim)
+    }
+
+    // ---- species lookups (compile to constants for one species) ----
+    #[inline(always)]
+    fn mass_of(&self, sp: u8) -> f64 {
+        if MIX {
+            self.mass[sp as usize]
+        } else {
+            self.m0
+        }
+    }
+    #[inline(always)]
+    fn rad_of(&self, sp: u8) -> f64 {
+        if MIX {
+            self.rad[sp as usize]
+        } else {
+            self.r0
+        }
+    }
+    #[inline(always)]
+    fn sig2_of(&self, a: u8, b: u8) -> f64 {
+        if MIX {
+            self.sig2[a as usize * self.ns + b as usize]
+        } else {
+            self.s20
+        }
+    }
+    #[inline(always)]
+    fn sig_of(&self, a: u8, b: u8) -> f64 {
+        if MIX {
+            self.sig[a as usize * self.ns + b as usize]
+        } else {
+            self.s0
+        }
+    }
+    #[inline(always)]
+    fn alpha_of(&self, a: u8, b: u8) -> f64 {
+        if !INEL {
+            1.0
+        } else if MIX {
+            self.alpha[a as usize * self.ns + b as usize]
+        } else {
+            self.a0
+        }
+    }
+
+    // ---- cells ----
+    #[inline(always)]
+    fn cell_of(&self, row: i32, col: u32) -> u32 {
+        let hr = row.rem_euclid(self.nz as i32) as usize;
+        (hr * self.nx + col as usize) as u32
+    }
+    fn link(&mut self, i: usize, c: u32) {
+        let h = self.head[c as usize];
+        self.next[i] = h;
+        self.prev[i] = NONE;
+        if h != NONE {
+            self.prev[h as usize] = i as u32;
+        }
+        self.head[c as usize] = i as u32;
+    }
+    fn unlink(&mut self, i: usize) {
+        let (p, nx) = (self.prev[i], self.next[i]);
+        if p != NONE {
+            self.next[p as usize] = nx;
+        } else {
+            self.head[self.d[i].cell as usize] = nx;
+        }
+        if nx != NONE {
+            self.prev[nx as usize] = p;
+        }
+    }
+
+    // ---- floor ----
+    /// Floor position, velocity, acceleration at time t in the current half period.
+    #[inline(always)]
+    fn floor_state(&self, t: f64) -> (f64, f64, f64) {
+        match W {
+            W_BIPARABOLIC => self.floor.biparabolic_state(t, self.phase_k),
+            W_SINE => {
+                let (y, v) = self.floor.state(t);
+                let a = -self.floor.amplitude
+                    * self.floor.omega
+                    * self.floor.omega
+                    * (self.floor.omega * t).sin();
+                (y, v, a)
+            }
+            _ => (0.0, 0.0, 0.0),
+        }
+    }
+
+    // ---- flight ----
+    /// State of disk i at time t without moving it.
+    #[inline(always)]
+    fn at(&self, i: usize, t: f64) -> (f64, f64, f64, f64) {
+        let d = &self.d[i];
+        let tau = t - d.t;
+        if REST && d.resting {
+            let (y, v, _) = self.floor_state(t);
+            return (d.x + d.vx * tau, y + self.rad_of(d.sp), d.vx, v);
+        }
+        if G {
+            (
+                d.x + d.vx * tau,
+                d.z + (d.vz - 0.5 * self.g * tau) * tau,
+                d.vx,
+                d.vz - self.g * tau,
+            )
+        } else {
+            (d.x + d.vx * tau, d.z + d.vz * tau, d.vx, d.vz)
+        }
+    }
+    /// Vertical acceleration of disk i (free: −g; resting: the floor's).
+    #[inline(always)]
+    fn acc_of(&self, i: usize) -> f64 {
+        if REST && self.d[i].resting {
+            self.floor_state(self.now).2
+        } else if G {
+            -self.g
+        } else {
+            0.0
+        }
+    }
+    #[inline(always)]
+    fn advance(&mut self, i: usize) {
+        let (x, z, vx, vz) = self.at(i, self.now);
+        let d = &mut self.d[i];
+        d.x = x;
+        d.z = z;
+        d.vx = vx;
+        d.vz = vz;
+        d.t = self.now;
+    }
+
+    // ---- prediction ----
+    /// Earliest collision of disk i (already at `now`) with disks in cell c; updates best.
+    #[inline(always)]
+    fn scan_cell(&self, i: usize, c: u32, best: &mut (f64, u32)) {
+        let di = self.d[i];
+        let mut j = self.head[c as usize];
+        while j != NONE {
+            let ju = j as usize;
+            if ju != i {
+                let (xj, zj, vxj, vzj) = self.at(ju, self.now);
+                let mut dx = xj - di.x;
+                if dx > 0.5 * self.lx {
+                    dx -= self.lx;
+                } else if dx < -0.5 * self.lx {
+                    dx += self.lx;
+                }
+                let mut dz = zj - di.z;
+                if W == W_PERIODIC {
+                    if dz > 0.5 * self.lz {
+                        dz -= self.lz;
+                    } else if dz < -0.5 * self.lz {
+                        dz += self.lz;
+                    }
+                }
+                let s2 = self.sig2_of(di.sp, self.d[ju].sp);
+                let t = if REST && (di.resting || self.d[ju].resting) {
+                    let q = 0.5 * (self.acc_of(ju) - self.acc_of(i));
+                    let horizon = if W == W_BIPARABOLIC {
+                        self.next_phase - self.now
+                    } else {
+                        NEVER
+                    };
+                    roots::pair_time_accel(dx, dz, vxj - di.vx, vzj - di.vz, q, s2, horizon)
+                } else {
+                    roots::pair_time(dx, dz, vxj - di.vx, vzj - di.vz, s2)
+                };
+                if t < best.0 {
+                    *best = (t, j);
+                }
+            }
+            j = self.next[ju];
+        }
+    }
+
+    #[inline(always)]
+    fn neighbor_cell(&self, row: i32, col: u32, drow: i32, dcol: i32) -> u32 {
+        let c = (col as i32 + dcol).rem_euclid(self.nx as i32) as u32;
+        self.cell_of(row + drow, c)
+    }
+
+    fn predict_pairs_all(&self, i: usize) -> (f64, u32) {
+        let (row, col) = (self.d[i].row, self.d[i].col);
+        let mut best = (NEVER, NONE);
+        for dr in -1..=1 {
+            for dc in -1..=1 {
+                self.scan_cell(i, self.neighbor_cell(row, col, dr, dc), &mut best);
+            }
+        }
+        best
+    }
+
+    /// Earliest non-pair event of disk i (at `now`): cell crossing, floor, ceiling.
+    fn predict_other(&self, i: usize) -> (f64, u8) {
+        let d = self.d[i];
+        let mut best = (NEVER, K_NONE);
+        // x crossings (straight in x).
+        if d.vx > 0.0 {
+            let edge = (d.col + 1) as f64 * self.hx;
+            best = (((edge - d.x) / d.vx).max(0.0), K_XP);
+        } else if d.vx < 0.0 {
+            let edge = d.col as f64 * self.hx;
+            best = (((edge - d.x) / d.vx).max(0.0), K_XM);
+        }
+        if REST && d.resting {
+            return best; // rides the floor: stays in row 0, no floor event
+        }
+        let zlo = if W == W_PERIODIC {
+            d.row as f64 * self.hz
+        } else {
+            self.z0 + d.row as f64 * self.hz
+        };
+        let zhi = zlo + self.hz;
+        let bottom = W != W_PERIODIC && d.row == 0;
+        if G {
+            // Up: first root of z + vz t − g t²/2 = zhi.
+            if d.vz > 0.0 {
+                let gap = zhi - d.z;
+                let disc = d.vz * d.vz - 2.0 * self.g * gap;
+                if gap <= 0.0 {
+                    best = min_ev(best, (0.0, K_ZP));
+                } else if disc >= 0.0 {
+                    best = min_ev(best, (2.0 * gap / (d.vz + disc.sqrt()), K_ZP));
+                }
+            }
+            if !bottom {
+                // Down: the later root of z + vz t − g t²/2 = zlo (always exists).
+                let disc = d.vz * d.vz + 2.0 * self.g * (d.z - zlo);
+                let t = if disc <= 0.0 { 0.0 } else { ((d.vz + disc.sqrt()) / self.g).max(0.0) };
+                best = min_ev(best, (t, K_ZM));
+            }
+        } else if d.vz > 0.0 {
+            best = min_ev(best, (((zhi - d.z) / d.vz).max(0.0), K_ZP));
+        } else if d.vz < 0.0 && !bottom {
+            best = min_ev(best, (((zlo - d.z) / d.vz).max(0.0), K_ZM));
+        }
+        if bottom {
+            let r = self.rad_of(d.sp);
+            match W {
+                W_STATIC => {
+                    best = min_ev(best, (roots::gap_time(d.z - r, d.vz, 0.5 * self.g), K_FLOOR));
+                }
+                W_BIPARABOLIC => {
+                    let (y, u, a) = self.floor_state(self.now);
+                    let t = roots::gap_time(d.z - r - y, d.vz - u, 0.5 * (self.g + a));
+                    if self.now + t < self.next_phase {
+                        best = min_ev(best, (t, K_FLOOR));
+                    }
+                }
+                W_SINE => {
+                    let (t, recheck) = roots::sine_floor_time(
+                        d.z,
+                        d.vz,
+                        self.g,
+                        r,
+                        self.floor.amplitude,
+                        self.floor.omega,
+                        self.now,
+                        best.0,
+                    );
+                    best = min_ev(best, (t, if recheck { K_RECHECK } else { K_FLOOR }));
+                }
+                _ => {}
+            }
+        }
+        if self.ceiling.is_finite() && zhi + self.rad_of(d.sp) >= self.ceiling {
+            let r = self.rad_of(d.sp);
+            let t = roots::gap_time(self.ceiling - r - d.z, -d.vz, -0.5 * self.g);
+            best = min_ev(best, (t, K_CEIL));
+        }
+        best
+    }
+
+    /// Floor event of disk i in the current half period only (used at a phase switch).
+    fn predict_floor_only(&self, i: usize) -> f64 {
+        let d = self.d[i];
+        let (x, z, vx, vz) = self.at(i, self.now);
+        let _ = (x, vx);
+        let r = self.rad_of(d.sp);
+        let (y, u, a) = self.floor_state(self.now);
+        let t = roots::gap_time(z - r - y, vz - u, 0.5 * (self.g + a));
+        if self.now + t < self.next_phase {
+            self.now + t
+        } else {
+            NEVER
+        }
+    }
+
+    #[inline]
+    fn push(&mut self, i: usize) {
+        let e = self.ev[i];
+        self.q.set(i, e.tp.min(e.to));
+    }
+
+    fn predict_full(&mut self, i: usize) {
+        let (tp, j) = self.predict_pairs_all(i);
+        let (to, k) = self.predict_other(i);
+        let now = self.now;
+        self.ev[i] = Ev {
+            tp: now + tp,
+            to: now + to,
+            partner: j,
+            pctr: if j != NONE { self.d[j as usize].ctr } else { 0 },
+            kind: k,
+        };
+        self.push(i);
+    }
+
+    fn update_sys(&mut self) {
+        let t = self.next_phase.min(self.next_sample).min(self.t_end);
+        self.q.set(self.n, t);
+    }
+
+    // ---- event processing ----
+    /// Process one event. Returns false when the end event fired.
+    #[inline]
+    fn step(&mut self) -> Result<bool, EngineError> {
+        let (i, t) = self.q.min();
+        if !(t >= self.now) {
+            return Err(EngineError::Stalled(format!(
+                "event time {t} before now {} (disk {i})",
+                self.now
+            )));
+        }
+        self.now = t;
+        if i == self.n {
+            return self.system_event();
+        }
+        let e = self.ev[i];
+        if self.opts.strict {
+            let kind = if e.tp <= e.to { 100 } else { e.kind };
+            self.trace.push_back((t, i as u32, e.partner, kind));
+            if self.trace.len() > 4000 {
+                self.trace.pop_front();
+            }
+        }
+        if e.tp <= e.to {
+            let j = e.partner as usize;
+            if self.d[j].ctr != e.pctr {
+                self.stats.events.stale += 1;
+                self.advance(i);
+                self.predict_full(i);
+            } else {
+                self.collide(i, j);
+            }
+        } else {
+            self.advance(i);
+            match e.kind {
+                K_XM | K_XP | K_ZM | K_ZP => self.cross(i, e.kind),
+                K_FLOOR => self.floor_hit(i),
+                K_CEIL => self.ceiling_hit(i),
+                K_RECHECK => {
+                    self.stats.events.recheck += 1;
+                    self.predict_full(i);
+                }
+                _ => {
+                    return Err(EngineError::Stalled(format!("disk {i} popped with no event")));
+                }
+            }
+        }
+        if self.opts.check_every > 0 && self.stats.events.total() % self.opts.check_every == 0 {
+            self.check()?;
+        }
+        Ok(true)
+    }
+
+    fn collide(&mut self, i: usize, j: usize) {
+        self.advance(i);
+        self.advance(j);
+        let (si, sj) = (self.d[i].sp, self.d[j].sp);
+        let mut dx = self.d[j].x - self.d[i].x;
+        if dx > 0.5 * self.lx {
+            dx -= self.lx;
+        } else if dx < -0.5 * self.lx {
+            dx += self.lx;
+        }
+        let mut dz = self.d[j].z - self.d[i].z;
+        if W == W_PERIODIC {
+            if dz > 0.5 * self.lz {
+                dz -= self.lz;
+            } else if dz < -0.5 * self.lz {
+                dz += self.lz;
+            }
+        }
+        let dist = (dx * dx + dz * dz).sqrt();
+        let (nx, nz) = (dx / dist, dz / dist);
+        let mut un = (self.d[j].vx - self.d[i].vx) * nx + (self.d[j].vz - self.d[i].vz) * nz;
+        if REST && (self.d[i].resting || self.d[j].resting) {
+            // A disk pressed onto a resting one meets it at zero normal speed: give the
+            // contact the speed gravity adds over rest_time so the pair parts again
+            // (an energy error of order m (g t_rest)², far below round-off of the bed's).
+            un = un.min(-self.g * self.rest_time);
+        }
+        let mut alpha = self.alpha_of(si, sj);
+        if TC {
+            if self.now - self.last[i] < self.tc || self.now - self.last[j] < self.tc {
+                if alpha < 1.0 {
+                    self.stats.tc_elastic += 1;
+                }
+                alpha = 1.0;
+            }
+            self.last[i] = self.now;
+            self.last[j] = self.now;
+        }
+        let (mi, mj) = (self.mass_of(si), self.mass_of(sj));
+        let (ki, kj) = pair_impulse(mi, mj, alpha, un);
+        self.d[i].vx += ki * nx;
+        self.d[i].vz += ki * nz;
+        self.d[j].vx += kj * nx;
+        self.d[j].vz += kj * nz;
+        self.virial += self.sig_of(si, sj) * (ki * mi).abs();
+        if REST {
+            self.d[i].resting = false;
+            self.d[j].resting = false;
+        }
+        self.d[i].ctr = self.d[i].ctr.wrapping_add(1);
+        self.d[j].ctr = self.d[j].ctr.wrapping_add(1);
+        self.stats.events.pair += 1;
+        self.predict_full(i);
+        self.predict_full(j);
+    }
+
+    fn floor_hit(&mut self, i: usize) {
+        let (y, u, a) = self.floor_state(self.now);
+        let r = self.rad_of(self.d[i].sp);
+        let w = self.d[i].vz - u;
+        // Round-off may leave the disk a hair inside the floor: put it on the surface.
+        if self.d[i].z < y + r {
+            self.d[i].z = y + r;
+        }
+        let mut e = self.floor_e;
+        if TC {
+            if self.now - self.last[i] < self.tc && e < 1.0 {
+                self.stats.tc_elastic += 1;
+                e = 1.0;
+            }
+            self.last[i] = self.now;
+        }
+        let mut wout = -e * w.min(0.0);
+        let geff = self.g + a;
+        if REST && geff > 0.0 && 2.0 * wout < geff * self.rest_time {
+            // The remaining bounces take 2 w/(g_eff (1−e)) in all and rise less than
+            // w²/(2 g_eff): end them now, on the floor.
+            self.d[i].resting = true;
+            self.d[i].z = y + r;
+            self.d[i].vz = u;
+            self.stats.events.rest += 1;
+        } else {
+            // A grazing contact (w ≈ 0) would be predicted again at once: leave with at
+            // least the speed that clears the round-off of the gap, sqrt(4 k ε |z|).
+            let wmin = (2.0 * geff.abs() * 1e-14 * (1.0 + self.d[i].z.abs())).sqrt();
+            wout = wout.max(w).max(wmin);
+            self.d[i].vz = u + wout;
+        }
+        self.d[i].ctr = self.d[i].ctr.wrapping_add(1);
+        self.stats.events.floor += 1;
+        self.predict_full(i);
+    }
+
+    fn ceiling_hit(&mut self, i: usize) {
+        let r = self.rad_of(self.d[i].sp);
+        if self.d[i].z > self.ceiling - r {
+            self.d[i].z = self.ceiling - r;
+        }
+        if self.d[i].vz > 0.0 {
+            self.d[i].vz = -self.d[i].vz;
+        }
+        self.d[i].ctr = self.d[i].ctr.wrapping_add(1);
+        self.stats.events.ceiling += 1;
+        self.predict_full(i);
+    }
+
+    fn cross(&mut self, i: usize, kind: u8) {
+        self.stats.events.cell += 1;
+        let (mut row, mut col) = (self.d[i].row, self.d[i].col);
+        let (dr, dc) = match kind {
+            K_XM => (0, -1),
+            K_XP => (0, 1),
+            K_ZM => (-1, 0),
+            _ => (1, 0),
+        };
+        if dc != 0 {
+            let c = col as i32 + dc;
+            if c < 0 {
+                col = self.nx as u32 - 1;
+                self.d[i].x += self.lx;
+            } else if c as usize >= self.nx {
+                col = 0;
+                self.d[i].x -= self.lx;
+            } else {
+                col = c as u32;
+            }
+        } else {
+            row += dr;
+            if W == W_PERIODIC {
+                if row < 0 {
+                    row = self.nz as i32 - 1;
+                    self.d[i].z += self.lz;
+                } else if row as usize >= self.nz {
+                    row = 0;
+                    self.d[i].z -= self.lz;
+                }
+            }
+        }
+        self.unlink(i);
+        let c = self.cell_of(row, col);
+        self.d[i].row = row;
+        self.d[i].col = col;
+        self.d[i].cell = c;
+        self.link(i, c);
+        // The trajectory is unchanged: keep a still-valid pair event and scan only the
+        // three cells that just became neighbours.
+        let e = self.ev[i];
+        let valid = e.partner != NONE && self.d[e.partner as usize].ctr == e.pctr;
+        let (to, k) = self.predict_other(i);
+        let mut best = if valid { (e.tp - self.now, e.partner) } else { (NEVER, NONE) };
+        if valid || e.partner == NONE {
+            for s in -1..=1 {
+                let nc = if dc != 0 {
+                    self.neighbor_cell(row, col, s, dc)
+                } else {
+                    self.neighbor_cell(row, col, dr, s)
+                };
+                self.scan_cell(i, nc, &mut best);
+            }
+        } else {
+            best = self.predict_pairs_all(i);
+        }
+        let now = self.now;
+        self.ev[i] = Ev {
+            tp: now + best.0,
+            to: now + to,
+            partner: best.1,
+            pctr: if best.1 != NONE { self.d[best.1 as usize].ctr } else { 0 },
+            kind: k,
+        };
+        self.push(i);
+    }
+
+    fn system_event(&mut self) -> Result<bool, EngineError> {
+        let t = self.now;
+        if W == W_BIPARABOLIC && t == self.next_phase {
+            self.phase_switch();
+            self.update_sys();
+            return Ok(true);
+        }
+        if t == self.next_sample && self.samples_left > 0 {
+            self.sample();
+            self.samples_left -= 1;
+            self.next_sample = if self.samples_left > 0 {
+                self.next_sample + self.sample_dt
+            } else {
+                NEVER
+            };
+            self.update_sys();
+            return Ok(true);
+        }
+        if t == self.t_end {
+            self.t_end = NEVER;
+            self.update_sys();
+            return Ok(false);
+        }
+        self.update_sys();
+        Ok(true)
+    }
+
+    fn phase_switch(&mut self) {
+        self.stats.events.phase += 1;
+        self.phase_k += 1;
+        self.next_phase = (self.phase_k + 1) as f64 * 0.5 * self.floor.period;
+        let (_, _, a) = self.floor_state(self.now);
+        let can_rest = self.g + a > 0.0;
+        // Only disks in the bottom row can meet the floor before crossing into it.
+        for col in 0..self.nx {
+            let c = self.cell_of(0, col as u32);
+            let mut j = self.head[c as usize];
+            while j != NONE {
+                let i = j as usize;
+                j = self.next[i];
+                if self.d[i].row != 0 {
+                    continue;
+                }
+                if REST && self.d[i].resting {
+                    // Acceleration changes: partners' predictions are void either way.
+                    self.advance(i);
+                    if !can_rest {
+                        self.d[i].resting = false;
+                        self.stats.events.detach += 1;
+                    }
+                    self.d[i].ctr = self.d[i].ctr.wrapping_add(1);
+                    self.predict_full(i);
+                    continue;
+                }
+                let tf = self.predict_floor_only(i);
+                if tf < self.ev[i].to {
+                    self.ev[i].to = tf;
+                    self.ev[i].kind = K_FLOOR;
+                    self.push(i);
+                }
+            }
+        }
+    }
+
+    fn sample(&mut self) {
+        self.stats.events.sample += 1;
+        self.fill_frame();
+        if let Some(mo) = Some(self.max_overlap()) {
+            self.stats.max_overlap = self.stats.max_overlap.max(mo);
+        }
+        self.stats.samples += 1;
+    }
+
+    fn fill_frame(&mut self) {
+        let t = self.now;
+        let n = self.n;
+        let f = &mut self.frame;
+        f.t = t;
+        f.x.resize(n, 0.0);
+        f.z.resize(n, 0.0);
+        f.vx.resize(n, 0.0);
+        f.vz.resize(n, 0.0);
+        f.species.resize(n, 0);
+        for i in 0..n {
+            let (x, z, vx, vz) = {
+                let d = &self.d[i];
+                let tau = t - d.t;
+                if REST && d.resting {
+                    let (y, v, _) = match W {
+                        W_BIPARABOLIC => self.floor.biparabolic_state(t, self.phase_k),
+                        _ => (0.0, 0.0, 0.0),
+                    };
+                    let r = if MIX { self.rad[d.sp as usize] } else { self.r0 };
+                    (d.x + d.vx * tau, y + r, d.vx, v)
+                } else if G {
+                    (
+                        d.x + d.vx * tau,
+                        d.z + (d.vz - 0.5 * self.g * tau) * tau,
+                        d.vx,
+                        d.vz - self.g * tau,
+                    )
+                } else {
+                    (d.x + d.vx * tau, d.z + d.vz * tau, d.vx, d.vz)
+                }
+            };
+            f.x[i] = x.rem_euclid(self.lx);
+            f.z[i] = if W == W_PERIODIC { z.rem_euclid(self.lz) } else { z };
+            f.vx[i] = vx;
+            f.vz[i] = vz;
+            f.species[i] = self.d[i].sp;
+        }
+    }
+
+    /// Largest overlap (relative to σ_ij) and penetration of the floor at `now`.
+    fn max_overlap(&self) -> f64 {
+        self.worst_overlap().0
+    }
+
+    /// Worst overlap and a description of where it is.
+    fn worst_overlap(&self) -> (f64, String) {
+        let mut worst: f64 = 0.0;
+        let mut what = String::new();
+        for i in 0..self.n {
+            let (xi, zi, _, _) = self.at(i, self.now);
+            let (row, col) = (self.d[i].row, self.d[i].col);
+            for dr in -1..=1 {
+                for dc in -1..=1 {
+                    let c = self.neighbor_cell(row, col, dr, dc);
+                    let mut j = self.head[c as usize];
+                    while j != NONE {
+                        let ju = j as usize;
+                        if ju > i {
+                            let (xj, zj, _, _) = self.at(ju, self.now);
+                            let mut dx = (xj - xi).rem_euclid(self.lx);
+                            if dx > 0.5 * self.lx {
+                                dx -= self.lx;
+                            }
+                            let mut dz = zj - zi;
+                            if W == W_PERIODIC {
+                                dz = dz.rem_euclid(self.lz);
+                                if dz > 0.5 * self.lz {
+                                    dz -= self.lz;
+                                }
+                            }
+                            let s = self.sig_of(self.d[i].sp, self.d[ju].sp);
+                            let ov = (s - (dx * dx + dz * dz).sqrt()) / s;
+                            if ov > worst {
+                                worst = ov;
+                                what = format!(
+                                    "disks {i} and {ju} (resting {} {}, z {zi:.6} {zj:.6})",
+                                    self.d[i].resting, self.d[ju].resting
+                                );
+                            }
+                        }
+                        j = self.next[ju];
+                    }
+                }
+            }
+            if W != W_PERIODIC {
+                let (y, _, _) = self.floor_state(self.now);
+                let r = self.rad_of(self.d[i].sp);
+                let ov = (y + r - zi) / (2.0 * r);
+                if ov > worst {
+                    worst = ov;
+                    what = format!("disk {i} below the floor (z {zi})");
+                }
+            }
+        }
+        (worst, what)
+    }
+
+    /// Full invariant check: finite values, no overlap beyond 1e-9 σ, none below the floor.
+    pub fn check(&mut self) -> Result<f64, EngineError> {
+        for i in 0..self.n {
+            let (x, z, vx, vz) = self.at(i, self.now);
+            if !(x.is_finite() && z.is_finite() && vx.is_finite() && vz.is_finite()) {
+                return Err(EngineError::Invariant(format!(
+                    "disk {i} has a non-finite state at t = {}",
+                    self.now
+                )));
+            }
+        }
+        let (mo, what) = self.worst_overlap();
+        self.stats.max_overlap = self.stats.max_overlap.max(mo);
+        if self.opts.strict && mo > 1e-9 {
+            if std::env::var_os("NUTCRACKER_TRACE").is_some() {
+                for (t, i, j, k) in &self.trace {
+                    eprintln!("trace t={t:.12} i={i} j={} kind={k}", *j as i64);
+                }
+            }
+            return Err(EngineError::Invariant(format!(
+                "overlap {mo:.3e} σ ({what}) at t = {} after {} events",
+                self.now,
+                self.stats.events.total()
+            )));
+        }
+        Ok(mo)
+    }
+}
+
+#[inline(always)]
+fn min_ev(a: (f64, u8), b: (f64, u8)) -> (f64, u8) {
+    if b.0 < a.0 {
+        b
+    } else {
+        a
+    }
+}
+
+/// The object-safe face of every monomorphised `Sim`.
+pub trait Simulation {
+    /// Run until `t_end`, calling `on_sample` at every sample (scheduled by
+    /// [`Simulation::schedule_samples`]).
+    fn run_until(&mut self, t_end: f64, on_sample: &mut dyn FnMut(&Frame)) -> Result<(), EngineError>;
+    /// Process exactly `n` events (system events included).
+    fn run_events(&mut self, n: u64) -> Result<(), EngineError>;
+    fn schedule_samples(&mut self, first: f64, interval: f64, count: u64);
+    fn time(&self) -> f64;
+    fn frame(&mut self) -> Frame;
+    fn stats(&self) -> RunStats;
+    fn check(&mut self) -> Result<f64, EngineError>;
+    /// Σ σ_ij |Δp| over all pair collisions so far (collisional virial).
+    fn virial(&self) -> f64;
+    /// Kinetic energy plus gravitational potential energy.
+    fn energy(&self) -> (f64, f64);
+    fn momentum(&self) -> (f64, f64);
+    fn bytes(&self) -> usize;
+    fn variant(&self) -> String;
+}
+
+impl<const G: bool, const W: u8, const MIX: bool, const INEL: bool, const TC: bool, const REST: bool>
+    Simulation for Sim<G, W, MIX, INEL, TC, REST>
+{
+    fn run_until(&mut self, t_end: f64, on_sample: &mut dyn FnMut(&Frame)) -> Result<(), EngineError> {
+        self.t_end = t_end;
+        self.update_sys();
+        let before = self.stats.samples;
+        loop {
+            let s0 = self.stats.samples;
+            if !self.step()? {
+                break;
+            }
+            if self.stats.samples != s0 {
+                on_sample(&self.frame);
+            }
+        }
+        let _ = before;
+        self.stats.sim_time = self.now;
+        Ok(())
+    }
+    fn run_events(&mut self, n: u64) -> Result<(), EngineError> {
+        for _ in 0..n {
+            self.step()?;
+        }
+        self.stats.sim_time = self.now;
+        Ok(())
+    }
+    fn schedule_samples(&mut self, first: f64, interval: f64, count: u64) {
+        self.next_sample = if count > 0 { first } else { NEVER };
+        self.sample_dt = interval;
+        self.samples_left = count;
+        self.update_sys();
+    }
+    fn time(&self) -> f64 {
+        self.now
+    }
+    fn frame(&mut self) -> Frame {
+        self.fill_frame();
+        self.frame.clone()
+    }
+    fn stats(&self) -> RunStats {
+        let mut s = self.stats.clone();
+        s.collisions = s.events.pair;
+        s.sim_time = self.now;
+        s
+    }
+    fn check(&mut self) -> Result<f64, EngineError> {
+        Sim::check(self)
+    }
+    fn virial(&self) -> f64 {
+        self.virial
+    }
+    fn energy(&self) -> (f64, f64) {
+        let (mut k, mut u) = (0.0, 0.0);
+        for i in 0..self.n {
+            let (_, z, vx, vz) = self.at(i, self.now);
+            let m = self.mass_of(self.d[i].sp);
+            k += 0.5 * m * (vx * vx + vz * vz);
+            u += m * self.g * z;
+        }
+        (k, u)
+    }
+    fn momentum(&self) -> (f64, f64) {
+        let (mut px, mut pz) = (0.0, 0.0);
+        for i in 0..self.n {
+            let (_, _, vx, vz) = self.at(i, self.now);
+            let m = self.mass_of(self.d[i].sp);
+            px += m * vx;
+            pz += m * vz;
+        }
+        (px, pz)
+    }
+    fn bytes(&self) -> usize {
+        self.d.capacity() * std::mem::size_of::<Disk>()
+            + self.ev.capacity() * std::mem::size_of::<Ev>()
+            + self.q.bytes()
+            + (self.next.capacity() + self.prev.capacity() + self.head.capacity()) * 4
+            + self.last.capacity() * 8
+    }
+    fn variant(&self) -> String {
+        let w = ["periodic", "static", "sine", "biparabolic"][W as usize];
+        format!(
+            "gravity={G} floor={w} species={} inelastic={INEL} tc={TC} rest={REST}",
+            if MIX { "many" } else { "one" }
+        )
+    }
+}

@@ -1,0 +1,376 @@
+//! Event-time solvers. All follow the stable rule of Bannerman et al. (arXiv 1211.6718):
+//! an overlapping pair (or disk below a wall) that approaches collides now, one that
+//! recedes never, so round-off can neither stall a run nor let disks pass through.
+
+pub const NEVER: f64 = f64::INFINITY;
+
+/// Time until two disks at relative position d = r_j − r_i and relative velocity
+/// v = v_j − v_i (linear relative motion) touch at distance sqrt(sig2).
+#[inline(always)]
+pub fn pair_time(dx: f64, dz: f64, vx: f64, vz: f64, sig2: f64) -> f64 {
+    let b = dx * vx + dz * vz;
+    if b >= 0.0 {
+        return NEVER;
+    }
+    let c = dx * dx + dz * dz - sig2;
+    if c <= 0.0 {
+        return 0.0;
+    }
+    let a = vx * vx + vz * vz;
+    let disc = b * b - a * c;
+    if disc <= 0.0 {
+        return NEVER;
+    }
+    // Cancellation-free smaller root: c / (−b + sqrt(b² − ac)).
+    c / (disc.sqrt() - b)
+}
+
+/// First time τ ≥ 0 at which a gap g(τ) = h + wτ − kτ² closes while closing
+/// (g = 0, g' < 0). `h` is the current gap, `w` its rate (positive = opening) and `k`
+/// half the effective acceleration pulling the disk onto the wall (g_eff/2; negative when
+/// the wall pulls away faster than gravity). Returns NEVER if it does not close.
+#[inline]
+pub fn gap_time(h: f64, w: f64, k: f64) -> f64 {
+    if h <= 0.0 {
+        if w < 0.0 {
+            return 0.0;
+        }
+        // Touching or a hair inside and opening: the next closing is the later root.
+        if k > 0.0 {
+            let disc = w * w + 4.0 * k * h;
+            return if disc <= 0.0 {
+                // Inside and never out again (round-off): hit now, the caller lifts it.
+                0.0
+            } else {
+                (w + disc.sqrt()) / (2.0 * k)
+            };
+        }
+        return NEVER;
+    }
+    if k > 0.0 {
+        let disc = w * w + 4.0 * k * h;
+        if w <= 0.0 {
+            2.0 * h / (disc.sqrt() - w)
+        } else {
+            (w + disc.sqrt()) / (2.0 * k)
+        }
+    } else if k < 0.0 {
+        if w >= 0.0 {
+            return NEVER;
+        }
+        let disc = w * w + 4.0 * k * h;
+        if disc < 0.0 {
+            return NEVER;
+        }
+        2.0 * h / (disc.sqrt() - w)
+    } else if w < 0.0 {
+        -h / w
+    } else {
+        NEVER
+    }
+}
+
+/// Evaluate a polynomial with coefficients c[0] + c[1] t + … (Horner).
+#[inline]
+fn peval(c: &[f64], t: f64) -> f64 {
+    c.iter().rev().fold(0.0, |acc, &a| acc * t + a)
+}
+
+/// Real roots of a polynomial (degree ≤ 4) in the open interval (lo, hi), ascending,
+/// written into `out`; returns how many. Roots are isolated between the roots of the
+/// derivative (found recursively), so every sign change is caught; each bracket is
+/// refined by bisection to full precision. No allocation: this runs inside predictions.
+pub fn poly_roots_into(c: &[f64], lo: f64, hi: f64, out: &mut [f64; 4]) -> usize {
+    let mut deg = c.len();
+    while deg > 0 && c[deg - 1] == 0.0 {
+        deg -= 1;
+    }
+    if deg <= 1 {
+        return 0;
+    }
+    if deg == 2 {
+        let t = -c[0] / c[1];
+        if t > lo && t < hi {
+            out[0] = t;
+            return 1;
+        }
+        return 0;
+    }
+    let mut d = [0.0; 4];
+    for k in 1..deg {
+        d[k - 1] = c[k] * k as f64;
+    }
+    let mut crit = [0.0; 4];
+    let nc = poly_roots_into(&d[..deg - 1], lo, hi, &mut crit);
+    let mut pts = [0.0; 6];
+    pts[0] = lo;
+    pts[1..=nc].copy_from_slice(&crit[..nc]);
+    pts[nc + 1] = hi;
+    let c = &c[..deg];
+    let mut n = 0;
+    for w in pts[..nc + 2].windows(2) {
+        if let Some(r) = bracket(c, w[0], w[1], lo) {
+            out[n] = r;
+            n += 1;
+        }
+    }
+    n
+}
+
+/// The root of `c` in a monotone bracket [a, b], if its ends differ in sign.
+fn bracket(c: &[f64], mut a: f64, mut b: f64, lo: f64) -> Option<f64> {
+    let (mut fa, fb) = (peval(c, a), peval(c, b));
+    if fa == 0.0 {
+        return if a > lo { Some(a) } else { None };
+    }
+    if fa.signum() == fb.signum() || !b.is_finite() {
+        return None;
+    }
+    for _ in 0..200 {
+        let m = 0.5 * (a + b);
+        if m <= a || m >= b {
+            break;
+        }
+        let fm = peval(c, m);
+        if fm == 0.0 {
+            return Some(m);
+        }
+        if fm.signum() == fa.signum() {
+            a = m;
+            fa = fm;
+        } else {
+            b = m;
+        }
+    }
+    Some(0.5 * (a + b))
+}
+
+/// Convenience wrapper of [`poly_roots_into`].
+pub fn poly_roots(c: &[f64], lo: f64, hi: f64) -> Vec<f64> {
+    let mut out = [0.0; 4];
+    let n = poly_roots_into(c, lo, hi, &mut out);
+    out[..n].to_vec()
+}
+
+/// First time in [0, tmax) at which f(t) = |d + v t + q t² ẑ|² − σ² closes (relative
+/// motion with a constant relative vertical acceleration 2q: one disk resting on the
+/// floor, the other in flight). Stable rule at t = 0 as for [`pair_time`].
+pub fn pair_time_accel(dx: f64, dz: f64, vx: f64, vz: f64, q: f64, sig2: f64, tmax: f64) -> f64 {
+    if q == 0.0 {
+        return pair_time(dx, dz, vx, vz, sig2);
+    }
+    let c0 = dx * dx + dz * dz - sig2;
+    let c1 = 2.0 * (dx * vx + dz * vz);
+    if c0 <= 0.0 {
+        if c1 < 0.0 {
+            return 0.0;
+        }
+        if c1 == 0.0 && dz * q < 0.0 {
+            return 0.0;
+        }
+    }
+    // Window in which contact is possible at all: |Δx(t)| ≤ σ (linear in t) and
+    // before |Δz(t)| leaves [−σ, σ] for good. Most pairs are rejected here cheaply.
+    let sig = sig2.sqrt();
+    // Only upper bounds: a lower bound would put the bracket's end where f is below its
+    // own round-off and the root could be lost.
+    let (lo, mut hi) = (0.0, if tmax.is_finite() { tmax } else { 1e12 });
+    if vx != 0.0 {
+        let (a, b) = ((-sig - dx) / vx, (sig - dx) / vx);
+        hi = hi.min(a.max(b));
+    } else if dx.abs() > sig {
+        return NEVER;
+    }
+    // Largest root of q t² + vz t + dz = ±σ bounds the last time |Δz| ≤ σ.
+    let far = |s: f64| {
+        let disc = vz * vz - 4.0 * q * (dz - s);
+        if disc < 0.0 {
+            f64::NEG_INFINITY
+        } else {
+            let r = disc.sqrt();
+            f64::max((-vz + r) / (2.0 * q), (-vz - r) / (2.0 * q))
+        }
+    };
+    hi = hi.min(f64::max(far(sig), far(-sig)));
+    if lo >= hi {
+        return NEVER;
+    }
+    let c = [c0, c1, vx * vx + vz * vz + 2.0 * dz * q, 2.0 * vz * q, q * q];
+    let dc = [c[1], 2.0 * c[2], 3.0 * c[3], 4.0 * c[4]];
+    let mut roots = [0.0; 4];
+    let nr = poly_roots_into(&c, lo, hi, &mut roots);
+    let slope = |t: f64| peval(&dc, t);
+    if c0 <= 0.0 {
+        // Touching and (for now) opening, but the relative acceleration may turn the
+        // motion around before they part: then they meet when the approach begins, i.e.
+        // at the first maximum of f reached while f ≤ 0.
+        let parted = roots[..nr].iter().cloned().find(|&t| slope(t) > 0.0).unwrap_or(NEVER);
+        let mut crit = [0.0; 4];
+        let ncr = poly_roots_into(&dc, lo, hi, &mut crit);
+        let turn = crit[..ncr]
+            .iter()
+            .cloned()
+            .find(|&t| peval(&[dc[1], 2.0 * dc[2], 3.0 * dc[3]], t) < 0.0)
+            .unwrap_or(NEVER);
+        if turn < parted {
+            return turn;
+        }
+    }
+    // A closing crossing: f goes from + to −.
+    roots[..nr].iter().cloned().find(|&t| slope(t) < 0.0).unwrap_or(NEVER)
+}
+
+/// First time in [0, tmax) at which a disk in free flight (gap to a sine floor
+/// g(t) = h0 + w0 t − (g/2) t² − A sin(ω(t0+t)) + A sin(ωt0)) closes. Conservative
+/// advancement with the bound |g''| ≤ g + Aω²: each step goes to the root of a lower
+/// bound of the gap, so no contact is ever skipped; a step count limit returns a
+/// re-check time instead (flagged by `true`) so a grazing approach cannot hang the run.
+pub fn sine_floor_time(
+    z: f64,
+    vz: f64,
+    grav: f64,
+    radius: f64,
+    amp: f64,
+    omega: f64,
+    t0: f64,
+    tmax: f64,
+) -> (f64, bool) {
+    let m = grav + amp * omega * omega;
+    let mut tau = 0.0;
+    for _ in 0..64 {
+        let t = t0 + tau;
+        let (s, c) = (omega * t).sin_cos();
+        let gap = z + vz * tau - 0.5 * grav * tau * tau - radius - amp * s;
+        let rate = vz - grav * tau - amp * omega * c;
+        if gap <= 1e-13 * (1.0 + radius) {
+            if rate < 0.0 {
+                return (tau, false);
+            }
+            // Touching and opening: step past with the lower bound from a zero gap.
+            if rate > 0.0 && m > 0.0 {
+                let step = 2.0 * rate / m;
+                tau += step.max(1e-12);
+                if tau >= tmax {
+                    return (NEVER, false);
+                }
+                continue;
+            }
+        }
+        // Lower bound: gap + rate s − (m/2) s² ≥ 0 until its positive root.
+        let step = gap_time(gap.max(0.0), rate, 0.5 * m);
+        if !step.is_finite() {
+            return (NEVER, false);
+        }
+        tau += step.max(1e-15);
+        if tau >= tmax {
+            return (NEVER, false);
+        }
+    }
+    (tau, true)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pair_time_head_on() {
+        // Disks 3 apart closing at speed 1, contact at distance 1 → t = 2.
+        let t = pair_time(3.0, 0.0, -1.0, 0.0, 1.0);
+        assert!((t - 2.0).abs() < 1e-15);
+        assert_eq!(pair_time(3.0, 0.0, 1.0, 0.0, 1.0), NEVER);
+        // Overlapping and approaching → now; overlapping and receding → never.
+        assert_eq!(pair_time(0.9, 0.0, -1.0, 0.0, 1.0), 0.0);
+        assert_eq!(pair_time(0.9, 0.0, 1.0, 0.0, 1.0), NEVER);
+        // Miss.
+        assert_eq!(pair_time(3.0, 2.0, -1.0, 0.0, 1.0), NEVER);
+    }
+
+    #[test]
+    fn gap_time_ballistic() {
+        // Dropped from gap 1 under g=2 (k=1): t = 1.
+        assert!((gap_time(1.0, 0.0, 1.0) - 1.0).abs() < 1e-15);
+        // Thrown up at w=2 from gap 0 with k=1: returns at t=2.
+        assert!((gap_time(0.0, 2.0, 1.0) - 2.0).abs() < 1e-15);
+        // Wall pulling away faster than gravity, disk moving up: never.
+        assert_eq!(gap_time(0.1, 0.5, -1.0), NEVER);
+        assert_eq!(gap_time(-1e-15, -1.0, 1.0), 0.0);
+    }
+
+    #[test]
+    fn quartic_roots() {
+        // (t-1)(t-2)(t-3)(t-4)
+        let c = [24.0, -50.0, 35.0, -10.0, 1.0];
+        let r = poly_roots(&c, 0.0, 10.0);
+        assert_eq!(r.len(), 4);
+        for (k, x) in r.iter().enumerate() {
+            assert!((x - (k + 1) as f64).abs() < 1e-12, "{r:?}");
+        }
+    }
+
+    #[test]
+    fn accel_pair_matches_linear_limit() {
+        let t0 = pair_time(3.0, 0.5, -1.0, 0.0, 1.0);
+        let t1 = pair_time_accel(3.0, 0.5, -1.0, 0.0, 1e-12, 1.0, 100.0);
+        assert!((t0 - t1).abs() < 1e-9, "{t0} {t1}");
+        // Falling disk onto a resting one directly below: dz = -2 (j below i is d = r_j - r_i),
+        // relative acceleration: j at rest, i falls with g=2 → d_z(t) = -2 + t² (q = 1).
+        let t = pair_time_accel(0.0, -2.0, 0.0, 0.0, 1.0, 1.0, 100.0);
+        assert!((t - 1.0).abs() < 1e-12, "{t}");
+    }
+
+    #[test]
+    fn sine_floor_drop() {
+        // Amplitude 0 reduces to a ballistic drop: gap 1, g = 2 → t = 1.
+        let (t, recheck) = sine_floor_time(1.5, 0.0, 2.0, 0.5, 0.0, 10.0, 0.3, 100.0);
+        assert!(!recheck);
+        assert!((t - 1.0).abs() < 1e-9, "{t}");
+        // With a real amplitude the contact must be a true root of the gap.
+        let (a, w, g, r, z, t0) = (0.01, 100.0, 0.15, 0.5, 1.0, 0.123);
+        let (t, _) = sine_floor_time(z, -1.0, g, r, a, w, t0, 100.0);
+        let gap = z - t - 0.5 * g * t * t - r - a * (w * (t0 + t)).sin();
+        assert!(gap.abs() < 1e-9, "gap {gap} at {t}");
+        assert!(t > 0.4 && t < 0.52);
+    }
+}
+
+#[cfg(test)]
+mod brute {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// Compare the quartic solver with a fine time march on random configurations.
+    #[test]
+    fn accel_pair_never_misses() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for case in 0..3000 {
+            let dx: f64 = rng.gen_range(-2.0..2.0);
+            let dz: f64 = rng.gen_range(-2.0..2.0);
+            let vx: f64 = rng.gen_range(-1.0..1.0);
+            let vz: f64 = rng.gen_range(-1.0..1.0);
+            let q: f64 = rng.gen_range(-0.2..0.2);
+            let s2 = 1.0;
+            if dx * dx + dz * dz <= s2 {
+                continue;
+            }
+            let t = pair_time_accel(dx, dz, vx, vz, q, s2, 20.0);
+            // March.
+            let mut tb = NEVER;
+            let h = 1e-4;
+            for k in 0..200000 {
+                let tt = k as f64 * h;
+                let x = dx + vx * tt;
+                let z = dz + vz * tt + q * tt * tt;
+                if x * x + z * z < s2 {
+                    tb = tt;
+                    break;
+                }
+            }
+            if tb.is_finite() {
+                assert!(t <= tb + 1e-9 && t > tb - 2e-4, "case {case}: solver {t} march {tb} ({dx},{dz},{vx},{vz},{q})");
+            } else {
+                assert!(!t.is_finite() || t > 19.99 - 1e-3, "case {case}: solver {t} but march none");
+            }
+        }
+    }
+}
