@@ -3,6 +3,10 @@
 //! species, centres of mass, the segregation parameter δ (Eq. 1), g(r) — each with a
 //! standard error from block averaging. One implementation for every engine.
 
+pub mod stats;
+
+pub use stats::Estimate;
+
 /// One snapshot of all disks at time `t`. `species[i]` indexes the scene's species list.
 /// `z` is the height in the scene frame (mean floor position at z = 0).
 #[derive(Clone, Debug, Default, PartialEq)]
