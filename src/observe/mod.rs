@@ -3,8 +3,12 @@
 //! species, centres of mass, the segregation parameter δ (Eq. 1), g(r) — each with a
 //! standard error from block averaging. One implementation for every engine.
 
+pub mod gr;
+pub mod profiles;
 pub mod stats;
 
+pub use gr::Gr;
+pub use profiles::{Observables, ObserveError, Observer, TEMPERATURE_DEFINITION};
 pub use stats::Estimate;
 
 /// One snapshot of all disks at time `t`. `species[i]` indexes the scene's species list.
@@ -25,5 +29,122 @@ impl Frame {
     }
     pub fn is_empty(&self) -> bool {
         self.x.is_empty()
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod testutil {
+    //! Synthetic scenes and frames with known answers.
+    use super::Frame;
+    use crate::scene::Scene;
+    use rand::Rng;
+    use rand_chacha::ChaCha8Rng;
+
+    pub fn gauss(rng: &mut ChaCha8Rng) -> f64 {
+        let u1: f64 = 1.0 - rng.gen::<f64>();
+        let u2: f64 = rng.gen::<f64>();
+        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    }
+
+    /// Open box of width 20 over a sine floor of amplitude 0.1; species A (m = 1) and
+    /// B (m = 2), bins of 0.5, 10 blocks.
+    pub fn floor_scene(n_a: usize, n_b: usize) -> Scene {
+        let text = format!(
+            r#"
+version = 1
+name = "t"
+gravity = 1.0
+[box]
+width = 20.0
+[floor]
+waveform = "sine"
+amplitude = 0.1
+omega = 10.0
+[[species]]
+name = "A"
+count = {n_a}
+diameter = 1.0
+mass = 1.0
+restitution = 0.9
+[[species]]
+name = "B"
+count = {n_b}
+diameter = 1.0
+mass = 2.0
+restitution = 0.9
+[run]
+warmup = 0.0
+sampling = 100.0
+interval = 1.0
+bin_width = 0.5
+blocks = 10
+gr_every = 1
+"#
+        );
+        Scene::from_str(&text, "test", &[]).expect("test scene")
+    }
+
+    /// Periodic square box of side `w`, species A (m = 1) and B (m = 2).
+    pub fn periodic_scene(w: f64, n_a: usize, n_b: usize) -> Scene {
+        let text = format!(
+            r#"
+version = 1
+[box]
+width = {w}
+height = {w}
+top = "periodic"
+[[species]]
+name = "A"
+count = {n_a}
+diameter = 1.0
+mass = 1.0
+restitution = 1.0
+[[species]]
+name = "B"
+count = {n_b}
+diameter = 1.0
+mass = 2.0
+restitution = 1.0
+[run]
+warmup = 0.0
+sampling = 100.0
+interval = 1.0
+bin_width = 0.5
+blocks = 10
+gr_every = 1
+"#
+        );
+        Scene::from_str(&text, "test", &[]).expect("test scene")
+    }
+
+    /// Disks uniform over the periodic box, Maxwellian velocities at T = 1.
+    pub fn uniform_frame(scene: &Scene, t: f64, rng: &mut ChaCha8Rng) -> Frame {
+        let h = match scene.top {
+            crate::scene::Top::Periodic { height } => height,
+            _ => 10.0,
+        };
+        frame_with(scene, t, rng, |_, rng| rng.gen::<f64>() * h)
+    }
+
+    /// Frame with heights from `zgen(species, rng)`, x uniform, v ~ N(0, 1/m) (T = 1).
+    pub fn frame_with<F>(scene: &Scene, t: f64, rng: &mut ChaCha8Rng, mut zgen: F) -> Frame
+    where
+        F: FnMut(usize, &mut ChaCha8Rng) -> f64,
+    {
+        let mut f = Frame {
+            t,
+            ..Frame::default()
+        };
+        for (s, sp) in scene.species.iter().enumerate() {
+            let sd = (1.0 / sp.mass).sqrt();
+            for _ in 0..sp.count {
+                f.species.push(s as u8);
+                f.x.push(rng.gen::<f64>() * scene.width);
+                f.z.push(zgen(s, rng));
+                f.vx.push(sd * gauss(rng));
+                f.vz.push(sd * gauss(rng));
+            }
+        }
+        f
     }
 }

@@ -1,0 +1,332 @@
+//! Pair correlation g(r) per species pair (i ≤ j) in an inhomogeneous bed.
+//!
+//! Pairs are found with a cell grid (cells at least r_max wide), minimum image in x
+//! (and in z for periodic boxes), so a frame costs O(N · neighbours), not O(N²).
+//!
+//! Normalisation: the bed is stratified in z, so the ideal-gas count around a disk `a`
+//! of species i at height z_a is 2π r dr · n_j(z_a), with n_j the run's own density
+//! profile of species j. Summing over the sampled disks needs only, per species i, a
+//! histogram h_i of the heights of its disks over the g(r) frames; at the end the
+//! expected count is A(r) · Σ_bins h_i(b) n_j(b). For i ≠ j both points of view
+//! (i around j and j around i) are averaged, which makes g_ij symmetric; for i = j the
+//! density excludes the disk itself (factor (N_i − 1)/N_i). Near the floor or the top
+//! of the bed part of the annulus is empty, so g(r) there dips below 1 at large r: it
+//! is a local-density-weighted g(r), exact for a homogeneous system.
+
+use super::profiles::{Binning, Bins};
+use super::Frame;
+use crate::scene::{Scene, Top};
+use serde::{Deserialize, Serialize};
+
+/// g(r) of every species pair.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct Gr {
+    pub species: Vec<String>,
+    /// Species index pairs (i, j), i ≤ j, in the column order of `g`.
+    pub pairs: Vec<(usize, usize)>,
+    /// Bin centres.
+    pub r: Vec<f64>,
+    pub dr: f64,
+    /// `g[p][k]`: g of pair `pairs[p]` in bin `k`.
+    pub g: Vec<Vec<f64>>,
+    /// Frames that entered.
+    pub frames: usize,
+}
+
+impl Gr {
+    /// Column of pair (i, j) in either order.
+    pub fn pair_index(&self, i: usize, j: usize) -> Option<usize> {
+        let (a, b) = if i <= j { (i, j) } else { (j, i) };
+        self.pairs.iter().position(|&p| p == (a, b))
+    }
+}
+
+/// Accumulates pair counts and height histograms over sampled frames.
+#[derive(Clone, Debug)]
+pub struct GrAccumulator {
+    names: Vec<String>,
+    pairs: Vec<(usize, usize)>,
+    pair_of: Vec<Vec<usize>>,
+    dr: f64,
+    nr: usize,
+    lx: f64,
+    period_z: Option<f64>,
+    hist: Vec<Vec<f64>>,
+    heights: Vec<Bins<f64>>,
+    frames: usize,
+    // Reused per-frame buffers.
+    cell_of: Vec<usize>,
+    start: Vec<usize>,
+    order: Vec<usize>,
+}
+
+impl GrAccumulator {
+    pub fn new(scene: &Scene) -> GrAccumulator {
+        let ns = scene.species.len();
+        let mut pairs = Vec::new();
+        let mut pair_of = vec![vec![0; ns]; ns];
+        for i in 0..ns {
+            for j in i..ns {
+                pair_of[i][j] = pairs.len();
+                pair_of[j][i] = pairs.len();
+                pairs.push((i, j));
+            }
+        }
+        let period_z = match scene.top {
+            Top::Periodic { height } => Some(height),
+            _ => None,
+        };
+        let dr = scene.run.gr_bin;
+        // Beyond half a periodic length the minimum image misses pairs: clip r_max there.
+        let mut rmax = scene.run.gr_rmax.min(0.5 * scene.width);
+        if let Some(h) = period_z {
+            rmax = rmax.min(0.5 * h);
+        }
+        let nr = ((rmax / dr) * (1.0 + 1e-12)).floor().max(1.0) as usize;
+        GrAccumulator {
+            names: scene.species.iter().map(|s| s.name.clone()).collect(),
+            hist: vec![vec![0.0; nr]; pairs.len()],
+            pairs,
+            pair_of,
+            dr,
+            nr,
+            lx: scene.width,
+            period_z,
+            heights: vec![Bins::default(); ns],
+            frames: 0,
+            cell_of: Vec::new(),
+            start: Vec::new(),
+            order: Vec::new(),
+        }
+    }
+
+    pub fn rmax(&self) -> f64 {
+        self.nr as f64 * self.dr
+    }
+
+    /// Add one frame. The frame must already be validated (equal lengths, species in
+    /// range, finite coordinates), which [`super::Observer::add_frame`] does.
+    pub fn add_frame(&mut self, f: &Frame, binning: &Binning) {
+        let n = f.len();
+        self.frames += 1;
+        for k in 0..n {
+            if let Some(b) = binning.index(f.z[k]) {
+                if let Some(h) = self.heights[f.species[k] as usize].slot(b) {
+                    *h += 1.0;
+                }
+            }
+        }
+        if n < 2 {
+            return;
+        }
+        let rmax = self.rmax();
+        let rmax2 = rmax * rmax;
+        let lx = self.lx;
+        let ncx = ((lx / rmax).floor() as usize).max(1);
+        let cx = lx / ncx as f64;
+        let (z_lo, ncz, cz) = match self.period_z {
+            Some(h) => {
+                let ncz = ((h / rmax).floor() as usize).max(1);
+                (0.0, ncz, h / ncz as f64)
+            }
+            None => {
+                let lo = f.z.iter().cloned().fold(f64::INFINITY, f64::min);
+                let hi = f.z.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+                // Cap the number of rows so a disk far away cannot blow up the grid.
+                let rows = (((hi - lo) / rmax).floor() as usize + 1).min(4 * n + 1);
+                (lo, rows, ((hi - lo) / rows as f64).max(rmax))
+            }
+        };
+        let wrap_z = |z: f64| match self.period_z {
+            Some(h) => z.rem_euclid(h),
+            None => z,
+        };
+        // Counting sort of disks into cells.
+        let ncell = ncx * ncz;
+        self.cell_of.clear();
+        self.start.clear();
+        self.start.resize(ncell + 1, 0);
+        for k in 0..n {
+            let ix = ((f.x[k].rem_euclid(lx) / cx) as usize).min(ncx - 1);
+            let iz = (((wrap_z(f.z[k]) - z_lo) / cz).max(0.0) as usize).min(ncz - 1);
+            let c = iz * ncx + ix;
+            self.cell_of.push(c);
+            self.start[c + 1] += 1;
+        }
+        for c in 0..ncell {
+            self.start[c + 1] += self.start[c];
+        }
+        self.order.clear();
+        self.order.resize(n, 0);
+        let mut fill = self.start.clone();
+        for k in 0..n {
+            let c = self.cell_of[k];
+            self.order[fill[c]] = k;
+            fill[c] += 1;
+        }
+        let neighbours = |i: usize, len: usize, periodic: bool| -> Vec<usize> {
+            if periodic && len < 3 {
+                (0..len).collect()
+            } else if periodic {
+                vec![(i + len - 1) % len, i, (i + 1) % len]
+            } else {
+                (i.saturating_sub(1)..=(i + 1).min(len - 1)).collect()
+            }
+        };
+        let xs: Vec<Vec<usize>> = (0..ncx).map(|i| neighbours(i, ncx, true)).collect();
+        let zs: Vec<Vec<usize>> = (0..ncz)
+            .map(|i| neighbours(i, ncz, self.period_z.is_some()))
+            .collect();
+        let inv_dr = 1.0 / self.dr;
+        for a in 0..n {
+            let ca = self.cell_of[a];
+            let (ixa, iza) = (ca % ncx, ca / ncx);
+            let sa = f.species[a] as usize;
+            for &iz in &zs[iza] {
+                for &ix in &xs[ixa] {
+                    let c = iz * ncx + ix;
+                    for &b in &self.order[self.start[c]..self.start[c + 1]] {
+                        if b <= a {
+                            continue;
+                        }
+                        let mut dx = f.x[b] - f.x[a];
+                        dx -= lx * (dx / lx).round();
+                        let mut dz = f.z[b] - f.z[a];
+                        if let Some(h) = self.period_z {
+                            dz -= h * (dz / h).round();
+                        }
+                        let r2 = dx * dx + dz * dz;
+                        if r2 < rmax2 {
+                            let k = ((r2.sqrt() * inv_dr) as usize).min(self.nr - 1);
+                            let p = self.pair_of[sa][f.species[b] as usize];
+                            self.hist[p][k] += 1.0;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Normalise with the whole-run density profiles `density[j][b - lo]` (disks per
+    /// unit area in bin `b` of the shared [`Binning`]).
+    pub fn finish(self, density: &[Vec<f64>], lo: i64) -> Gr {
+        let ns = self.names.len();
+        let nj = |j: usize, b: i64| -> f64 {
+            let k = b - lo;
+            if k < 0 {
+                return 0.0;
+            }
+            density[j].get(k as usize).copied().unwrap_or(0.0)
+        };
+        // w[i][j] = Σ_b h_i(b) n_j(b): expected neighbours of species j per unit area,
+        // summed over the sampled disks of species i.
+        let mut w = vec![vec![0.0; ns]; ns];
+        for (i, h) in self.heights.iter().enumerate() {
+            let total: f64 = h.iter().map(|(_, v)| v).sum();
+            let per_frame = if self.frames > 0 {
+                total / self.frames as f64
+            } else {
+                0.0
+            };
+            for (j, wij) in w[i].iter_mut().enumerate() {
+                let mut s: f64 = h.iter().map(|(b, v)| v * nj(j, b)).sum();
+                if i == j && per_frame > 0.0 {
+                    s *= ((per_frame - 1.0) / per_frame).max(0.0);
+                }
+                *wij = s;
+            }
+        }
+        let r: Vec<f64> = (0..self.nr).map(|k| (k as f64 + 0.5) * self.dr).collect();
+        let g = self
+            .pairs
+            .iter()
+            .zip(&self.hist)
+            .map(|(&(i, j), hist)| {
+                hist.iter()
+                    .enumerate()
+                    .map(|(k, &u)| {
+                        let (r0, r1) = (k as f64 * self.dr, (k + 1) as f64 * self.dr);
+                        let area = std::f64::consts::PI * (r1 * r1 - r0 * r0);
+                        // Unordered pair counts: each i–i pair is a neighbour of both.
+                        let (count, expect) = if i == j {
+                            (2.0 * u, area * w[i][i])
+                        } else {
+                            (u, area * 0.5 * (w[i][j] + w[j][i]))
+                        };
+                        if expect > 0.0 {
+                            count / expect
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        Gr {
+            species: self.names,
+            pairs: self.pairs,
+            r,
+            dr: self.dr,
+            g,
+            frames: self.frames,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::testutil::{periodic_scene, uniform_frame};
+    use super::super::Observer;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn ideal_gas_gives_one() {
+        let scene = periodic_scene(40.0, 400, 200);
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let nf = 60;
+        let mut obs = Observer::new(&scene, nf);
+        for k in 0..nf {
+            obs.add_frame(&uniform_frame(&scene, k as f64, &mut rng))
+                .unwrap();
+        }
+        let o = obs.finish();
+        let gr = &o.gr;
+        assert_eq!(gr.frames, nf);
+        assert_eq!(gr.pairs, vec![(0, 0), (0, 1), (1, 1)]);
+        assert!((gr.r.last().unwrap() - 4.975).abs() < 1e-9);
+        for (p, g) in gr.g.iter().enumerate() {
+            let inner: Vec<f64> = g
+                .iter()
+                .zip(&gr.r)
+                .filter(|(_, &r)| r > 1.0)
+                .map(|(g, _)| *g)
+                .collect();
+            let m = inner.iter().sum::<f64>() / inner.len() as f64;
+            assert!((m - 1.0).abs() < 0.01, "pair {p}: mean g = {m}");
+            // Poisson noise per bin is a few per cent at r > 1; allow 5σ-ish.
+            assert!(
+                inner.iter().all(|g| (g - 1.0).abs() < 0.25),
+                "pair {p}: {inner:?}"
+            );
+        }
+        assert_eq!(gr.pair_index(1, 0), Some(1));
+    }
+
+    #[test]
+    fn small_periodic_box_uses_unique_cells() {
+        // Box narrower than 3 r_max: each neighbour cell must be visited once only.
+        let scene = periodic_scene(12.0, 60, 10);
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let mut obs = Observer::new(&scene, 200);
+        for k in 0..200 {
+            obs.add_frame(&uniform_frame(&scene, k as f64, &mut rng))
+                .unwrap();
+        }
+        let o = obs.finish();
+        assert!((o.gr.r.len() as f64 * o.gr.dr - 5.0).abs() < 1e-9);
+        let g = &o.gr.g[0];
+        let m = g.iter().sum::<f64>() / g.len() as f64;
+        assert!((m - 1.0).abs() < 0.03, "{m}");
+    }
+}

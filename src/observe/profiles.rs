@@ -1,0 +1,1070 @@
+//! Profiles and global observables of a run, with block-averaged errors.
+//!
+//! [`Observer`] takes frames one at a time (so no run is held in memory) and splits them
+//! into `run.blocks` contiguous blocks. Per species and z-bin it accumulates counts and
+//! velocity moments per block; [`Observer::finish`] turns them into density and
+//! temperature profiles, centres of mass, the T ratio, Z ratio, δ (paper Eq. 1) and g(r),
+//! each with a standard error from the spread of the block values (or a jackknife over
+//! blocks for nonlinear quantities).
+
+use super::gr::{Gr, GrAccumulator};
+use super::stats::{self, Estimate, Plateau};
+use super::Frame;
+use crate::scene::{Scene, Top};
+use serde::{Deserialize, Serialize};
+
+/// Definition of the granular temperature used by every profile.
+pub const TEMPERATURE_DEFINITION: &str = "T_i(z) = m_i <|v - u_i(z)|^2> / 2 (2D, k_B = 1), \
+u_i(z) = mean velocity of species i in the bin over the whole run";
+
+/// Memory guard: a profile never spans more bins than this. Disks beyond (only possible
+/// with corrupt coordinates, e.g. 1e300) are counted in `Observables::out_of_range`.
+pub const MAX_BINS: usize = 1 << 16;
+
+/// Geometry of the z-bins shared by profiles and the g(r) height histograms.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Binning {
+    /// Lower edge of bin 0: −A (floor amplitude) or 0.
+    pub z0: f64,
+    pub dz: f64,
+    /// Periodic boxes bin [0, height) into a fixed number of bins.
+    pub period: Option<f64>,
+}
+
+impl Binning {
+    pub fn new(scene: &Scene) -> Binning {
+        let period = match scene.top {
+            Top::Periodic { height } => Some(height),
+            _ => None,
+        };
+        let z0 = match period {
+            Some(_) => 0.0,
+            None => -scene.floor.as_ref().map_or(0.0, |f| f.amplitude),
+        };
+        Binning {
+            z0,
+            dz: scene.run.bin_width,
+            period,
+        }
+    }
+
+    /// Number of bins of a periodic box (the last one may be narrower).
+    pub fn fixed_len(&self) -> Option<usize> {
+        self.period
+            .map(|h| ((h / self.dz) * (1.0 - 1e-12)).ceil().max(1.0) as usize)
+    }
+
+    /// Bin of height `z`; may be negative (below −A) in open boxes. None for a
+    /// non-finite height or one absurdly far away (beyond [`MAX_BINS`]).
+    pub fn index(&self, z: f64) -> Option<i64> {
+        if !z.is_finite() {
+            return None;
+        }
+        match (self.period, self.fixed_len()) {
+            (Some(h), Some(n)) => {
+                let b = (z.rem_euclid(h) / self.dz).floor() as i64;
+                Some(b.clamp(0, n as i64 - 1))
+            }
+            _ => {
+                let b = ((z - self.z0) / self.dz).floor();
+                if b.abs() > MAX_BINS as f64 {
+                    None
+                } else {
+                    Some(b as i64)
+                }
+            }
+        }
+    }
+
+    pub fn lower(&self, b: i64) -> f64 {
+        self.z0 + b as f64 * self.dz
+    }
+
+    pub fn width(&self, b: i64) -> f64 {
+        match self.period {
+            Some(h) => (h - self.lower(b)).min(self.dz),
+            None => self.dz,
+        }
+    }
+
+    pub fn centre(&self, b: i64) -> f64 {
+        self.lower(b) + 0.5 * self.width(b)
+    }
+}
+
+/// A vector indexed by bin number that grows in both directions as needed.
+#[derive(Clone, Debug, Default)]
+pub struct Bins<T> {
+    lo: i64,
+    data: Vec<T>,
+}
+
+impl<T: Default + Clone> Bins<T> {
+    /// Mutable slot of bin `b`, growing the vector; None only past [`MAX_BINS`].
+    pub fn slot(&mut self, b: i64) -> Option<&mut T> {
+        if self.data.is_empty() {
+            self.lo = b;
+            self.data.push(T::default());
+        } else if b < self.lo {
+            let extra = (self.lo - b) as usize;
+            if self.data.len() + extra > MAX_BINS {
+                return None;
+            }
+            let mut v = vec![T::default(); extra];
+            v.append(&mut self.data);
+            self.data = v;
+            self.lo = b;
+        } else if b - self.lo >= self.data.len() as i64 {
+            let len = (b - self.lo + 1) as usize;
+            if len > MAX_BINS {
+                return None;
+            }
+            self.data.resize(len, T::default());
+        }
+        self.data.get_mut((b - self.lo) as usize)
+    }
+
+    /// Value of bin `b` (default where never touched).
+    pub fn get(&self, b: i64) -> T {
+        let k = b - self.lo;
+        if k < 0 {
+            return T::default();
+        }
+        self.data.get(k as usize).cloned().unwrap_or_default()
+    }
+
+    /// Half-open range of bins touched, if any.
+    pub fn range(&self) -> Option<(i64, i64)> {
+        (!self.data.is_empty()).then(|| (self.lo, self.lo + self.data.len() as i64))
+    }
+
+    pub fn iter(&self) -> impl Iterator<Item = (i64, T)> + '_ {
+        self.data
+            .iter()
+            .enumerate()
+            .map(move |(k, v)| (self.lo + k as i64, v.clone()))
+    }
+}
+
+/// Sums over the disks of one species in one bin.
+#[derive(Clone, Copy, Debug, Default)]
+struct Acc {
+    c: f64,
+    sx: f64,
+    sz: f64,
+    s2: f64,
+}
+
+impl Acc {
+    fn add(&mut self, o: &Acc) {
+        self.c += o.c;
+        self.sx += o.sx;
+        self.sz += o.sz;
+        self.s2 += o.s2;
+    }
+    /// Σ|v − u|² = Σv² − 2u·Σv + c u² (clamped: rounding may make it slightly negative).
+    fn fluct(&self, ux: f64, uz: f64) -> f64 {
+        (self.s2 - 2.0 * (ux * self.sx + uz * self.sz) + self.c * (ux * ux + uz * uz)).max(0.0)
+    }
+    fn mean_v(&self) -> (f64, f64) {
+        if self.c > 0.0 {
+            (self.sx / self.c, self.sz / self.c)
+        } else {
+            (0.0, 0.0)
+        }
+    }
+    /// m <|v − u|²>/2 with u this bin's own mean velocity.
+    fn temperature(&self, m: f64) -> f64 {
+        let (ux, uz) = self.mean_v();
+        if self.c > 0.0 {
+            0.5 * m * self.fluct(ux, uz) / self.c
+        } else {
+            0.0
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+struct Block {
+    frames: usize,
+    acc: Vec<Bins<Acc>>,
+    com_sum: Vec<f64>,
+    com_frames: Vec<f64>,
+}
+
+impl Block {
+    fn new(ns: usize) -> Block {
+        Block {
+            frames: 0,
+            acc: vec![Bins::default(); ns],
+            com_sum: vec![0.0; ns],
+            com_frames: vec![0.0; ns],
+        }
+    }
+    fn merge(&mut self, o: Block) {
+        self.frames += o.frames;
+        for (a, b) in self.acc.iter_mut().zip(o.acc) {
+            for (k, v) in b.iter() {
+                if let Some(s) = a.slot(k) {
+                    s.add(&v);
+                }
+            }
+        }
+        for i in 0..self.com_sum.len() {
+            self.com_sum[i] += o.com_sum[i];
+            self.com_frames[i] += o.com_frames[i];
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ObserveError {
+    #[error("frame at t = {t}: `{field}` has {got} entries, `x` has {expected}")]
+    FrameLength {
+        t: f64,
+        field: &'static str,
+        expected: usize,
+        got: usize,
+    },
+    #[error("frame at t = {t}: disk {disk} has species {species}, the scene has {n_species}")]
+    UnknownSpecies {
+        t: f64,
+        disk: usize,
+        species: u8,
+        n_species: usize,
+    },
+    #[error("frame at t = {t}: disk {disk} has a non-finite {field}")]
+    NonFinite {
+        t: f64,
+        disk: usize,
+        field: &'static str,
+    },
+}
+
+/// Streaming accumulator of the observables of one run.
+#[derive(Clone, Debug)]
+pub struct Observer {
+    names: Vec<String>,
+    masses: Vec<f64>,
+    lx: f64,
+    interval: f64,
+    binning: Binning,
+    block_len: usize,
+    n_blocks: usize,
+    blocks: Vec<Block>,
+    frames: usize,
+    t_first: f64,
+    t_last: f64,
+    com_series: Vec<Vec<f64>>,
+    out_of_range: u64,
+    gr: GrAccumulator,
+    gr_every: usize,
+}
+
+impl Observer {
+    /// `expected_samples` sets the block length `expected_samples / run.blocks` (at least
+    /// 1); frames past the last block's share go to the last block.
+    pub fn new(scene: &Scene, expected_samples: usize) -> Observer {
+        let ns = scene.species.len();
+        let n_blocks = scene.run.blocks.max(1);
+        Observer {
+            names: scene.species.iter().map(|s| s.name.clone()).collect(),
+            masses: scene.species.iter().map(|s| s.mass).collect(),
+            lx: scene.width,
+            interval: scene.run.interval,
+            binning: Binning::new(scene),
+            block_len: (expected_samples / n_blocks).max(1),
+            n_blocks,
+            blocks: Vec::new(),
+            frames: 0,
+            t_first: 0.0,
+            t_last: 0.0,
+            com_series: vec![Vec::new(); ns],
+            out_of_range: 0,
+            gr: GrAccumulator::new(scene),
+            gr_every: scene.run.gr_every.max(1),
+        }
+    }
+
+    pub fn n_frames(&self) -> usize {
+        self.frames
+    }
+
+    pub fn binning(&self) -> &Binning {
+        &self.binning
+    }
+
+    fn validate(&self, f: &Frame) -> Result<(), ObserveError> {
+        let n = f.x.len();
+        for (field, got) in [
+            ("species", f.species.len()),
+            ("z", f.z.len()),
+            ("vx", f.vx.len()),
+            ("vz", f.vz.len()),
+        ] {
+            if got != n {
+                return Err(ObserveError::FrameLength {
+                    t: f.t,
+                    field,
+                    expected: n,
+                    got,
+                });
+            }
+        }
+        for k in 0..n {
+            if f.species[k] as usize >= self.names.len() {
+                return Err(ObserveError::UnknownSpecies {
+                    t: f.t,
+                    disk: k,
+                    species: f.species[k],
+                    n_species: self.names.len(),
+                });
+            }
+            for (field, v) in [
+                ("x", f.x[k]),
+                ("z", f.z[k]),
+                ("vx", f.vx[k]),
+                ("vz", f.vz[k]),
+            ] {
+                if !v.is_finite() {
+                    return Err(ObserveError::NonFinite {
+                        t: f.t,
+                        disk: k,
+                        field,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Add one snapshot. A malformed frame is refused whole (the observer is unchanged).
+    pub fn add_frame(&mut self, f: &Frame) -> Result<(), ObserveError> {
+        self.validate(f)?;
+        let ns = self.names.len();
+        let bi = (self.frames / self.block_len).min(self.n_blocks - 1);
+        while self.blocks.len() <= bi {
+            self.blocks.push(Block::new(ns));
+        }
+        let block = &mut self.blocks[bi];
+        block.frames += 1;
+        let mut zsum = vec![0.0; ns];
+        let mut cnt = vec![0usize; ns];
+        for k in 0..f.len() {
+            let s = f.species[k] as usize;
+            zsum[s] += f.z[k];
+            cnt[s] += 1;
+            let slot = self
+                .binning
+                .index(f.z[k])
+                .and_then(|b| block.acc[s].slot(b));
+            match slot {
+                Some(a) => {
+                    a.c += 1.0;
+                    a.sx += f.vx[k];
+                    a.sz += f.vz[k];
+                    a.s2 += f.vx[k] * f.vx[k] + f.vz[k] * f.vz[k];
+                }
+                None => self.out_of_range += 1,
+            }
+        }
+        for s in 0..ns {
+            if cnt[s] > 0 {
+                let zc = zsum[s] / cnt[s] as f64;
+                self.com_series[s].push(zc);
+                block.com_sum[s] += zc;
+                block.com_frames[s] += 1.0;
+            }
+        }
+        if self.frames % self.gr_every == 0 {
+            self.gr.add_frame(f, &self.binning);
+        }
+        if self.frames == 0 {
+            self.t_first = f.t;
+        }
+        self.t_last = f.t;
+        self.frames += 1;
+        Ok(())
+    }
+
+    pub fn finish(mut self) -> Observables {
+        let ns = self.names.len();
+        // A short trailing block (fewer frames arrived than expected) would carry a much
+        // larger variance than the others; fold it into its predecessor.
+        if self.blocks.len() >= 2 {
+            let last = self.blocks.last().map_or(0, |b| b.frames);
+            if 2 * last < self.block_len {
+                let b = self.blocks.pop().expect("non-empty");
+                self.blocks.last_mut().expect("non-empty").merge(b);
+            }
+        }
+        let blocks = &self.blocks;
+        let nb = blocks.len();
+        let frames = self.frames as f64;
+
+        // Union of the bin ranges touched by any block and species.
+        let range = match self.binning.fixed_len() {
+            Some(n) => Some((0, n as i64)),
+            None => blocks
+                .iter()
+                .flat_map(|b| b.acc.iter().filter_map(|a| a.range()))
+                .reduce(|a, b| (a.0.min(b.0), a.1.max(b.1))),
+        };
+        let (lo, hi) = range.unwrap_or((0, 0));
+        let bins: Vec<i64> = (lo..hi).collect();
+        let z: Vec<f64> = bins.iter().map(|&b| self.binning.centre(b)).collect();
+        let widths: Vec<f64> = bins.iter().map(|&b| self.binning.width(b)).collect();
+
+        // totals[s][k] and per-block values.
+        let totals: Vec<Vec<Acc>> = (0..ns)
+            .map(|s| {
+                bins.iter()
+                    .map(|&b| {
+                        let mut t = Acc::default();
+                        for bl in blocks {
+                            t.add(&bl.acc[s].get(b));
+                        }
+                        t
+                    })
+                    .collect()
+            })
+            .collect();
+
+        let mut density = Vec::with_capacity(ns);
+        let mut temperature = Vec::with_capacity(ns);
+        let mut samples = Vec::with_capacity(ns);
+        let mut mean_temperature = Vec::with_capacity(ns);
+        for s in 0..ns {
+            let m = self.masses[s];
+            let mut dens = Vec::with_capacity(bins.len());
+            let mut temp = Vec::with_capacity(bins.len());
+            let mut blk_fluct = vec![0.0; nb];
+            let mut blk_count = vec![0.0; nb];
+            let mut tot_fluct = 0.0;
+            let mut tot_count = 0.0;
+            for (k, &b) in bins.iter().enumerate() {
+                let t = totals[s][k];
+                let area = self.lx * widths[k];
+                let n_val = if frames > 0.0 {
+                    t.c / (frames * area)
+                } else {
+                    0.0
+                };
+                let n_blocks: Vec<f64> = blocks
+                    .iter()
+                    .map(|bl| bl.acc[s].get(b).c / (bl.frames as f64 * area))
+                    .collect();
+                dens.push(if nb >= 2 {
+                    Estimate::new(n_val, stats::stderr_of_mean(&n_blocks))
+                } else {
+                    Estimate::fallback(n_val)
+                });
+                let (ux, uz) = t.mean_v();
+                let t_val = t.temperature(m);
+                let mut t_blocks = Vec::with_capacity(nb);
+                for (bi, bl) in blocks.iter().enumerate() {
+                    let a = bl.acc[s].get(b);
+                    if a.c > 0.0 {
+                        let fl = a.fluct(ux, uz);
+                        t_blocks.push(0.5 * m * fl / a.c);
+                        blk_fluct[bi] += fl;
+                        blk_count[bi] += a.c;
+                    }
+                }
+                tot_fluct += t.fluct(ux, uz);
+                tot_count += t.c;
+                temp.push(if t.c == 0.0 {
+                    // Never visited: T undefined; reported as 0 ± 0 with samples = 0.
+                    Estimate::new(0.0, 0.0)
+                } else if t_blocks.len() >= 2 {
+                    Estimate::new(t_val, stats::stderr_of_mean(&t_blocks))
+                } else {
+                    Estimate::fallback(t_val)
+                });
+            }
+            let mt_val = if tot_count > 0.0 {
+                0.5 * m * tot_fluct / tot_count
+            } else {
+                0.0
+            };
+            let mt_blocks: Vec<f64> = (0..nb)
+                .filter(|&bi| blk_count[bi] > 0.0)
+                .map(|bi| 0.5 * m * blk_fluct[bi] / blk_count[bi])
+                .collect();
+            mean_temperature.push(if mt_blocks.len() >= 2 {
+                Estimate::new(mt_val, stats::stderr_of_mean(&mt_blocks))
+            } else {
+                Estimate::fallback(mt_val)
+            });
+            density.push(dens);
+            temperature.push(temp);
+            samples.push(totals[s].iter().map(|t| t.c as u64).collect::<Vec<u64>>());
+        }
+
+        // T_k/T_0 per bin, jackknife over blocks (u re-estimated in each subsample).
+        let mut temperature_ratio = Vec::new();
+        for s in 1..ns {
+            let (m0, m1) = (self.masses[0], self.masses[s]);
+            let ratio = |v: &[f64]| {
+                let a0 = Acc {
+                    c: v[0],
+                    sx: v[1],
+                    sz: v[2],
+                    s2: v[3],
+                };
+                let a1 = Acc {
+                    c: v[4],
+                    sx: v[5],
+                    sz: v[6],
+                    s2: v[7],
+                };
+                a1.temperature(m1) / a0.temperature(m0)
+            };
+            let col = bins
+                .iter()
+                .enumerate()
+                .map(|(k, &b)| {
+                    let sums: Vec<Vec<f64>> = blocks
+                        .iter()
+                        .map(|bl| {
+                            let (a, c) = (bl.acc[0].get(b), bl.acc[s].get(b));
+                            vec![a.c, a.sx, a.sz, a.s2, c.c, c.sx, c.sz, c.s2]
+                        })
+                        .collect();
+                    let usable =
+                        |sp: usize| blocks.iter().filter(|bl| bl.acc[sp].get(b).c > 0.0).count();
+                    let (t0, t1) = (totals[0][k], totals[s][k]);
+                    let full = ratio(&[t0.c, t0.sx, t0.sz, t0.s2, t1.c, t1.sx, t1.sz, t1.s2]);
+                    if usable(0) >= 2 && usable(s) >= 2 {
+                        stats::jackknife(&sums, ratio).unwrap_or_else(|_| Estimate::fallback(full))
+                    } else {
+                        Estimate::fallback(full)
+                    }
+                })
+                .collect();
+            temperature_ratio.push(col);
+        }
+
+        // Centres of mass: per-frame mean heights, block means.
+        let mut com = Vec::with_capacity(ns);
+        let mut com_plateau = Vec::with_capacity(ns);
+        for s in 0..ns {
+            let val = stats::mean(&self.com_series[s]);
+            let bm: Vec<f64> = blocks
+                .iter()
+                .filter(|bl| bl.com_frames[s] > 0.0)
+                .map(|bl| bl.com_sum[s] / bl.com_frames[s])
+                .collect();
+            com.push(if bm.len() >= 2 {
+                Estimate::new(val, stats::stderr_of_mean(&bm))
+            } else {
+                Estimate::fallback(val)
+            });
+            com_plateau.push(stats::blocking_analysis(&self.com_series[s]));
+        }
+
+        let (z_ratio, delta) = if ns >= 2 {
+            let zr = |v: &[f64]| (v[2] / v[3]) / (v[0] / v[1]);
+            let sums: Vec<Vec<f64>> = blocks
+                .iter()
+                .map(|bl| {
+                    vec![
+                        bl.com_sum[0],
+                        bl.com_frames[0],
+                        bl.com_sum[1],
+                        bl.com_frames[1],
+                    ]
+                })
+                .collect();
+            let full = com[1].value / com[0].value;
+            let z_ratio = stats::jackknife(&sums, zr).unwrap_or_else(|_| Estimate::fallback(full));
+
+            // δ from whole-run profiles (short-profile δ is biased upward), jackknife
+            // over blocks. Only counts enter: δ is invariant under rescaling n_A or n_B.
+            let nbins = bins.len();
+            let w = widths.clone();
+            let delta_of = move |v: &[f64]| delta_from_counts(&v[..nbins], &v[nbins..], &w);
+            let sums: Vec<Vec<f64>> = blocks
+                .iter()
+                .map(|bl| {
+                    let mut v: Vec<f64> = bins.iter().map(|&b| bl.acc[0].get(b).c).collect();
+                    v.extend(bins.iter().map(|&b| bl.acc[1].get(b).c));
+                    v
+                })
+                .collect();
+            let ca: Vec<f64> = totals[0].iter().map(|t| t.c).collect();
+            let cb: Vec<f64> = totals[1].iter().map(|t| t.c).collect();
+            let full = delta_from_counts(&ca, &cb, &widths);
+            let delta =
+                stats::jackknife(&sums, delta_of).unwrap_or_else(|_| Estimate::fallback(full));
+            (Some(z_ratio), Some(delta))
+        } else {
+            (None, None)
+        };
+
+        let dens_vals: Vec<Vec<f64>> = density
+            .iter()
+            .map(|d| d.iter().map(|e| e.value).collect())
+            .collect();
+        let gr = self.gr.finish(&dens_vals, lo);
+
+        Observables {
+            species: self.names,
+            n_frames: self.frames,
+            n_blocks: nb,
+            block_len: self.block_len,
+            sampling_time: self.frames as f64 * self.interval,
+            t_first: self.t_first,
+            t_last: self.t_last,
+            width: self.lx,
+            binning: self.binning,
+            z,
+            bin_width: widths,
+            density,
+            temperature,
+            samples,
+            temperature_ratio,
+            mean_temperature,
+            com,
+            com_plateau,
+            z_ratio,
+            delta,
+            gr,
+            out_of_range: self.out_of_range,
+        }
+    }
+}
+
+/// δ = 1 − ∫n_A n_B dz / sqrt(∫n_A² dz ∫n_B² dz) from bin counts and bin widths
+/// (n ∝ c/w, so ∫ n_A n_B dz ∝ Σ c_A c_B / w). NaN when a profile is empty.
+pub fn delta_from_counts(ca: &[f64], cb: &[f64], widths: &[f64]) -> f64 {
+    let (mut ab, mut aa, mut bb) = (0.0, 0.0, 0.0);
+    for ((a, b), w) in ca.iter().zip(cb).zip(widths) {
+        ab += a * b / w;
+        aa += a * a / w;
+        bb += b * b / w;
+    }
+    1.0 - ab / (aa * bb).sqrt()
+}
+
+/// Everything measured in one run. Profiles are indexed `[species][bin]`.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct Observables {
+    pub species: Vec<String>,
+    pub n_frames: usize,
+    /// Blocks actually used for errors (after folding a short trailing block).
+    pub n_blocks: usize,
+    /// Nominal block length in frames.
+    pub block_len: usize,
+    /// `n_frames × run.interval`: the time span the frames represent.
+    pub sampling_time: f64,
+    pub t_first: f64,
+    pub t_last: f64,
+    /// Box width L_x.
+    pub width: f64,
+    pub binning: Binning,
+    /// Bin centres.
+    pub z: Vec<f64>,
+    /// Bin widths (all `run.bin_width` except a partial last bin of a periodic box).
+    pub bin_width: Vec<f64>,
+    /// Number density n_i(z), normalised so Σ_b n_i(b) L_x dz_b = ⟨N_i⟩.
+    pub density: Vec<Vec<Estimate>>,
+    /// Granular temperature, see [`TEMPERATURE_DEFINITION`]; 0 ± 0 where never visited.
+    pub temperature: Vec<Vec<Estimate>>,
+    /// Disk-frames per bin (0 marks bins where T is undefined).
+    pub samples: Vec<Vec<u64>>,
+    /// `temperature_ratio[k-1]`: T_k/T_0 per bin, for species k ≥ 1.
+    pub temperature_ratio: Vec<Vec<Estimate>>,
+    /// Mean temperature of each species over the whole system (same local-u definition).
+    pub mean_temperature: Vec<Estimate>,
+    /// Centre of mass height Z_i (mean over frames of the species' mean height).
+    pub com: Vec<Estimate>,
+    /// Block-size analysis of the Z_i series.
+    pub com_plateau: Vec<Plateau>,
+    /// Z_1/Z_0 with jackknife error (≥ 2 species).
+    pub z_ratio: Option<Estimate>,
+    /// Segregation parameter δ of species 0 and 1 (paper Eq. 1), jackknife error.
+    pub delta: Option<Estimate>,
+    pub gr: Gr,
+    /// Disk-frames left out of the profiles (non-finite or absurd heights only).
+    pub out_of_range: u64,
+}
+
+impl Observables {
+    pub fn n_species(&self) -> usize {
+        self.species.len()
+    }
+    pub fn n_bins(&self) -> usize {
+        self.z.len()
+    }
+    pub fn species_index(&self, name: &str) -> Option<usize> {
+        self.species.iter().position(|s| s == name)
+    }
+    pub fn density(&self, i: usize) -> &[Estimate] {
+        &self.density[i]
+    }
+    pub fn temperature(&self, i: usize) -> &[Estimate] {
+        &self.temperature[i]
+    }
+    /// T_k/T_0 per bin (k ≥ 1).
+    pub fn temperature_ratio(&self, k: usize) -> Option<&[Estimate]> {
+        k.checked_sub(1)
+            .and_then(|i| self.temperature_ratio.get(i))
+            .map(|v| v.as_slice())
+    }
+    pub fn com(&self, i: usize) -> Estimate {
+        self.com[i]
+    }
+    pub fn mean_temperature(&self, i: usize) -> Estimate {
+        self.mean_temperature[i]
+    }
+    pub fn z_ratio(&self) -> Option<Estimate> {
+        self.z_ratio
+    }
+    pub fn delta(&self) -> Option<Estimate> {
+        self.delta
+    }
+    pub fn gr(&self) -> &Gr {
+        &self.gr
+    }
+    /// ∫ n_i dz · L_x: the mean number of disks of species i in the profiles.
+    pub fn density_integral(&self, i: usize) -> f64 {
+        let lx = self.width;
+        self.density[i]
+            .iter()
+            .zip(&self.bin_width)
+            .map(|(n, w)| n.value * w * lx)
+            .sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::testutil::{floor_scene, frame_with, periodic_scene, uniform_frame};
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Exponential heights of scale `lambda` above z = 0.5.
+    fn expo(rng: &mut ChaCha8Rng, lambda: f64) -> f64 {
+        0.5 - lambda * (1.0 - rng.gen::<f64>()).ln()
+    }
+
+    fn run<F>(scene: &Scene, nf: usize, expected: usize, seed: u64, mut zgen: F) -> Observables
+    where
+        F: FnMut(usize, &mut ChaCha8Rng) -> f64,
+    {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut obs = Observer::new(scene, expected);
+        for k in 0..nf {
+            obs.add_frame(&frame_with(scene, k as f64, &mut rng, &mut zgen))
+                .unwrap();
+        }
+        obs.finish()
+    }
+
+    fn all_finite(o: &Observables) -> bool {
+        let ests = o
+            .density
+            .iter()
+            .chain(&o.temperature)
+            .chain(&o.temperature_ratio)
+            .flatten()
+            .chain(&o.com)
+            .chain(&o.mean_temperature)
+            .chain(o.delta.iter())
+            .chain(o.z_ratio.iter());
+        let mut ok = true;
+        for e in ests {
+            ok &= e.value.is_finite() && e.stderr.is_finite() && e.stderr >= 0.0;
+        }
+        ok && o.gr.g.iter().flatten().all(|g| g.is_finite())
+    }
+
+    #[test]
+    fn density_integral_is_exact_and_bins_start_at_minus_a() {
+        let scene = floor_scene(100, 20);
+        let o = run(&scene, 50, 50, 1, |s, rng| expo(rng, 2.0 + s as f64));
+        assert!((o.density_integral(0) - 100.0).abs() < 1e-9);
+        assert!((o.density_integral(1) - 20.0).abs() < 1e-9);
+        assert_eq!(o.binning.z0, -0.1);
+        // Bin k is [−A + k dz, −A + (k+1) dz).
+        let k0 = ((o.z[0] - 0.25 + 0.1) / 0.5).round();
+        assert!((o.z[0] - (-0.1 + (k0 + 0.5) * 0.5)).abs() < 1e-12);
+        assert_eq!(o.n_frames, 50);
+        assert_eq!(o.n_blocks, 10);
+        assert_eq!(o.sampling_time, 50.0);
+        assert!(all_finite(&o));
+    }
+
+    #[test]
+    fn bins_grow_so_no_disk_is_dropped() {
+        let scene = floor_scene(10, 2);
+        let mut k = 0;
+        let o = run(&scene, 20, 20, 2, |_, rng| {
+            k += 1;
+            match k % 7 {
+                0 => -3.0,  // below the floor's lowest point (DEM overlap)
+                1 => 400.0, // a disk flung high
+                _ => rng.gen::<f64>() * 5.0,
+            }
+        });
+        assert!(o.z[0] - 0.25 <= -3.0 && *o.z.last().unwrap() + 0.25 > 400.0);
+        assert!((o.density_integral(0) - 10.0).abs() < 1e-9);
+        assert!((o.density_integral(1) - 2.0).abs() < 1e-9);
+        assert_eq!(o.out_of_range, 0);
+        assert!(all_finite(&o));
+    }
+
+    #[test]
+    fn uniform_heights_give_flat_density() {
+        let scene = periodic_scene(24.0, 300, 100);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut obs = Observer::new(&scene, 200);
+        for k in 0..200 {
+            obs.add_frame(&uniform_frame(&scene, k as f64, &mut rng))
+                .unwrap();
+        }
+        let o = obs.finish();
+        assert_eq!(o.n_bins(), 48);
+        assert!((o.z[0] - 0.25).abs() < 1e-12 && (o.z[47] - 23.75).abs() < 1e-12);
+        for (s, n) in [(0, 300.0), (1, 100.0)] {
+            let expect = n / 576.0;
+            let mut chi2 = 0.0;
+            for e in o.density(s) {
+                assert!(e.stderr > 0.0);
+                let z = (e.value - expect) / e.stderr;
+                chi2 += z * z;
+                assert!(z.abs() < 5.0, "species {s}: {e:?} vs {expect}");
+            }
+            // 48 bins, 10 blocks: χ²/bin near 1 says the errors are honest.
+            assert!(chi2 / 48.0 < 2.5 && chi2 / 48.0 > 0.3, "{chi2}");
+            assert!((o.density_integral(s) - n).abs() < 1e-9);
+        }
+        // Same profiles: δ near 0 (small positive bias from noise).
+        let d = o.delta().unwrap();
+        assert!(d.value >= 0.0 && d.value < 0.005, "{d:?}");
+    }
+
+    #[test]
+    fn identical_profiles_give_delta_near_zero() {
+        let scene = floor_scene(200, 50);
+        let o = run(&scene, 400, 400, 4, |_, rng| expo(rng, 3.0));
+        let d = o.delta().unwrap();
+        assert!(d.value < 0.01, "{d:?}");
+        assert!(d.stderr > 0.0 && d.stderr < 0.01, "{d:?}");
+    }
+
+    #[test]
+    fn disjoint_profiles_give_delta_one() {
+        let scene = floor_scene(50, 10);
+        let o = run(&scene, 40, 40, 5, |s, rng| {
+            if s == 0 {
+                rng.gen::<f64>() * 5.0
+            } else {
+                10.0 + rng.gen::<f64>() * 5.0
+            }
+        });
+        let d = o.delta().unwrap();
+        assert!((d.value - 1.0).abs() < 1e-12 && d.stderr < 1e-12, "{d:?}");
+        assert!(o.z_ratio().unwrap().value > 4.0);
+    }
+
+    #[test]
+    fn centre_of_mass_of_exponential_heights() {
+        let scene = floor_scene(100, 20);
+        let o = run(&scene, 500, 500, 6, |s, rng| expo(rng, [2.0, 4.0][s]));
+        for (s, lambda) in [(0, 2.0), (1, 4.0)] {
+            let c = o.com(s);
+            let expect = 0.5 + lambda;
+            // Independent frames: error = λ / sqrt(N_i · frames).
+            let n = [100.0, 20.0][s] * 500.0;
+            let se = lambda / f64::sqrt(n);
+            assert!((c.value - expect).abs() < 4.0 * se, "{c:?} vs {expect}");
+            assert!((c.stderr / se - 1.0).abs() < 0.6, "{c:?} vs {se}");
+            let p = &o.com_plateau[s];
+            assert!(p.reached, "{p:?}");
+            assert!((p.stderr / se - 1.0).abs() < 0.2);
+        }
+        let zr = o.z_ratio().unwrap();
+        assert!(
+            (zr.value - 4.5 / 2.5).abs() < 4.0 * zr.stderr + 1e-3,
+            "{zr:?}"
+        );
+        assert!(zr.stderr > 0.0);
+    }
+
+    #[test]
+    fn maxwellian_temperatures() {
+        // frame_with draws v ~ N(0, 1/m): T = 1 for both species (m_B = 2).
+        let scene = floor_scene(200, 100);
+        let o = run(&scene, 300, 300, 7, |_, rng| rng.gen::<f64>() * 10.0);
+        for s in 0..2 {
+            let mt = o.mean_temperature(s);
+            assert!((mt.value - 1.0).abs() < 0.02, "{mt:?}");
+            assert!((mt.value - 1.0).abs() < 5.0 * mt.stderr, "{mt:?}");
+            for (e, &c) in o.temperature(s).iter().zip(&o.samples[s]) {
+                if c > 1000 {
+                    assert!(
+                        (e.value - 1.0).abs() < 0.1 && (e.value - 1.0).abs() < 5.0 * e.stderr,
+                        "{e:?}"
+                    );
+                }
+            }
+        }
+        let ratio = o.temperature_ratio(1).unwrap();
+        assert!(o.temperature_ratio(0).is_none() && o.temperature_ratio(2).is_none());
+        for (k, r) in ratio.iter().enumerate() {
+            if o.samples[1][k] > 1000 {
+                assert!(
+                    (r.value - 1.0).abs() < 5.0 * r.stderr && r.stderr < 0.1,
+                    "{r:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn temperature_uses_the_local_mean_velocity() {
+        // A uniform drift (u = (3, −1)) is not temperature.
+        let scene = floor_scene(50, 10);
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let mut obs = Observer::new(&scene, 100);
+        for k in 0..100 {
+            let mut f = frame_with(&scene, k as f64, &mut rng, |_, r| r.gen::<f64>() * 4.0);
+            f.vx.iter_mut().for_each(|v| *v += 3.0);
+            f.vz.iter_mut().for_each(|v| *v -= 1.0);
+            obs.add_frame(&f).unwrap();
+        }
+        let o = obs.finish();
+        assert!((o.mean_temperature(0).value - 1.0).abs() < 0.05);
+        assert!((o.mean_temperature(1).value - 1.0).abs() < 0.1);
+    }
+
+    #[test]
+    fn fewer_frames_than_expected() {
+        let scene = floor_scene(20, 5);
+        // 37 of 100 frames, block length 10: blocks of 10, 10, 10, 7.
+        let o = run(&scene, 37, 100, 9, |_, rng| rng.gen::<f64>() * 5.0);
+        assert_eq!((o.n_frames, o.n_blocks), (37, 4));
+        assert!(all_finite(&o));
+        // 32 frames: the trailing block of 2 is folded into the third.
+        let o = run(&scene, 32, 100, 9, |_, rng| rng.gen::<f64>() * 5.0);
+        assert_eq!(o.n_blocks, 3);
+        assert!((o.density_integral(0) - 20.0).abs() < 1e-9);
+        assert!(all_finite(&o));
+        // A single frame, and none at all: fallback errors, never NaN.
+        let o = run(&scene, 1, 100, 9, |_, rng| rng.gen::<f64>() * 5.0);
+        assert_eq!(o.n_blocks, 1);
+        assert!(all_finite(&o));
+        assert_eq!(o.com(0).stderr, o.com(0).value.abs());
+        let o = run(&scene, 0, 100, 9, |_, _| 0.0);
+        assert_eq!((o.n_frames, o.n_bins()), (0, 0));
+        assert!(all_finite(&o));
+        // More frames than expected: extras go to the last block.
+        let o = run(&scene, 250, 100, 9, |_, rng| rng.gen::<f64>() * 5.0);
+        assert_eq!(o.n_blocks, 10);
+    }
+
+    #[test]
+    fn sparse_bins_have_no_nan() {
+        // Species B visits its top bins in a single block only.
+        let scene = floor_scene(30, 3);
+        let mut k = 0;
+        let o = run(&scene, 100, 100, 10, |s, rng| {
+            k += 1;
+            if s == 1 && k == 60 * 33 + 31 {
+                30.0
+            } else {
+                rng.gen::<f64>() * 3.0
+            }
+        });
+        assert!(all_finite(&o));
+        let top = o.n_bins() - 1;
+        assert_eq!(o.samples[1][top], 1);
+        assert_eq!(o.samples[0][top], 0);
+        assert_eq!(o.temperature[0][top], Estimate::new(0.0, 0.0));
+        let t = o.temperature[1][top];
+        assert_eq!(t.stderr, t.value.abs());
+        let json = serde_json::to_string(&o).unwrap();
+        // NaN would serialise as null; the only legitimate null is `period` (open box).
+        assert!(
+            !json.replace("\"period\":null", "").contains("null"),
+            "{json}"
+        );
+        let back: Observables = serde_json::from_str(&json).unwrap();
+        assert_eq!(back.n_bins(), o.n_bins());
+    }
+
+    #[test]
+    fn malformed_frames_are_refused_whole() {
+        let scene = floor_scene(3, 1);
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let mut obs = Observer::new(&scene, 10);
+        let good = frame_with(&scene, 0.0, &mut rng, |_, _| 1.0);
+        let mut f = good.clone();
+        f.vz.pop();
+        assert!(matches!(
+            obs.add_frame(&f),
+            Err(ObserveError::FrameLength { field: "vz", .. })
+        ));
+        let mut f = good.clone();
+        f.species[2] = 7;
+        assert!(matches!(
+            obs.add_frame(&f),
+            Err(ObserveError::UnknownSpecies {
+                disk: 2,
+                species: 7,
+                ..
+            })
+        ));
+        let mut f = good.clone();
+        f.z[1] = f64::NAN;
+        assert!(matches!(
+            obs.add_frame(&f),
+            Err(ObserveError::NonFinite {
+                disk: 1,
+                field: "z",
+                ..
+            })
+        ));
+        assert_eq!(obs.n_frames(), 0);
+        obs.add_frame(&good).unwrap();
+        assert_eq!(obs.finish().n_frames, 1);
+    }
+
+    #[test]
+    fn single_species_has_no_pair_observables() {
+        let text = floor_scene(1, 1).raw.clone();
+        let mut raw = text;
+        raw.species.truncate(1);
+        let toml = toml::to_string(&raw).unwrap();
+        let scene = Scene::from_str(&toml, "t", &[]).unwrap();
+        let o = run(&scene, 20, 20, 12, |_, rng| rng.gen::<f64>());
+        assert!(o.delta().is_none() && o.z_ratio().is_none());
+        assert!(o.temperature_ratio.is_empty());
+        assert_eq!(o.gr.pairs, vec![(0, 0)]);
+    }
+
+    #[test]
+    fn binning_edges() {
+        let scene = periodic_scene(10.25, 1, 1);
+        let b = Binning::new(&scene);
+        assert_eq!(b.fixed_len(), Some(21));
+        assert!((b.width(20) - 0.25).abs() < 1e-12);
+        assert_eq!(b.index(-1e-18), Some(20));
+        assert_eq!(b.index(10.25), Some(0));
+        assert_eq!(b.index(f64::INFINITY), None);
+        let scene = floor_scene(1, 1);
+        let b = Binning::new(&scene);
+        assert_eq!(b.index(-0.1), Some(0));
+        assert_eq!(b.index(-0.11), Some(-1));
+        assert_eq!(b.index(1e300), None);
+        let mut bins: Bins<f64> = Bins::default();
+        *bins.slot(5).unwrap() += 1.0;
+        *bins.slot(2).unwrap() += 2.0;
+        assert_eq!(bins.range(), Some((2, 6)));
+        assert_eq!((bins.get(2), bins.get(5), bins.get(9)), (2.0, 1.0, 0.0));
+        assert!(bins.slot(2 + MAX_BINS as i64).is_none());
+    }
+}
