@@ -3,11 +3,15 @@
 //! species, centres of mass, the segregation parameter δ (Eq. 1), g(r) — each with a
 //! standard error from block averaging. One implementation for every engine.
 
+pub mod dump;
 pub mod gr;
+pub mod output;
 pub mod profiles;
 pub mod stats;
 
+pub use dump::{parse_dump, write_dump, Dump, DumpError, ParseOptions};
 pub use gr::Gr;
+pub use output::{atomic_write, write_gr_csv, write_profiles_csv, OutputError};
 pub use profiles::{Observables, ObserveError, Observer, TEMPERATURE_DEFINITION};
 pub use stats::Estimate;
 
