@@ -523,7 +523,7 @@ pub fn parse_dump_reader<R: BufRead>(
                 Some(m) => m.get(&ty).copied(),
                 None => u8::try_from(ty - 1).ok(),
             }
-            .filter(|&s| opts.n_species.map_or(true, |ns| (s as usize) < ns));
+            .filter(|&s| opts.n_species.is_none_or(|ns| (s as usize) < ns));
             let Some(species) = species else {
                 return Err(DumpError::UnknownType {
                     file: file.to_string(),

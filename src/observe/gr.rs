@@ -329,4 +329,58 @@ mod tests {
         let m = g.iter().sum::<f64>() / g.len() as f64;
         assert!((m - 1.0).abs() < 0.03, "{m}");
     }
+
+    /// Pair counts of the cell grid equal a brute-force O(N²) count, with and
+    /// without periodic z; and a dense 680-disk bed frame is cheap.
+    #[test]
+    fn cell_grid_matches_brute_force() {
+        use super::super::testutil::{floor_scene, frame_with};
+        use super::GrAccumulator;
+        use rand::Rng;
+        for periodic in [false, true] {
+            let scene = if periodic {
+                periodic_scene(17.0, 150, 40)
+            } else {
+                floor_scene(670, 10)
+            };
+            let mut rng = ChaCha8Rng::seed_from_u64(31);
+            let f = if periodic {
+                uniform_frame(&scene, 0.0, &mut rng)
+            } else {
+                frame_with(&scene, 0.0, &mut rng, |_, r| r.gen::<f64>() * 35.0 - 0.1)
+            };
+            let binning = super::super::profiles::Binning::new(&scene);
+            let mut acc = GrAccumulator::new(&scene);
+            let t0 = std::time::Instant::now();
+            for _ in 0..20 {
+                acc.add_frame(&f, &binning);
+            }
+            let per_frame = t0.elapsed() / 20;
+            let (rmax, dr) = (acc.rmax(), scene.run.gr_bin);
+            let mut brute = vec![vec![0.0; acc.nr]; acc.pairs.len()];
+            let h = match scene.top {
+                crate::scene::Top::Periodic { height } => Some(height),
+                _ => None,
+            };
+            for a in 0..f.len() {
+                for b in a + 1..f.len() {
+                    let mut dx = f.x[b] - f.x[a];
+                    dx -= scene.width * (dx / scene.width).round();
+                    let mut dz = f.z[b] - f.z[a];
+                    if let Some(h) = h {
+                        dz -= h * (dz / h).round();
+                    }
+                    let r = (dx * dx + dz * dz).sqrt();
+                    if r < rmax {
+                        let k = ((r / dr) as usize).min(acc.nr - 1);
+                        let p = acc.pair_of[f.species[a] as usize][f.species[b] as usize];
+                        brute[p][k] += 20.0;
+                    }
+                }
+            }
+            assert_eq!(acc.hist, brute, "periodic = {periodic}");
+            // Generous bound (debug-free test profile): far below an O(N²) sweep's cost.
+            assert!(per_frame.as_millis() < 50, "{per_frame:?}");
+        }
+    }
 }

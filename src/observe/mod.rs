@@ -2,6 +2,12 @@
 //! LIGGGHTS dump) into the paper's observables — density and temperature profiles per
 //! species, centres of mass, the segregation parameter δ (Eq. 1), g(r) — each with a
 //! standard error from block averaging. One implementation for every engine.
+//!
+//! - [`stats`]: block averaging, Flyvbjerg–Petersen plateau, jackknife, z-scores.
+//! - [`profiles`]: the streaming [`Observer`] and its result, [`Observables`].
+//! - [`gr`]: g(r) per species pair, normalised by the run's own density profile.
+//! - [`dump`]: LAMMPS dump text writer and parser (LAMMPS and LIGGGHTS files).
+//! - [`output`]: atomic writes of profile/g(r) CSVs and JSON.
 
 pub mod dump;
 pub mod gr;
@@ -11,7 +17,7 @@ pub mod stats;
 
 pub use dump::{parse_dump, write_dump, Dump, DumpError, ParseOptions};
 pub use gr::Gr;
-pub use output::{atomic_write, write_gr_csv, write_profiles_csv, OutputError};
+pub use output::{atomic_write, write_gr_csv, write_json, write_profiles_csv, OutputError};
 pub use profiles::{Observables, ObserveError, Observer, TEMPERATURE_DEFINITION};
 pub use stats::Estimate;
 
