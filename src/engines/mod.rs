@@ -1,1 +1,499 @@
-//! engines stage (in progress).
+//! Engines stage: the soft-disk DEM equivalent of a scene as a LAMMPS or LIGGGHTS deck
+//! ([`generate`]), run by the real engine ([`runner::run`]) and parsed back into
+//! [`Frame`]s in the scene frame.
+//!
+//! The mapping (see [`deck`]): frictionless linear spring–dashpot, per-type-pair damping
+//! from the asked restitution by the closed form, per-species floor damping, masses set
+//! explicitly, the floor moving with exactly the scene's waveform. Only what the scene
+//! needs appears in a deck. Generated text is deterministic: the same scene and state give
+//! byte-identical files.
+
+pub mod deck;
+pub mod lammps;
+pub mod liggghts;
+pub mod runner;
+
+pub use deck::{Contact, DeckParams};
+pub use runner::{
+    find_binary, run, run_deck, run_with_state, Progress, RunMeta, RunOptions, RunResult,
+};
+
+use crate::engine::init::initial_state;
+use crate::observe::Frame;
+use crate::scene::Scene;
+use serde::Serialize;
+use std::fmt;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Name of the input script in every deck.
+pub const INPUT: &str = "in.nutcracker";
+/// Name of the data file with the initial state.
+pub const DATA: &str = "data.nutcracker";
+/// Name of the sampling dump written by a deck.
+pub const DUMP: &str = "dump.nutcracker";
+/// Name of the LIGGGHTS floor mesh.
+pub const FLOOR_STL: &str = "floor.stl";
+/// Name of the log each run keeps.
+pub const LOG: &str = "log.lammps";
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Engine {
+    Lammps,
+    Liggghts,
+}
+
+impl Engine {
+    pub const ALL: [Engine; 2] = [Engine::Lammps, Engine::Liggghts];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Engine::Lammps => "lammps",
+            Engine::Liggghts => "liggghts",
+        }
+    }
+    /// Executable looked up on PATH.
+    pub fn binary(self) -> &'static str {
+        match self {
+            Engine::Lammps => "lmp",
+            Engine::Liggghts => "liggghts",
+        }
+    }
+    /// Environment variable that overrides the executable.
+    pub fn env_var(self) -> &'static str {
+        match self {
+            Engine::Lammps => "NUTCRACKER_LMP",
+            Engine::Liggghts => "NUTCRACKER_LIGGGHTS",
+        }
+    }
+}
+
+impl fmt::Display for Engine {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Engine::Lammps => "LAMMPS",
+            Engine::Liggghts => "LIGGGHTS",
+        })
+    }
+}
+
+impl std::str::FromStr for Engine {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Engine, String> {
+        match s.to_ascii_lowercase().as_str() {
+            "lammps" | "lmp" => Ok(Engine::Lammps),
+            "liggghts" => Ok(Engine::Liggghts),
+            _ => Err(format!("unknown engine `{s}`; expected lammps or liggghts")),
+        }
+    }
+}
+
+/// Where an engine failure can be read: the log path and its last lines.
+#[derive(Debug, Clone)]
+pub struct LogTail {
+    pub path: PathBuf,
+    pub tail: String,
+}
+
+impl fmt::Display for LogTail {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "log {}; its last lines:\n{}",
+            self.path.display(),
+            self.tail
+        )
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum EngineError {
+    #[error(
+        "refused: the floor contact time t_c = {t_c:.4e} is {ratio:.3} of the floor period \
+         T = {period:.4e}, more than T/10 (kn = {kn:e} is too soft to resolve the floor's \
+         motion); raise dem.kn or pass --force"
+    )]
+    FloorUnresolved {
+        t_c: f64,
+        period: f64,
+        ratio: f64,
+        kn: f64,
+    },
+    #[error(
+        "refused: dt = {dt:.4e} resolves the contact time t_c = {t_c:.4e} with only \
+         {steps:.1} steps, fewer than 20 (dt > t_c/20); raise dem.steps_per_contact or \
+         pass --force"
+    )]
+    ContactsUnresolved { dt: f64, t_c: f64, steps: f64 },
+    #[error("invalid initial state: {0}")]
+    InvalidState(String),
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(
+        "{engine}: executable `{binary}` not found on PATH (or set {env_var}); install \
+         it with `apt-get install -y lammps liggghts`"
+    )]
+    MissingBinary {
+        engine: Engine,
+        binary: String,
+        env_var: &'static str,
+    },
+    #[error("{engine}: exited with {status}; {log}")]
+    Exit {
+        engine: Engine,
+        status: String,
+        log: LogTail,
+    },
+    #[error("{engine}: timed out after {seconds:.1} s and was killed; {log}")]
+    Timeout {
+        engine: Engine,
+        seconds: f64,
+        log: LogTail,
+    },
+    #[error(
+        "{engine}: lost atoms: {found} in the dump at step {step}, expected {expected}; {log}"
+    )]
+    LostAtoms {
+        engine: Engine,
+        step: u64,
+        expected: usize,
+        found: usize,
+        log: LogTail,
+    },
+    #[error("{engine}: NaN in the output ({detail}); {log}")]
+    NaN {
+        engine: Engine,
+        detail: String,
+        log: LogTail,
+    },
+    #[error("{engine}: truncated dump {dump}: {detail}; {log}")]
+    TruncatedDump {
+        engine: Engine,
+        dump: PathBuf,
+        detail: String,
+        log: LogTail,
+    },
+    #[error("{engine}: unexpected log: {detail}; {log}")]
+    UnexpectedLog {
+        engine: Engine,
+        detail: String,
+        log: LogTail,
+    },
+}
+
+/// Options of deck generation.
+#[derive(Debug, Clone, Default)]
+pub struct GenOptions {
+    /// Write the deck even when it cannot resolve the floor or the contacts.
+    pub force: bool,
+}
+
+/// A generated deck: file names and contents, plus what the numbers derive from.
+#[derive(Debug, Clone)]
+pub struct Deck {
+    pub engine: Engine,
+    pub files: Vec<(String, String)>,
+    pub params: DeckParams,
+    /// Number of disks (atoms) the deck starts with.
+    pub n_atoms: usize,
+}
+
+impl Deck {
+    pub fn file(&self, name: &str) -> Option<&str> {
+        self.files
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, c)| c.as_str())
+    }
+    /// The input script.
+    pub fn input(&self) -> &str {
+        self.file(INPUT).expect("every deck has an input script")
+    }
+    /// Write every file into `dir` (created if needed), each atomically.
+    pub fn write(&self, dir: &Path) -> Result<(), EngineError> {
+        write_deck(self, dir)
+    }
+}
+
+/// Generate the deck of a scene started from its [`initial_state`].
+pub fn generate(engine: Engine, scene: &Scene, opts: &GenOptions) -> Result<Deck, EngineError> {
+    generate_with_state(engine, scene, &initial_state(scene), opts)
+}
+
+/// Generate the deck of a scene started from `state` (positions in the scene frame,
+/// species indices into the scene's list).
+pub fn generate_with_state(
+    engine: Engine,
+    scene: &Scene,
+    state: &Frame,
+    opts: &GenOptions,
+) -> Result<Deck, EngineError> {
+    check_state(scene, state)?;
+    let params = DeckParams::new(scene, state, opts.force)?;
+    let files = match engine {
+        Engine::Lammps => lammps::files(scene, state, &params),
+        Engine::Liggghts => liggghts::files(scene, state, &params),
+    };
+    Ok(Deck {
+        engine,
+        files,
+        params,
+        n_atoms: state.len(),
+    })
+}
+
+fn check_state(scene: &Scene, s: &Frame) -> Result<(), EngineError> {
+    let n = s.len();
+    if n == 0 {
+        return Err(EngineError::InvalidState("no disks".into()));
+    }
+    if [s.species.len(), s.z.len(), s.vx.len(), s.vz.len()]
+        .iter()
+        .any(|&l| l != n)
+    {
+        return Err(EngineError::InvalidState(
+            "species, x, z, vx, vz differ in length".into(),
+        ));
+    }
+    for k in 0..n {
+        if s.species[k] as usize >= scene.species.len() {
+            return Err(EngineError::InvalidState(format!(
+                "disk {k} has species {} but the scene has {}",
+                s.species[k],
+                scene.species.len()
+            )));
+        }
+        if ![s.x[k], s.z[k], s.vx[k], s.vz[k]]
+            .iter()
+            .all(|v| v.is_finite())
+        {
+            return Err(EngineError::InvalidState(format!("disk {k} is not finite")));
+        }
+        if s.x[k] < 0.0 || s.x[k] >= scene.width {
+            return Err(EngineError::InvalidState(format!(
+                "disk {k} at x = {} lies outside [0, {})",
+                s.x[k], scene.width
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Write a deck's files into `dir`, each through a temporary file renamed into place.
+pub fn write_deck(deck: &Deck, dir: &Path) -> Result<(), EngineError> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| EngineError::Io { path, source }
+    };
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    for (name, text) in &deck.files {
+        let dest = dir.join(name);
+        let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(io(dir))?;
+        tmp.write_all(text.as_bytes()).map_err(io(&dest))?;
+        tmp.flush().map_err(io(&dest))?;
+        tmp.persist(&dest).map_err(|e| EngineError::Io {
+            path: dest.clone(),
+            source: e.error,
+        })?;
+    }
+    Ok(())
+}
+
+/// The header comment shared by both engines' scripts.
+pub(crate) fn header(engine: Engine, scene: &Scene, p: &DeckParams) -> String {
+    let mut h = String::new();
+    h.push_str(&format!(
+        "# {engine} deck generated by nutcracker {} from scene `{}` (hash {})\n",
+        crate::VERSION,
+        scene.name,
+        scene.hash
+    ));
+    h.push_str(
+        "# Frictionless linear spring-dashpot; damping from the restitution by the closed form.\n",
+    );
+    for l in p.header_lines() {
+        h.push_str(&format!("# {l}\n"));
+    }
+    h
+}
+
+#[cfg(test)]
+pub(crate) mod testutil {
+    use super::*;
+
+    pub fn scene(text: &str) -> Scene {
+        Scene::from_str(text, "test.toml", &[]).unwrap()
+    }
+
+    pub fn scene_with(text: &str, sets: &[&str]) -> Scene {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        Scene::from_str(text, "test.toml", &sets).unwrap()
+    }
+
+    /// Two species, bi-parabolic floor, gravity: the general case.
+    pub const MIX: &str = r#"
+version = 1
+name = "mix"
+gravity = 0.15
+[box]
+width = 12.0
+[floor]
+waveform = "biparabolic"
+amplitude = 0.01
+omega = 100.0
+restitution = 0.9
+[[species]]
+name = "A"
+count = 20
+diameter = 1.0
+mass = 1.0
+restitution = 0.98
+[[species]]
+name = "B"
+count = 4
+diameter = 1.5
+mass = 2.0
+restitution = 0.7
+[init]
+seed = 3
+temperature = 0.5
+[run]
+warmup = 0.5
+sampling = 1.0
+interval = 0.05
+blocks = 2
+[dem]
+kn = 1e6
+steps_per_contact = 50
+"#;
+
+    /// Whether the engine can be run; skips (false) with a printed reason when it is
+    /// missing and `CI` is unset, panics when `CI` is set.
+    pub fn available(engine: Engine) -> bool {
+        match find_binary(engine, None) {
+            Ok(_) => true,
+            Err(e) => {
+                if std::env::var_os("CI").is_some() {
+                    panic!("CI is set but the engine is missing: {e}");
+                }
+                eprintln!("skipping {engine} test: {e}");
+                false
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::testutil::*;
+    use super::*;
+
+    #[test]
+    fn decks_are_deterministic() {
+        let s = scene(MIX);
+        for e in Engine::ALL {
+            let a = generate(e, &s, &GenOptions::default()).unwrap();
+            let b = generate(e, &s, &GenOptions::default()).unwrap();
+            assert_eq!(a.files, b.files);
+            let names: Vec<&str> = a.files.iter().map(|(n, _)| n.as_str()).collect();
+            assert!(names.contains(&INPUT) && names.contains(&DATA), "{names:?}");
+            assert_eq!(names.contains(&FLOOR_STL), e == Engine::Liggghts);
+        }
+    }
+
+    #[test]
+    fn header_names_scene_and_numbers() {
+        let s = scene(MIX);
+        for e in Engine::ALL {
+            let d = generate(e, &s, &GenOptions::default()).unwrap();
+            let head: String = d
+                .input()
+                .lines()
+                .take_while(|l| l.starts_with('#'))
+                .collect::<Vec<_>>()
+                .join("\n");
+            for want in [
+                "mix",
+                s.hash.as_str(),
+                crate::VERSION,
+                "t_c",
+                "dt",
+                "overlap",
+                "floor period",
+            ] {
+                assert!(head.contains(want), "{e}: header lacks {want}:\n{head}");
+            }
+        }
+    }
+
+    #[test]
+    fn data_file_keeps_the_initial_state() {
+        let s = scene(MIX);
+        let st = initial_state(&s);
+        for e in Engine::ALL {
+            let d = generate(e, &s, &GenOptions::default()).unwrap();
+            let data = d.file(DATA).unwrap();
+            let atoms: Vec<&str> = data
+                .lines()
+                .skip_while(|l| !l.starts_with("Atoms"))
+                .skip(2)
+                .take_while(|l| !l.is_empty())
+                .collect();
+            assert_eq!(atoms.len(), st.len());
+            for (k, l) in atoms.iter().enumerate() {
+                let f: Vec<f64> = l.split_whitespace().map(|t| t.parse().unwrap()).collect();
+                assert_eq!(f[0] as usize, k + 1);
+                assert_eq!(f[1] as usize, st.species[k] as usize + 1);
+                assert_eq!(f[2], s.species[st.species[k] as usize].diameter);
+                assert_eq!(f[4], st.x[k]);
+                assert_eq!(f[5], st.z[k]);
+            }
+            let vel: Vec<&str> = data
+                .lines()
+                .skip_while(|l| !l.starts_with("Velocities"))
+                .skip(2)
+                .take_while(|l| !l.is_empty())
+                .collect();
+            assert_eq!(vel.len(), st.len());
+            let f: Vec<f64> = vel[3]
+                .split_whitespace()
+                .map(|t| t.parse().unwrap())
+                .collect();
+            assert_eq!((f[1], f[2]), (st.vx[3], st.vz[3]));
+        }
+    }
+
+    #[test]
+    fn write_deck_writes_every_file() {
+        let s = scene(MIX);
+        let dir = tempfile::tempdir().unwrap();
+        let d = generate(Engine::Liggghts, &s, &GenOptions::default()).unwrap();
+        d.write(&dir.path().join("deck")).unwrap();
+        for (n, c) in &d.files {
+            assert_eq!(
+                &std::fs::read_to_string(dir.path().join("deck").join(n)).unwrap(),
+                c
+            );
+        }
+        let left: Vec<_> = std::fs::read_dir(dir.path().join("deck"))
+            .unwrap()
+            .collect();
+        assert_eq!(left.len(), d.files.len(), "no temporary files left behind");
+    }
+
+    #[test]
+    fn bad_state_is_refused() {
+        let s = scene(MIX);
+        let mut st = initial_state(&s);
+        st.species[0] = 7;
+        assert!(matches!(
+            generate_with_state(Engine::Lammps, &s, &st, &GenOptions::default()),
+            Err(EngineError::InvalidState(_))
+        ));
+    }
+}
