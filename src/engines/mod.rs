@@ -13,6 +13,9 @@ pub mod lammps;
 pub mod liggghts;
 pub mod runner;
 
+#[cfg(test)]
+mod engine_tests;
+
 pub use deck::{Contact, DeckParams};
 pub use runner::{
     find_binary, run, run_deck, run_with_state, Progress, RunMeta, RunOptions, RunResult,
@@ -201,6 +204,8 @@ pub struct Deck {
     pub params: DeckParams,
     /// Number of disks (atoms) the deck starts with.
     pub n_atoms: usize,
+    /// Box width (x is periodic on [0, width)); parsed x is wrapped into it.
+    pub width: f64,
 }
 
 impl Deck {
@@ -244,6 +249,7 @@ pub fn generate_with_state(
         files,
         params,
         n_atoms: state.len(),
+        width: scene.width,
     })
 }
 

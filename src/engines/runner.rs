@@ -482,7 +482,8 @@ pub fn frames_from_dump(text: &str, deck: &Deck) -> Result<Vec<Frame>, DumpProbl
                 )));
             }
             fr.species.push((r[ct] as i64 - 1).max(0) as u8);
-            fr.x.push(r[cx]);
+            // Atoms are remapped into the box only at re-neighbouring: wrap x.
+            fr.x.push(r[cx].rem_euclid(deck.width));
             fr.z.push(r[cy]);
             fr.vx.push(r[cvx]);
             fr.vz.push(r[cvy]);
