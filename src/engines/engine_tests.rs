@@ -120,12 +120,16 @@ fn two_disk_restitution_both_engines() {
 
 /// Two disks of unequal mass dropped (no gravity) on a static floor of restitution 0.7.
 fn floor_scene(waveform: &str) -> Scene {
+    scene(&floor_scene_text(waveform))
+}
+
+fn floor_scene_text(waveform: &str) -> String {
     let amp = if waveform == "static" {
         ""
     } else {
         "amplitude = 0.01\nomega = 100.0\n"
     };
-    scene(&format!(
+    format!(
         r#"
 version = 1
 name = "drop"
@@ -157,7 +161,7 @@ blocks = 2
 kn = 1e6
 steps_per_contact = 50
 "#
-    ))
+    )
 }
 
 #[test]
@@ -280,5 +284,42 @@ fn restitution_convergence() {
             }
             eprintln!("t_c/{spc} alpha {alpha}: worst |e - alpha| over 10 phases = {worst:.4}");
         }
+    }
+}
+
+/// Two disks bouncing on a moving floor under gravity: the LAMMPS region moved by a
+/// position variable and the LIGGGHTS mesh moved by the velocity variable must give the
+/// same bounces over a few periods (catches a wrong sign or phase in either waveform).
+#[test]
+fn moving_floor_engines_agree_on_bounces() {
+    if !Engine::ALL.iter().all(|&e| available(e)) {
+        return;
+    }
+    for waveform in ["biparabolic", "sine"] {
+        let s = scene_with(
+            &floor_scene_text(waveform),
+            &["gravity=1.0", "run.sampling=1.0"],
+        );
+        let mut st = Frame::default();
+        for (sp, x) in [(0u8, 3.0), (1u8, 8.0)] {
+            st.species.push(sp);
+            st.x.push(x);
+            st.z.push(0.5 * s.species[sp as usize].diameter + 0.05);
+            st.vx.push(0.0);
+            st.vz.push(0.0);
+        }
+        let a = run_with_state(Engine::Lammps, &s, &st, opts()).unwrap();
+        let b = run_with_state(Engine::Liggghts, &s, &st, opts()).unwrap();
+        let mut worst: f64 = 0.0;
+        let mut bounced = false;
+        for (fa, fb) in a.frames.iter().zip(&b.frames) {
+            for i in 0..2 {
+                worst = worst.max((fa.z[i] - fb.z[i]).abs());
+                bounced |= fa.vz[i] > 0.05;
+            }
+        }
+        eprintln!("{waveform}: largest LAMMPS-LIGGGHTS height difference {worst:.2e}");
+        assert!(bounced, "{waveform}: the floor launched nothing");
+        assert!(worst < 1e-4, "{waveform}: engines differ by {worst}");
     }
 }

@@ -18,15 +18,21 @@ fn slab_half(scene: &Scene) -> f64 {
     0.5 * scene.max_diameter().max(1.0)
 }
 
-/// Floor velocity variables: `floor_v` is the velocity of the floor at `time`, the
-/// derivative of the LAMMPS deck's position: bi-parabolic (triangle wave of peak 8A/T)
+/// Floor velocity variables: `floor_v` is the velocity of the floor, the derivative of the
+/// LAMMPS deck's position: bi-parabolic (triangle wave of peak 8A/T)
 /// v = −8A/T (1 − 2h)(4s − 1 − 2h) with s = frac(t/T), h = floor(2s); sine v = Aω cos(ωt).
-fn floor_velocity_variables(w: Waveform, a: f64, omega: f64, period: f64) -> Vec<String> {
+/// It is evaluated half a step early, at t = time − dt/2: the mesh then moves exactly as
+/// the LAMMPS region (whose velocity is the finite difference of its positions, the speed
+/// at t − dt/2). Measured: bounces on a bi-parabolic floor agree between the engines to
+/// ~1e-5 this way and differ by 2e-3 in height after one bounce with t = time.
+fn floor_velocity_variables(w: Waveform, a: f64, omega: f64, period: f64, dt: f64) -> Vec<String> {
+    let t = format!("variable floor_t equal time-{}", fnum(0.5 * dt));
     match w {
         Waveform::Static => vec![],
         Waveform::Biparabolic => vec![
+            t,
             format!(
-                "variable floor_s equal time/{T}-floor(time/{T})",
+                "variable floor_s equal v_floor_t/{T}-floor(v_floor_t/{T})",
                 T = fnum(period)
             ),
             "variable floor_h equal floor(2*v_floor_s)".into(),
@@ -35,11 +41,14 @@ fn floor_velocity_variables(w: Waveform, a: f64, omega: f64, period: f64) -> Vec
                 fnum(8.0 * a / period)
             ),
         ],
-        Waveform::Sine => vec![format!(
-            "variable floor_v equal {}*cos({}*time)",
-            fnum(a * omega),
-            fnum(omega)
-        )],
+        Waveform::Sine => vec![
+            t,
+            format!(
+                "variable floor_v equal {}*cos({}*v_floor_t)",
+                fnum(a * omega),
+                fnum(omega)
+            ),
+        ],
     }
 }
 
@@ -177,7 +186,7 @@ pub(crate) fn files(scene: &Scene, state: &Frame, p: &DeckParams) -> Vec<(String
         l("fix floor_wall all wall/gran model hooke/stiffness tangential no_history mesh n_meshes 1 meshes floor");
         if f.moving() {
             l("# floor velocity (the mesh integrates it; it enters the damping)");
-            for v in floor_velocity_variables(f.waveform, f.amplitude, f.omega, f.period()) {
+            for v in floor_velocity_variables(f.waveform, f.amplitude, f.omega, f.period(), p.dt) {
                 l(&v);
             }
             l("variable floor_zero equal 0");
