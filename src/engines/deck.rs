@@ -30,7 +30,8 @@ pub const MAX_TC_OVER_PERIOD: f64 = 0.1;
 /// Damping ratio β of a linear spring–dashpot giving the normal restitution `e` ∈ (0, 1].
 pub fn damping_ratio(e: f64) -> f64 {
     let l = e.ln();
-    -l / (PI * PI + l * l).sqrt()
+    // `+ 0.0` turns the −0 of e = 1 into +0.
+    -l / (PI * PI + l * l).sqrt() + 0.0
 }
 
 /// Restitution of a linear spring–dashpot of damping ratio β ∈ [0, 1).
@@ -463,6 +464,7 @@ mod tests {
             assert!((restitution_from_ratio(b) - e).abs() < 1e-12, "e = {e}");
         }
         assert_eq!(damping_ratio(1.0), 0.0);
+        assert!(damping_ratio(1.0).is_sign_positive());
         // γ m_eff = η, and t_c reduces to π sqrt(m/k) without damping.
         let (kn, m) = (1e5, 0.75);
         let e = 0.7;

@@ -323,3 +323,43 @@ fn moving_floor_engines_agree_on_bounces() {
         assert!(worst < 1e-4, "{waveform}: engines differ by {worst}");
     }
 }
+
+/// A box with a ceiling (`top = "wall"`): an elastic static wall at the box height, in
+/// both engines; a disk thrown upwards comes back with its speed.
+#[test]
+fn ceiling_reflects_elastically() {
+    let s = scene_with(
+        &floor_scene_text("static"),
+        &["box.top=wall", "box.height=3.0", "floor.restitution=1.0"],
+    );
+    let mut st = Frame::default();
+    for (sp, x) in [(0u8, 3.0), (1u8, 8.0)] {
+        st.species.push(sp);
+        st.x.push(x);
+        st.z.push(2.0);
+        st.vx.push(0.0);
+        st.vz.push(4.0);
+    }
+    for engine in Engine::ALL {
+        if !available(engine) {
+            continue;
+        }
+        let d = generate_with_state(engine, &s, &st, &GenOptions::default()).unwrap();
+        assert!(d.input().contains("ceiling"));
+        let res = run_deck(&d, opts()).unwrap();
+        let last = res.frames.last().unwrap();
+        for k in 0..2 {
+            let r = 0.5 * s.species[k].diameter;
+            assert!(
+                res.frames.iter().all(|f| f.z[k] + r < 3.0 + 0.01),
+                "{engine}"
+            );
+            // Up at 4, back down from the ceiling, up again off the elastic floor...
+            assert!(
+                (last.vz[k].abs() - 4.0).abs() < 1e-3,
+                "{engine}: vz = {}",
+                last.vz[k]
+            );
+        }
+    }
+}

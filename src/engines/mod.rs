@@ -503,3 +503,32 @@ mod tests {
         ));
     }
 }
+
+#[cfg(test)]
+mod reference_scenes {
+    use super::*;
+
+    /// The checked-in scenes generate decks for both engines without `force`.
+    #[test]
+    fn reference_scenes_generate() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("reference/scenes");
+        let mut n = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().and_then(|e| e.to_str()) != Some("toml") {
+                continue;
+            }
+            let s = Scene::load(&path, &[]).unwrap();
+            for e in Engine::ALL {
+                let d = generate(e, &s, &GenOptions::default())
+                    .unwrap_or_else(|err| panic!("{}: {e}: {err}", path.display()));
+                assert_eq!(d.n_atoms, s.n_total());
+                if e == Engine::Lammps {
+                    eprintln!("{}:\n{}", path.display(), d.params);
+                }
+            }
+            n += 1;
+        }
+        assert!(n > 0);
+    }
+}

@@ -218,7 +218,7 @@ pub fn run_deck(deck: &Deck, mut opts: RunOptions) -> Result<RunResult, EngineEr
             }
             reported = steps.len();
         }
-        std::thread::sleep(Duration::from_millis(20));
+        std::thread::sleep(Duration::from_millis(50));
     };
     let wall_seconds = start.elapsed().as_secs_f64();
     let log_path = dir.join(LOG);
