@@ -11,6 +11,7 @@ pub mod observe;
 pub mod engines;
 pub mod compare;
 pub mod report;
+pub mod run;
 
 /// Version string written into every result's provenance.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

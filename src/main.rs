@@ -1,1 +1,125 @@
-fn main() {}
+//! The `nutcracker` command line. Errors are printed once, as one message, with exit
+//! code 2; the library never panics on bad input.
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use nutcracker::engine::{QueueKind, SimOptions};
+use nutcracker::engines::{self, Engine, GenOptions};
+use nutcracker::run::{self, Which};
+use nutcracker::scene::Scene;
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(name = "nutcracker", version, about = "Inelastic hard disks vs LAMMPS and LIGGGHTS: segregation in vibrated granular mixtures")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run a scene with the event-driven simulator or a DEM engine and write its observables.
+    Run {
+        scene: PathBuf,
+        #[arg(long, short)]
+        out: PathBuf,
+        /// Override a scene key by its dotted path, e.g. --set species.B.restitution=0.6
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        /// edmd (default), lammps or liggghts
+        #[arg(long, default_value = "edmd")]
+        engine: String,
+        /// Write every EVERY-th sample to DIR/dump.lammpstrj (LAMMPS dump format, for OVITO)
+        #[arg(long, value_name = "EVERY", default_value_t = 0)]
+        dump: usize,
+        /// Check all invariants every N events and fail on a violation
+        #[arg(long, value_name = "N", default_value_t = 0)]
+        check: u64,
+        /// Event queue: tree (default) or heap
+        #[arg(long, default_value = "tree")]
+        queue: String,
+        /// Generate a DEM deck even if it cannot resolve the floor or the contacts
+        #[arg(long)]
+        force: bool,
+        /// No progress bar, no summary on stdout
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Write the equivalent LAMMPS or LIGGGHTS deck of a scene.
+    Gen {
+        /// lammps or liggghts
+        engine: String,
+        scene: PathBuf,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        #[arg(short = 'o', long)]
+        out: PathBuf,
+        #[arg(long)]
+        force: bool,
+    },
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = real_main(cli) {
+        eprintln!("nutcracker: error: {e:#}");
+        std::process::exit(2);
+    }
+}
+
+fn real_main(cli: Cli) -> Result<()> {
+    match cli.cmd {
+        Cmd::Run { scene, out, sets, engine, dump, check, queue, force, quiet } => {
+            let which: Which = engine.parse().map_err(anyhow::Error::msg)?;
+            let queue: QueueKind = queue.parse().map_err(anyhow::Error::msg)?;
+            let sc = Scene::load(&scene, &sets)?;
+            let opts = run::Options {
+                sim: SimOptions { queue, check_every: check, strict: check > 0 },
+                dump_every: dump,
+                force,
+                progress: !quiet,
+                ..Default::default()
+            };
+            let s = run::run_to_dir(&sc, which, &out, opts)
+                .with_context(|| format!("running {} with {engine}", scene.display()))?;
+            if !quiet {
+                print_summary(&s);
+            }
+            Ok(())
+        }
+        Cmd::Gen { engine, scene, sets, out, force } => {
+            let e: Engine = engine.parse().map_err(|_| anyhow::anyhow!("unknown engine `{engine}` (lammps, liggghts)"))?;
+            let sc = Scene::load(&scene, &sets)?;
+            let deck = engines::generate(e, &sc, &GenOptions { force })?;
+            engines::write_deck(&deck, &out)?;
+            println!("{} deck for {} written to {}", e.name(), sc.name, out.display());
+            print!("{}", deck.params);
+            Ok(())
+        }
+    }
+}
+
+fn print_summary(s: &serde_json::Value) {
+    let f = |v: &serde_json::Value| -> String {
+        match (v.get("value").and_then(|x| x.as_f64()), v.get("stderr").and_then(|x| x.as_f64())) {
+            (Some(a), Some(b)) => format!("{a:.4} ± {b:.4}"),
+            _ => "n/a".into(),
+        }
+    };
+    println!("engine {}  scene {} ({})", s["engine"], s["scene"]["name"], s["scene"]["hash"]);
+    if let Some(m) = s["z_cm"].as_object() {
+        for (k, v) in m {
+            println!("  Z_{k} = {}", f(v));
+        }
+    }
+    println!("  Z ratio = {}   delta = {}", f(&s["z_ratio"]), f(&s["delta"]));
+    if let Some(c) = s.get("collisions") {
+        println!(
+            "  {} collisions, {:.3e} collisions/s, {:.2} s wall, max overlap {:.2e}",
+            c,
+            s["collisions_per_second"].as_f64().unwrap_or(0.0),
+            s["wall_seconds"].as_f64().unwrap_or(0.0),
+            s["max_overlap"].as_f64().unwrap_or(0.0)
+        );
+    }
+}

@@ -1,1 +1,86 @@
-//! report stage (in progress).
+//! Report stage. For now: the outputs of one run (`summary.json`, `profiles.csv`,
+//! `gr.csv`, optional dump), the same for every engine. Each file is written to a
+//! temporary name and renamed; `summary.json` is written last, so its presence marks a
+//! complete result.
+
+use crate::observe::output::{write_gr_csv, write_json, write_profiles_csv, OutputError};
+use crate::observe::profiles::Observables;
+use crate::observe::stats::Estimate;
+use crate::scene::Scene;
+use serde::Serialize;
+use serde_json::{json, Map, Value};
+use std::path::Path;
+
+/// What the engine that produced a run reports about itself.
+#[derive(Debug, Clone, Serialize)]
+pub struct EngineInfo {
+    pub engine: String,
+    pub engine_version: String,
+    pub wall_seconds: f64,
+    /// Engine-specific fields merged into the summary (event counts, deck parameters …).
+    pub extra: Map<String, Value>,
+}
+
+/// Build the `summary.json` document.
+pub fn summary(scene: &Scene, obs: &Observables, info: &EngineInfo) -> Value {
+    let mut z_cm = Map::new();
+    let mut species = Map::new();
+    for (k, s) in scene.species.iter().enumerate() {
+        let z = obs.com(k);
+        z_cm.insert(s.name.clone(), json!(z));
+        species.insert(
+            s.name.clone(),
+            json!({
+                "count": s.count, "diameter": s.diameter, "mass": s.mass,
+                "restitution": s.restitution, "z_cm": z,
+                "temperature": obs.mean_temperature(k),
+                "z_cm_plateau": obs.com_plateau.get(k),
+            }),
+        );
+    }
+    let floor = scene.floor.as_ref().map(|f| {
+        json!({
+            "waveform": f.waveform, "amplitude": f.amplitude, "omega": f.omega,
+            "period": f.period(), "restitution": f.restitution,
+            "peak_speed": f.peak_speed(), "mean_v2": f.mean_v2(),
+            "peak_speed_convention": "bi-parabolic: 8A/T = (4/pi) A omega; sine: A omega",
+        })
+    });
+    let mut v = json!({
+        "nutcracker_version": crate::VERSION,
+        "engine": info.engine,
+        "engine_version": info.engine_version,
+        "scene": { "name": scene.name, "hash": scene.hash, "seed": scene.init.seed },
+        "floor": floor,
+        "gravity": scene.gravity,
+        "species": species,
+        "z_cm": z_cm,
+        "z_ratio": obs.z_ratio(),
+        "delta": obs.delta(),
+        "n_samples": obs.n_frames,
+        "n_blocks": obs.n_blocks,
+        "sampling_time": obs.sampling_time,
+        "wall_seconds": info.wall_seconds,
+        "error_method": "block averaging over contiguous blocks of samples; Z ratio and delta by jackknife over blocks; delta from the whole-run profiles",
+    });
+    let m = v.as_object_mut().expect("object");
+    for (k, val) in &info.extra {
+        m.insert(k.clone(), val.clone());
+    }
+    v
+}
+
+/// Write a run's outputs into `dir` (created if needed).
+pub fn write_run(dir: &Path, scene: &Scene, obs: &Observables, info: &EngineInfo) -> Result<Value, OutputError> {
+    std::fs::create_dir_all(dir).map_err(|e| OutputError::io(dir, e))?;
+    write_profiles_csv(&dir.join("profiles.csv"), obs, scene)?;
+    write_gr_csv(&dir.join("gr.csv"), obs.gr())?;
+    let s = summary(scene, obs, info);
+    write_json(&dir.join("summary.json"), &s)?;
+    Ok(s)
+}
+
+/// `value ± stderr` for terminals.
+pub fn pm(e: &Estimate) -> String {
+    format!("{:.4} ± {:.4}", e.value, e.stderr)
+}

@@ -1,0 +1,210 @@
+//! Glue for `nutcracker run`: run a scene through the EDMD or a DEM engine, feed every
+//! sample to the one observer implementation, and write the outputs.
+
+use crate::engine::{self, SimOptions};
+use crate::engines::{self, runner, Engine};
+use crate::observe::dump::{DumpBox, DumpWriter};
+use crate::observe::profiles::{Observables, Observer};
+use crate::report::{self, EngineInfo};
+use crate::scene::Scene;
+use serde_json::{json, Map, Value};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Edmd(#[from] engine::EngineError),
+    #[error(transparent)]
+    Dem(#[from] engines::EngineError),
+    #[error(transparent)]
+    Output(#[from] crate::observe::output::OutputError),
+    #[error("observables: {0}")]
+    Observe(String),
+    #[error("{0}")]
+    Io(String),
+}
+
+/// Which simulator runs the scene.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Which {
+    Edmd,
+    Dem(Engine),
+}
+
+impl std::str::FromStr for Which {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "edmd" => Ok(Which::Edmd),
+            o => o.parse::<Engine>().map(Which::Dem).map_err(|_| {
+                format!("unknown engine `{o}` (edmd, lammps, liggghts)")
+            }),
+        }
+    }
+}
+
+pub struct Options {
+    pub sim: SimOptions,
+    /// Write every k-th sample to `dump.lammpstrj` (0 = none).
+    pub dump_every: usize,
+    pub force: bool,
+    pub progress: bool,
+    pub timeout: std::time::Duration,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            sim: SimOptions::default(),
+            dump_every: 0,
+            force: false,
+            progress: false,
+            timeout: std::time::Duration::from_secs(6 * 3600),
+        }
+    }
+}
+
+fn bar(total: u64, on: bool, what: &str) -> indicatif::ProgressBar {
+    if !on {
+        return indicatif::ProgressBar::hidden();
+    }
+    let pb = indicatif::ProgressBar::new(total);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{what} [{{elapsed_precise}}] {{wide_bar}} {{percent}}% (eta {{eta}})"
+        ))
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    pb
+}
+
+/// Run `scene` with `which`, write outputs into `out`, return the summary document.
+pub fn run_to_dir(scene: &Scene, which: Which, out: &Path, opts: Options) -> Result<Value, RunError> {
+    let (obs, info) = run(scene, which, out, &opts)?;
+    Ok(report::write_run(out, scene, &obs, &info)?)
+}
+
+/// Run and observe without writing the main outputs (the dump, if asked, goes to `out`).
+pub fn run(scene: &Scene, which: Which, out: &Path, opts: &Options) -> Result<(Observables, EngineInfo), RunError> {
+    let r = &scene.run;
+    let expected = (r.sampling / r.interval).round() as usize;
+    let mut obs = Observer::new(scene, expected.max(1));
+    let mut dump: Option<(tempfile::NamedTempFile, PathBuf)> = None;
+    if opts.dump_every > 0 {
+        std::fs::create_dir_all(out).map_err(|e| RunError::Io(format!("{}: {e}", out.display())))?;
+        let f = tempfile::NamedTempFile::new_in(out).map_err(|e| RunError::Io(format!("{}: {e}", out.display())))?;
+        dump = Some((f, out.join("dump.lammpstrj")));
+    }
+    let mut err: Option<String> = None;
+    let mut k = 0usize;
+    let (info, frames_seen) = match which {
+        Which::Edmd => {
+            let pb = bar(1000, opts.progress, "edmd");
+            let t_end = r.warmup + r.sampling;
+            let mut writer = dump.as_mut().map(|(f, _)| DumpWriter::new(std::io::BufWriter::new(f.as_file_mut())));
+            let mut on_sample = |f: &crate::observe::Frame| {
+                if let Err(e) = obs.add_frame(f) {
+                    err.get_or_insert(e.to_string());
+                }
+                if let Some(w) = writer.as_mut() {
+                    if k % opts.dump_every == 0 {
+                        let bx = DumpBox::for_scene(scene, f);
+                        if let Err(e) = w.write_frame(k as u64, f, &bx) {
+                            err.get_or_insert(format!("dump: {e}"));
+                        }
+                    }
+                }
+                k += 1;
+            };
+            let mut progress = |t: f64| pb.set_position((1000.0 * t / t_end) as u64);
+            let o = engine::run_scene(scene, opts.sim.clone(), &mut on_sample, &mut progress)?;
+            if let Some(w) = writer {
+                let mut b = w.into_inner();
+                b.flush().map_err(|e| RunError::Io(format!("dump: {e}")))?;
+            }
+            pb.finish_and_clear();
+            let n = scene.n_total() as f64;
+            let span = o.stats.sim_time.max(f64::MIN_POSITIVE);
+            let mut extra = Map::new();
+            extra.insert("collisions".into(), json!(o.stats.collisions));
+            extra.insert("events".into(), json!(o.stats.events));
+            extra.insert("events_total".into(), json!(o.stats.events.total()));
+            extra.insert("events_per_time_unit".into(), json!(o.stats.events.total() as f64 / span));
+            extra.insert(
+                "collisions_per_second".into(),
+                json!(o.stats.collisions as f64 / o.wall_seconds.max(1e-9)),
+            );
+            extra.insert("max_overlap".into(), json!(o.stats.max_overlap));
+            extra.insert("tc_elastic_collisions".into(), json!(o.stats.tc_elastic));
+            extra.insert("tc".into(), json!(scene.tc));
+            extra.insert("rest_time".into(), json!(scene.rest_time));
+            extra.insert("simulated_time".into(), json!(o.stats.sim_time));
+            extra.insert("code_path".into(), json!(o.variant));
+            extra.insert("bytes_per_disk".into(), json!(o.bytes as f64 / n));
+            (
+                EngineInfo {
+                    engine: "edmd".into(),
+                    engine_version: format!("nutcracker-edmd {}", crate::VERSION),
+                    wall_seconds: o.wall_seconds,
+                    extra,
+                },
+                k,
+            )
+        }
+        Which::Dem(e) => {
+            let pb = bar(1000, opts.progress, e.name());
+            let mut prog = |p: runner::Progress| {
+                if p.total_steps > 0 {
+                    pb.set_position(1000 * p.step / p.total_steps);
+                }
+            };
+            let ro = runner::RunOptions {
+                timeout: opts.timeout,
+                gen: engines::GenOptions { force: opts.force },
+                progress: Some(&mut prog),
+                ..Default::default()
+            };
+            let res = runner::run(e, scene, ro)?;
+            pb.finish_and_clear();
+            // The first frame is the end of the warm-up; samples follow it, as in the EDMD.
+            let mut writer = dump.as_mut().map(|(f, _)| DumpWriter::new(std::io::BufWriter::new(f.as_file_mut())));
+            for f in res.frames.iter().skip(1) {
+                obs.add_frame(f).map_err(|e| RunError::Observe(e.to_string()))?;
+                if let Some(w) = writer.as_mut() {
+                    if k % opts.dump_every == 0 {
+                        w.write_frame(k as u64, f, &DumpBox::for_scene(scene, f))
+                            .map_err(|e| RunError::Io(format!("dump: {e}")))?;
+                    }
+                }
+                k += 1;
+            }
+            if let Some(w) = writer {
+                w.into_inner().flush().map_err(|e| RunError::Io(format!("dump: {e}")))?;
+            }
+            let mut extra = Map::new();
+            extra.insert("deck".into(), json!(res.meta.params));
+            extra.insert("steps".into(), json!(res.meta.steps));
+            extra.insert("binary".into(), json!(res.meta.binary));
+            (
+                EngineInfo {
+                    engine: e.name().into(),
+                    engine_version: res.meta.engine_version.clone(),
+                    wall_seconds: res.meta.wall_seconds,
+                    extra,
+                },
+                k,
+            )
+        }
+    };
+    if let Some(e) = err {
+        return Err(RunError::Observe(e));
+    }
+    if frames_seen == 0 {
+        return Err(RunError::Observe("no samples were taken (run.sampling is 0?)".into()));
+    }
+    if let Some((f, path)) = dump {
+        f.persist(&path).map_err(|e| RunError::Io(format!("{}: {e}", path.display())))?;
+    }
+    Ok((obs.finish(), info))
+}
