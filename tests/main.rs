@@ -1,1 +1,7 @@
+//! The one integration-test binary: physics against known answers, full runs, scenes
+//! and decks. Tests that need `lmp`/`liggghts` skip locally with a printed reason and
+//! fail when `CI` is set.
 
+mod common;
+mod physics;
+mod runs;

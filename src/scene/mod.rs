@@ -440,6 +440,19 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
                 .ok_or_else(|| bad(&key, format!("no species named `{n}`")))
         };
         let (a, b) = (idx(&pair.species[0])?, idx(&pair.species[1])?);
+        if let Some(q) = raw.pair[..p].iter().position(|o| {
+            let n = |k: usize| o.species.get(k).map(String::as_str);
+            let (x, y) = (pair.species[0].as_str(), pair.species[1].as_str());
+            (n(0), n(1)) == (Some(x), Some(y)) || (n(0), n(1)) == (Some(y), Some(x))
+        }) {
+            return Err(bad(
+                &key,
+                format!(
+                    "the pair {}-{} is already given by pair[{q}]",
+                    pair.species[0], pair.species[1]
+                ),
+            ));
+        }
         let r = rest(&format!("pair[{p}].restitution"), pair.restitution)?;
         pr[a][b] = r;
         pr[b][a] = r;
@@ -450,6 +463,21 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
         rest_time: None,
     });
     let tc = nonneg("collapse.tc", c.tc.unwrap_or(0.0))?;
+    // The simulator puts disks to rest on a static or bi-parabolic inelastic floor, but
+    // not on a sine floor: there, only the TC model stops the infinite bounce sequence.
+    if let Some(f) = &floor {
+        if gravity > 0.0 && f.moving() && f.waveform == Waveform::Sine && f.restitution < 1.0 && tc == 0.0 {
+            return Err(bad(
+                "collapse.tc",
+                format!(
+                    "a sine floor with floor.restitution < 1 needs collapse.tc > 0 (e.g. 1e-4): \
+                     disks cannot be put to rest on a sine floor, and without the TC model \
+                     their bounces on it collapse (floor.restitution = {}, collapse.tc = 0)",
+                    f.restitution
+                ),
+            ));
+        }
+    }
     let rest_time = nonneg(
         "collapse.rest_time",
         c.rest_time.unwrap_or(if tc > 0.0 { tc } else { 1e-6 }),
