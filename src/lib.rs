@@ -4,14 +4,15 @@
 //! Pipeline, one stage per module: [`scene`] → [`physics`] → [`engine`] → [`observe`]
 //! → [`engines`] → [`compare`] → [`report`].
 
-pub mod scene;
-pub mod physics;
-pub mod engine;
-pub mod observe;
-pub mod engines;
+pub mod bench;
 pub mod compare;
+pub mod engine;
+pub mod engines;
+pub mod observe;
+pub mod physics;
 pub mod report;
 pub mod run;
+pub mod scene;
 
 /// Version string written into every result's provenance.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -10,7 +10,11 @@ use nutcracker::scene::Scene;
 use std::path::PathBuf;
 
 #[derive(Parser)]
-#[command(name = "nutcracker", version, about = "Inelastic hard disks vs LAMMPS and LIGGGHTS: segregation in vibrated granular mixtures")]
+#[command(
+    name = "nutcracker",
+    version,
+    about = "Inelastic hard disks vs LAMMPS and LIGGGHTS: segregation in vibrated granular mixtures"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -45,6 +49,17 @@ enum Cmd {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Benchmark the event loop (collisions/s, bytes per disk) and write a CSV.
+    Bench {
+        #[arg(long, short, default_value = "bench.csv")]
+        out: PathBuf,
+        /// Largest N of the periodic elastic cases
+        #[arg(long, default_value_t = 1_000_000)]
+        max_n: usize,
+        /// Repetitions per point (the median is reported)
+        #[arg(long, default_value_t = 3)]
+        reps: usize,
+    },
     /// Write the equivalent LAMMPS or LIGGGHTS deck of a scene.
     Gen {
         /// lammps or liggghts
@@ -69,12 +84,26 @@ fn main() {
 
 fn real_main(cli: Cli) -> Result<()> {
     match cli.cmd {
-        Cmd::Run { scene, out, sets, engine, dump, check, queue, force, quiet } => {
+        Cmd::Run {
+            scene,
+            out,
+            sets,
+            engine,
+            dump,
+            check,
+            queue,
+            force,
+            quiet,
+        } => {
             let which: Which = engine.parse().map_err(anyhow::Error::msg)?;
             let queue: QueueKind = queue.parse().map_err(anyhow::Error::msg)?;
             let sc = Scene::load(&scene, &sets)?;
             let opts = run::Options {
-                sim: SimOptions { queue, check_every: check, strict: check > 0 },
+                sim: SimOptions {
+                    queue,
+                    check_every: check,
+                    strict: check > 0,
+                },
                 dump_every: dump,
                 force,
                 progress: !quiet,
@@ -87,12 +116,43 @@ fn real_main(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Cmd::Gen { engine, scene, sets, out, force } => {
-            let e: Engine = engine.parse().map_err(|_| anyhow::anyhow!("unknown engine `{engine}` (lammps, liggghts)"))?;
+        Cmd::Bench { out, max_n, reps } => {
+            let fig = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("reference/scenes/fig1b.toml");
+            let fig = if fig.exists() {
+                fig
+            } else {
+                PathBuf::from("reference/scenes/fig1b.toml")
+            };
+            let sc = Scene::load(&fig, &[])?;
+            let pts = nutcracker::bench::run(&sc, max_n, reps, &out)?;
+            println!("{}", nutcracker::bench::machine());
+            for p in pts {
+                println!(
+                    "{:24} N={:8} {:5?} {:10.3e} coll/s {:10.3e} events/s {:6.1} B/disk",
+                    p.case, p.n, p.queue, p.collisions_per_s, p.events_per_s, p.bytes_per_disk
+                );
+            }
+            Ok(())
+        }
+        Cmd::Gen {
+            engine,
+            scene,
+            sets,
+            out,
+            force,
+        } => {
+            let e: Engine = engine
+                .parse()
+                .map_err(|_| anyhow::anyhow!("unknown engine `{engine}` (lammps, liggghts)"))?;
             let sc = Scene::load(&scene, &sets)?;
             let deck = engines::generate(e, &sc, &GenOptions { force })?;
             engines::write_deck(&deck, &out)?;
-            println!("{} deck for {} written to {}", e.name(), sc.name, out.display());
+            println!(
+                "{} deck for {} written to {}",
+                e.name(),
+                sc.name,
+                out.display()
+            );
             print!("{}", deck.params);
             Ok(())
         }
@@ -101,18 +161,28 @@ fn real_main(cli: Cli) -> Result<()> {
 
 fn print_summary(s: &serde_json::Value) {
     let f = |v: &serde_json::Value| -> String {
-        match (v.get("value").and_then(|x| x.as_f64()), v.get("stderr").and_then(|x| x.as_f64())) {
+        match (
+            v.get("value").and_then(|x| x.as_f64()),
+            v.get("stderr").and_then(|x| x.as_f64()),
+        ) {
             (Some(a), Some(b)) => format!("{a:.4} ± {b:.4}"),
             _ => "n/a".into(),
         }
     };
-    println!("engine {}  scene {} ({})", s["engine"], s["scene"]["name"], s["scene"]["hash"]);
+    println!(
+        "engine {}  scene {} ({})",
+        s["engine"], s["scene"]["name"], s["scene"]["hash"]
+    );
     if let Some(m) = s["z_cm"].as_object() {
         for (k, v) in m {
             println!("  Z_{k} = {}", f(v));
         }
     }
-    println!("  Z ratio = {}   delta = {}", f(&s["z_ratio"]), f(&s["delta"]));
+    println!(
+        "  Z ratio = {}   delta = {}",
+        f(&s["z_ratio"]),
+        f(&s["delta"])
+    );
     if let Some(c) = s.get("collisions") {
         println!(
             "  {} collisions, {:.3e} collisions/s, {:.2} s wall, max overlap {:.2e}",

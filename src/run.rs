@@ -37,9 +37,10 @@ impl std::str::FromStr for Which {
     fn from_str(s: &str) -> Result<Self, String> {
         match s {
             "edmd" => Ok(Which::Edmd),
-            o => o.parse::<Engine>().map(Which::Dem).map_err(|_| {
-                format!("unknown engine `{o}` (edmd, lammps, liggghts)")
-            }),
+            o => o
+                .parse::<Engine>()
+                .map(Which::Dem)
+                .map_err(|_| format!("unknown engine `{o}` (edmd, lammps, liggghts)")),
         }
     }
 }
@@ -80,20 +81,32 @@ fn bar(total: u64, on: bool, what: &str) -> indicatif::ProgressBar {
 }
 
 /// Run `scene` with `which`, write outputs into `out`, return the summary document.
-pub fn run_to_dir(scene: &Scene, which: Which, out: &Path, opts: Options) -> Result<Value, RunError> {
+pub fn run_to_dir(
+    scene: &Scene,
+    which: Which,
+    out: &Path,
+    opts: Options,
+) -> Result<Value, RunError> {
     let (obs, info) = run(scene, which, out, &opts)?;
     Ok(report::write_run(out, scene, &obs, &info)?)
 }
 
 /// Run and observe without writing the main outputs (the dump, if asked, goes to `out`).
-pub fn run(scene: &Scene, which: Which, out: &Path, opts: &Options) -> Result<(Observables, EngineInfo), RunError> {
+pub fn run(
+    scene: &Scene,
+    which: Which,
+    out: &Path,
+    opts: &Options,
+) -> Result<(Observables, EngineInfo), RunError> {
     let r = &scene.run;
     let expected = (r.sampling / r.interval).round() as usize;
     let mut obs = Observer::new(scene, expected.max(1));
     let mut dump: Option<(tempfile::NamedTempFile, PathBuf)> = None;
     if opts.dump_every > 0 {
-        std::fs::create_dir_all(out).map_err(|e| RunError::Io(format!("{}: {e}", out.display())))?;
-        let f = tempfile::NamedTempFile::new_in(out).map_err(|e| RunError::Io(format!("{}: {e}", out.display())))?;
+        std::fs::create_dir_all(out)
+            .map_err(|e| RunError::Io(format!("{}: {e}", out.display())))?;
+        let f = tempfile::NamedTempFile::new_in(out)
+            .map_err(|e| RunError::Io(format!("{}: {e}", out.display())))?;
         dump = Some((f, out.join("dump.lammpstrj")));
     }
     let mut err: Option<String> = None;
@@ -102,7 +115,9 @@ pub fn run(scene: &Scene, which: Which, out: &Path, opts: &Options) -> Result<(O
         Which::Edmd => {
             let pb = bar(1000, opts.progress, "edmd");
             let t_end = r.warmup + r.sampling;
-            let mut writer = dump.as_mut().map(|(f, _)| DumpWriter::new(std::io::BufWriter::new(f.as_file_mut())));
+            let mut writer = dump
+                .as_mut()
+                .map(|(f, _)| DumpWriter::new(std::io::BufWriter::new(f.as_file_mut())));
             let mut on_sample = |f: &crate::observe::Frame| {
                 if let Err(e) = obs.add_frame(f) {
                     err.get_or_insert(e.to_string());
@@ -130,7 +145,10 @@ pub fn run(scene: &Scene, which: Which, out: &Path, opts: &Options) -> Result<(O
             extra.insert("collisions".into(), json!(o.stats.collisions));
             extra.insert("events".into(), json!(o.stats.events));
             extra.insert("events_total".into(), json!(o.stats.events.total()));
-            extra.insert("events_per_time_unit".into(), json!(o.stats.events.total() as f64 / span));
+            extra.insert(
+                "events_per_time_unit".into(),
+                json!(o.stats.events.total() as f64 / span),
+            );
             extra.insert(
                 "collisions_per_second".into(),
                 json!(o.stats.collisions as f64 / o.wall_seconds.max(1e-9)),
@@ -168,9 +186,12 @@ pub fn run(scene: &Scene, which: Which, out: &Path, opts: &Options) -> Result<(O
             let res = runner::run(e, scene, ro)?;
             pb.finish_and_clear();
             // The first frame is the end of the warm-up; samples follow it, as in the EDMD.
-            let mut writer = dump.as_mut().map(|(f, _)| DumpWriter::new(std::io::BufWriter::new(f.as_file_mut())));
+            let mut writer = dump
+                .as_mut()
+                .map(|(f, _)| DumpWriter::new(std::io::BufWriter::new(f.as_file_mut())));
             for f in res.frames.iter().skip(1) {
-                obs.add_frame(f).map_err(|e| RunError::Observe(e.to_string()))?;
+                obs.add_frame(f)
+                    .map_err(|e| RunError::Observe(e.to_string()))?;
                 if let Some(w) = writer.as_mut() {
                     if k % opts.dump_every == 0 {
                         w.write_frame(k as u64, f, &DumpBox::for_scene(scene, f))
@@ -180,7 +201,9 @@ pub fn run(scene: &Scene, which: Which, out: &Path, opts: &Options) -> Result<(O
                 k += 1;
             }
             if let Some(w) = writer {
-                w.into_inner().flush().map_err(|e| RunError::Io(format!("dump: {e}")))?;
+                w.into_inner()
+                    .flush()
+                    .map_err(|e| RunError::Io(format!("dump: {e}")))?;
             }
             let mut extra = Map::new();
             extra.insert("deck".into(), json!(res.meta.params));
@@ -201,10 +224,13 @@ pub fn run(scene: &Scene, which: Which, out: &Path, opts: &Options) -> Result<(O
         return Err(RunError::Observe(e));
     }
     if frames_seen == 0 {
-        return Err(RunError::Observe("no samples were taken (run.sampling is 0?)".into()));
+        return Err(RunError::Observe(
+            "no samples were taken (run.sampling is 0?)".into(),
+        ));
     }
     if let Some((f, path)) = dump {
-        f.persist(&path).map_err(|e| RunError::Io(format!("{}: {e}", path.display())))?;
+        f.persist(&path)
+            .map_err(|e| RunError::Io(format!("{}: {e}", path.display())))?;
     }
     Ok((obs.finish(), info))
 }

@@ -8,7 +8,11 @@ pub fn scene(text: &str) -> Scene {
 }
 
 pub fn strict() -> SimOptions {
-    SimOptions { check_every: 10_000, strict: true, ..Default::default() }
+    SimOptions {
+        check_every: 10_000,
+        strict: true,
+        ..Default::default()
+    }
 }
 
 pub fn build(s: &Scene, f: &Frame) -> Box<dyn Simulation> {
@@ -16,12 +20,26 @@ pub fn build(s: &Scene, f: &Frame) -> Box<dyn Simulation> {
 }
 
 pub fn frame(species: Vec<u8>, x: Vec<f64>, z: Vec<f64>, vx: Vec<f64>, vz: Vec<f64>) -> Frame {
-    Frame { t: 0.0, species, x, z, vx, vz }
+    Frame {
+        t: 0.0,
+        species,
+        x,
+        z,
+        vx,
+        vz,
+    }
 }
 
 /// A minimal scene header: a width, optional gravity, the given floor and box, one or two
 /// species; run settings are irrelevant for tests that drive the engine directly.
-pub fn mini(width: f64, gravity: f64, top: &str, floor: &str, species: &str, extra: &str) -> String {
+pub fn mini(
+    width: f64,
+    gravity: f64,
+    top: &str,
+    floor: &str,
+    species: &str,
+    extra: &str,
+) -> String {
     format!(
         "version = 1\nname = \"t\"\ngravity = {gravity}\n[box]\nwidth = {width}\n{top}\n{floor}\n{species}\n{extra}\n[run]\nwarmup = 0.0\nsampling = 10.0\ninterval = 0.1\nblocks = 2\n"
     )

@@ -3,5 +3,7 @@
 //! fail when `CI` is set.
 
 mod common;
+mod decks;
 mod physics;
 mod runs;
+mod scenes;

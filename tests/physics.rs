@@ -14,8 +14,21 @@ fn two_species(a: (f64, f64, f64), b: (f64, f64, f64)) -> String {
 #[test]
 fn two_disk_collision_momentum_and_restitution() {
     for &(aa, ab) in &[(0.5, 0.5), (0.9, 0.5), (1.0, 1.0), (0.98, 0.7)] {
-        let s = scene(&mini(40.0, 0.0, "", "[floor]\nwaveform = \"static\"", &two_species((1.0, 1.0, aa), (2.0, 3.0, ab)), ""));
-        let f0 = frame(vec![0, 1], vec![5.0, 12.0], vec![10.0, 10.6], vec![1.0, -0.5], vec![0.05, -0.02]);
+        let s = scene(&mini(
+            40.0,
+            0.0,
+            "",
+            "[floor]\nwaveform = \"static\"",
+            &two_species((1.0, 1.0, aa), (2.0, 3.0, ab)),
+            "",
+        ));
+        let f0 = frame(
+            vec![0, 1],
+            vec![5.0, 12.0],
+            vec![10.0, 10.6],
+            vec![1.0, -0.5],
+            vec![0.05, -0.02],
+        );
         let mut sim = build(&s, &f0);
         while sim.stats().events.pair == 0 {
             sim.run_events(1).unwrap();
@@ -26,7 +39,10 @@ fn two_disk_collision_momentum_and_restitution() {
         let pz0 = m1 * f0.vz[0] + m2 * f0.vz[1];
         let px = m1 * f.vx[0] + m2 * f.vx[1];
         let pz = m1 * f.vz[0] + m2 * f.vz[1];
-        assert!((px - px0).abs() < 1e-14 && (pz - pz0).abs() < 1e-14, "momentum {px0},{pz0} -> {px},{pz}");
+        assert!(
+            (px - px0).abs() < 1e-14 && (pz - pz0).abs() < 1e-14,
+            "momentum {px0},{pz0} -> {px},{pz}"
+        );
         let (dx, dz) = (f.x[1] - f.x[0], f.z[1] - f.z[0]);
         let d = (dx * dx + dz * dz).sqrt();
         assert!((d - 1.5).abs() < 1e-12, "contact distance {d}");
@@ -36,7 +52,11 @@ fn two_disk_collision_momentum_and_restitution() {
         let ut0 = (f0.vx[1] - f0.vx[0]) * nz - (f0.vz[1] - f0.vz[0]) * nx;
         let ut = (f.vx[1] - f.vx[0]) * nz - (f.vz[1] - f.vz[0]) * nx;
         let alpha = 0.5 * (aa + ab);
-        assert!((un / un0 + alpha).abs() < 1e-12, "restitution {} asked {alpha}", -un / un0);
+        assert!(
+            (un / un0 + alpha).abs() < 1e-12,
+            "restitution {} asked {alpha}",
+            -un / un0
+        );
         assert!((ut - ut0).abs() < 1e-13, "tangential {ut0} -> {ut}");
     }
 }
@@ -45,8 +65,22 @@ fn box_scene(n: usize, packing: f64, top: &str) -> (nutcracker::scene::Scene, f6
     let w = 50.0;
     let h = n as f64 * std::f64::consts::FRAC_PI_4 / packing / w;
     let text = match top {
-        "periodic" => mini(w, 0.0, &format!("height = {h}\ntop = \"periodic\""), "", &species1(n, 1.0), ""),
-        _ => mini(w, 0.0, &format!("height = {}\ntop = \"wall\"", h + 1.0), "[floor]\nwaveform = \"static\"", &species1(n, 1.0), ""),
+        "periodic" => mini(
+            w,
+            0.0,
+            &format!("height = {h}\ntop = \"periodic\""),
+            "",
+            &species1(n, 1.0),
+            "",
+        ),
+        _ => mini(
+            w,
+            0.0,
+            &format!("height = {}\ntop = \"wall\"", h + 1.0),
+            "[floor]\nwaveform = \"static\"",
+            &species1(n, 1.0),
+            "",
+        ),
     };
     (scene(&text), h)
 }
@@ -65,7 +99,11 @@ fn elastic_energy_drift_over_ten_million_collisions() {
     let (k1, _) = sim.energy();
     let drift = ((k1 - k0) / k0).abs();
     let st = sim.stats();
-    println!("energy drift {drift:.3e} over {} collisions, max overlap {:.2e}", st.collisions, sim.check().unwrap());
+    println!(
+        "energy drift {drift:.3e} over {} collisions, max overlap {:.2e}",
+        st.collisions,
+        sim.check().unwrap()
+    );
     assert!(drift < 1e-10, "drift {drift}");
     assert!(sim.check().unwrap() < 1e-9);
 }
@@ -87,8 +125,14 @@ fn hard_disk_pressure_matches_henderson() {
         let temp = k / n; // 2D: kinetic energy = N T
         let z = 1.0 + (w1 - w0) / (2.0 * (t1 - t0) * n * temp);
         let henderson = (1.0 + eta * eta / 8.0) / ((1.0 - eta) * (1.0 - eta));
-        println!("eta {eta}: Z = {z:.4}, Henderson {henderson:.4}, rel {:.2e}", z / henderson - 1.0);
-        assert!((z / henderson - 1.0).abs() < 0.01, "eta {eta}: Z {z} vs {henderson}");
+        println!(
+            "eta {eta}: Z = {z:.4}, Henderson {henderson:.4}, rel {:.2e}",
+            z / henderson - 1.0
+        );
+        assert!(
+            (z / henderson - 1.0).abs() < 0.01,
+            "eta {eta}: Z {z} vs {henderson}"
+        );
     }
 }
 
@@ -96,7 +140,14 @@ fn hard_disk_pressure_matches_henderson() {
 #[test]
 fn inelastic_momentum_conserved_periodic() {
     let w = 30.0;
-    let text = mini(w, 0.0, "height = 30.0\ntop = \"periodic\"", "", &species1(400, 0.8), "[collapse]\ntc = 1e-3");
+    let text = mini(
+        w,
+        0.0,
+        "height = 30.0\ntop = \"periodic\"",
+        "",
+        &species1(400, 0.8),
+        "[collapse]\ntc = 1e-3",
+    );
     let s = scene(&text);
     let mut f0 = nutcracker::engine::init::initial_state(&s);
     for v in f0.vx.iter_mut() {
@@ -112,7 +163,14 @@ fn inelastic_momentum_conserved_periodic() {
 }
 
 fn one_disk_floor(e: f64, extra: &str) -> nutcracker::scene::Scene {
-    scene(&mini(10.0, 1.0, "", &format!("[floor]\nwaveform = \"static\"\nrestitution = {e}"), &species1(1, 1.0), extra))
+    scene(&mini(
+        10.0,
+        1.0,
+        "",
+        &format!("[floor]\nwaveform = \"static\"\nrestitution = {e}"),
+        &species1(1, 1.0),
+        extra,
+    ))
 }
 
 /// A disk dropped on a static elastic floor under gravity returns to its height.
@@ -121,10 +179,16 @@ fn elastic_floor_bounce_returns_to_height() {
     let s = one_disk_floor(1.0, "");
     let (z0, r, g): (f64, f64, f64) = (5.5, 0.5, 1.0);
     let period = 2.0 * (2.0 * (z0 - r) / g).sqrt();
-    let mut sim = build(&s, &frame(vec![0], vec![3.0], vec![z0], vec![0.1], vec![0.0]));
+    let mut sim = build(
+        &s,
+        &frame(vec![0], vec![3.0], vec![z0], vec![0.1], vec![0.0]),
+    );
     sim.run_until(100.0 * period, &mut |_| {}).unwrap();
     let f = sim.frame();
-    println!("after 100 bounces: z = {:.15}, vz = {:.3e}", f.z[0], f.vz[0]);
+    println!(
+        "after 100 bounces: z = {:.15}, vz = {:.3e}",
+        f.z[0], f.vz[0]
+    );
     assert!((f.z[0] - z0).abs() < 1e-9, "z {}", f.z[0]);
     assert!(f.vz[0].abs() < 1e-8);
     assert_eq!(sim.stats().events.floor, 100);
@@ -136,16 +200,26 @@ fn elastic_floor_bounce_returns_to_height() {
 fn inelastic_floor_disk_comes_to_rest() {
     for extra in ["", "[collapse]\ntc = 1e-4"] {
         let s = one_disk_floor(0.5, extra);
-        let mut sim = build(&s, &frame(vec![0], vec![3.0], vec![5.5], vec![0.1], vec![0.0]));
+        let mut sim = build(
+            &s,
+            &frame(vec![0], vec![3.0], vec![5.5], vec![0.1], vec![0.0]),
+        );
         let u0 = 10f64.sqrt();
         let t_rest = u0 + 2.0 * 0.5 * u0 / 0.5;
         sim.run_until(t_rest * 1.001, &mut |_| {}).unwrap();
         let st = sim.stats();
-        assert_eq!(st.events.rest, 1, "{extra}: not at rest by the exact time {t_rest}: {st:?}");
+        assert_eq!(
+            st.events.rest, 1,
+            "{extra}: not at rest by the exact time {t_rest}: {st:?}"
+        );
         sim.run_until(1000.0, &mut |_| {}).unwrap();
         let f = sim.frame();
         let st = sim.stats();
-        println!("{extra:?}: floor events {}, total {}", st.events.floor, st.events.total());
+        println!(
+            "{extra:?}: floor events {}, total {}",
+            st.events.floor,
+            st.events.total()
+        );
         assert!(st.events.floor < 100, "{st:?}");
         assert_eq!(f.z[0], 0.5);
         assert_eq!(f.vz[0], 0.0);
@@ -159,7 +233,13 @@ fn inelastic_floor_disk_comes_to_rest() {
 /// the sine.
 #[test]
 fn moving_floor_energy_input_matches_exact() {
-    for (wave, expect_extra) in [("biparabolic", 8.0 * (8.0 * 0.01 / (std::f64::consts::TAU / 100.0)).powi(2) / 3.0), ("sine", 4.0)] {
+    for (wave, expect_extra) in [
+        (
+            "biparabolic",
+            8.0 * (8.0 * 0.01 / (std::f64::consts::TAU / 100.0)).powi(2) / 3.0,
+        ),
+        ("sine", 4.0),
+    ] {
         let m = 4000usize;
         // c > 3U so that no disk is caught by the floor a second time.
         let c = 4.0;
@@ -176,17 +256,27 @@ fn moving_floor_energy_input_matches_exact() {
         let f0 = frame(
             vec![0; m],
             (0..m).map(|k| 2.0 * k as f64 + 1.0).collect(),
-            (0..m).map(|k| zb + c * period * (k as f64 + 0.5) / m as f64).collect(),
+            (0..m)
+                .map(|k| zb + c * period * (k as f64 + 0.5) / m as f64)
+                .collect(),
             vec![0.0; m],
             vec![-c; m],
         );
         let mut sim = build(&s, &f0);
-        sim.run_until((zb + c * period) / c + 2.0 * period, &mut |_| {}).unwrap();
+        sim.run_until((zb + c * period) / c + 2.0 * period, &mut |_| {})
+            .unwrap();
         let f = sim.frame();
-        assert_eq!(sim.stats().events.floor, m as u64, "every disk bounces once");
+        assert_eq!(
+            sim.stats().events.floor,
+            m as u64,
+            "every disk bounces once"
+        );
         let v2 = f.vz.iter().map(|v| v * v).sum::<f64>() / m as f64;
         let exact = c * c + expect_extra;
-        println!("{wave}: <v'^2> = {v2:.6}, exact {exact:.6}, rel {:.2e}", v2 / exact - 1.0);
+        println!(
+            "{wave}: <v'^2> = {v2:.6}, exact {exact:.6}, rel {:.2e}",
+            v2 / exact - 1.0
+        );
         assert!((v2 / exact - 1.0).abs() < 1e-6, "{wave}: {v2} vs {exact}");
     }
 }

@@ -6,14 +6,17 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn ref_scene(stem: &str, sets: &[&str]) -> Scene {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("reference/scenes").join(format!("{stem}.toml"));
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("reference/scenes")
+        .join(format!("{stem}.toml"));
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     Scene::load(&p, &sets).unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn edmd(scene: &Scene) -> serde_json::Value {
     let dir = tempfile::tempdir().unwrap();
-    run::run_to_dir(scene, Which::Edmd, dir.path(), Default::default()).unwrap_or_else(|e| panic!("{e}"))
+    run::run_to_dir(scene, Which::Edmd, dir.path(), Default::default())
+        .unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn est(v: &serde_json::Value) -> (f64, f64) {
@@ -29,7 +32,9 @@ fn fig1b_inelastic_species_sinks() {
     let (za, ea) = est(&v["z_cm"]["A"]);
     let (zb, eb) = est(&v["z_cm"]["B"]);
     let gap = (za - zb) / (ea * ea + eb * eb).sqrt();
-    println!("fig1b: Z_A = {za:.3} ± {ea:.3}, Z_B = {zb:.3} ± {eb:.3}: {gap:.1} standard errors apart");
+    println!(
+        "fig1b: Z_A = {za:.3} ± {ea:.3}, Z_B = {zb:.3} ± {eb:.3}: {gap:.1} standard errors apart"
+    );
     assert!(zb < za && gap > 3.0, "Z_A {za}±{ea}, Z_B {zb}±{eb}");
     assert_eq!(v["max_overlap"].as_f64().unwrap(), 0.0);
     let (d, de) = est(&v["delta"]);
@@ -48,33 +53,53 @@ fn stress(stem: &str, sets: &[&str]) {
         "{stem}: {per_t:.3e} events per time unit (bound {bound:.1e}), max overlap {:.2e}, {} TC-elastic, {:.2} s",
         v["max_overlap"].as_f64().unwrap(), v["tc_elastic_collisions"], v["wall_seconds"].as_f64().unwrap()
     );
-    assert!(v["max_overlap"].as_f64().unwrap() < 1e-9, "{stem}: overlap {}", v["max_overlap"]);
+    assert!(
+        v["max_overlap"].as_f64().unwrap() < 1e-9,
+        "{stem}: overlap {}",
+        v["max_overlap"]
+    );
     assert!(per_t < bound, "{stem}: {per_t} events per time unit");
 }
 
 #[test]
 fn stress_collapse_prone_mixture() {
-    stress("stress-collapse", &["run.warmup=100", "run.sampling=200", "run.blocks=4"]);
+    stress(
+        "stress-collapse",
+        &["run.warmup=100", "run.sampling=200", "run.blocks=4"],
+    );
 }
 
 #[test]
 fn stress_large_neutrally_buoyant_intruders() {
-    stress("stress-large", &["run.warmup=100", "run.sampling=200", "run.blocks=4"]);
+    stress(
+        "stress-large",
+        &["run.warmup=100", "run.sampling=200", "run.blocks=4"],
+    );
 }
 
 #[test]
 fn stress_settling_on_static_floor() {
-    stress("stress-settle", &["run.warmup=8", "run.sampling=4", "run.blocks=2"]);
+    stress(
+        "stress-settle",
+        &["run.warmup=8", "run.sampling=4", "run.blocks=2"],
+    );
 }
 
 /// The settling bed under the strict checker (every 2000 events): no overlap beyond
 /// 1e-9 σ, nobody below the floor, all finite.
 #[test]
 fn stress_settle_strict_invariants() {
-    let s = ref_scene("stress-settle", &["run.warmup=2", "run.sampling=1", "run.blocks=2"]);
+    let s = ref_scene(
+        "stress-settle",
+        &["run.warmup=2", "run.sampling=1", "run.blocks=2"],
+    );
     let dir = tempfile::tempdir().unwrap();
     let opts = run::Options {
-        sim: nutcracker::engine::SimOptions { check_every: 2000, strict: true, ..Default::default() },
+        sim: nutcracker::engine::SimOptions {
+            check_every: 2000,
+            strict: true,
+            ..Default::default()
+        },
         ..Default::default()
     };
     run::run_to_dir(&s, Which::Edmd, dir.path(), opts).unwrap_or_else(|e| panic!("{e}"));
@@ -86,7 +111,13 @@ fn bin() -> &'static str {
 
 fn run_cli(scene: &Path, out: &Path, sets: &[&str]) {
     let mut c = Command::new(bin());
-    c.arg("run").arg(scene).arg("--out").arg(out).arg("--quiet").arg("--dump").arg("50");
+    c.arg("run")
+        .arg(scene)
+        .arg("--out")
+        .arg(out)
+        .arg("--quiet")
+        .arg("--dump")
+        .arg("50");
     for s in sets {
         c.arg("--set").arg(s);
     }
@@ -103,11 +134,15 @@ fn same_seed_bit_identical_across_processes() {
     run_cli(&scene, a.path(), &sets);
     run_cli(&scene, b.path(), &sets);
     for f in ["profiles.csv", "gr.csv", "dump.lammpstrj"] {
-        let (x, y) = (std::fs::read(a.path().join(f)).unwrap(), std::fs::read(b.path().join(f)).unwrap());
+        let (x, y) = (
+            std::fs::read(a.path().join(f)).unwrap(),
+            std::fs::read(b.path().join(f)).unwrap(),
+        );
         assert!(!x.is_empty() && x == y, "{f} differs between two runs");
     }
     let strip = |p: &Path| {
-        let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(p.join("summary.json")).unwrap()).unwrap();
+        let mut v: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(p.join("summary.json")).unwrap()).unwrap();
         let m = v.as_object_mut().unwrap();
         m.remove("wall_seconds");
         m.remove("collisions_per_second");
@@ -116,8 +151,20 @@ fn same_seed_bit_identical_across_processes() {
     assert_eq!(strip(a.path()), strip(b.path()));
     // A different seed gives a different run.
     let c = tempfile::tempdir().unwrap();
-    run_cli(&scene, c.path(), &["run.warmup=20", "run.sampling=40", "run.blocks=4", "init.seed=2"]);
-    assert_ne!(std::fs::read(a.path().join("profiles.csv")).unwrap(), std::fs::read(c.path().join("profiles.csv")).unwrap());
+    run_cli(
+        &scene,
+        c.path(),
+        &[
+            "run.warmup=20",
+            "run.sampling=40",
+            "run.blocks=4",
+            "init.seed=2",
+        ],
+    );
+    assert_ne!(
+        std::fs::read(a.path().join("profiles.csv")).unwrap(),
+        std::fs::read(c.path().join("profiles.csv")).unwrap()
+    );
 }
 
 /// Effects a scene does not ask for create no events and take the plain code path:
@@ -139,11 +186,29 @@ fn absent_effects_create_no_events() {
     assert_eq!(v["events"]["phase"], 0);
     assert_eq!(v["tc_elastic_collisions"], 0);
     let path = v["code_path"].as_str().unwrap();
-    assert!(path.contains("floor=static") && path.contains("inelastic=false") && path.contains("species=one"), "{path}");
-    let s = ref_scene("fig1b", &["gravity=0", "run.warmup=5", "run.sampling=5", "run.blocks=2"]);
+    assert!(
+        path.contains("floor=static")
+            && path.contains("inelastic=false")
+            && path.contains("species=one"),
+        "{path}"
+    );
+    let s = ref_scene(
+        "fig1b",
+        &[
+            "gravity=0",
+            "run.warmup=5",
+            "run.sampling=5",
+            "run.blocks=2",
+        ],
+    );
     let v = edmd(&s);
     assert!(v["code_path"].as_str().unwrap().contains("gravity=false"));
     // With everything present, every kind shows up.
-    let v = edmd(&ref_scene("fig1b", &["run.warmup=5", "run.sampling=5", "run.blocks=2"]));
-    assert!(v["events"]["phase"].as_u64().unwrap() > 0 && v["events"]["floor"].as_u64().unwrap() > 0);
+    let v = edmd(&ref_scene(
+        "fig1b",
+        &["run.warmup=5", "run.sampling=5", "run.blocks=2"],
+    ));
+    assert!(
+        v["events"]["phase"].as_u64().unwrap() > 0 && v["events"]["floor"].as_u64().unwrap() > 0
+    );
 }

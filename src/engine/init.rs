@@ -30,12 +30,22 @@ pub fn initial_state(scene: &Scene) -> Frame {
             let rows = (height / s).floor() as usize;
             // Fill rows as evenly as possible: choose the fewest rows that hold n.
             let rows_needed = n.div_ceil(cols).min(rows).max(1);
-            (cols, w / cols as f64, height / rows_needed as f64, 0.5 * height / rows_needed as f64)
+            (
+                cols,
+                w / cols as f64,
+                height / rows_needed as f64,
+                0.5 * height / rows_needed as f64,
+            )
         }
         _ => {
             let a = scene.floor.as_ref().map_or(0.0, |f| f.amplitude);
             let cols = (w / s).floor() as usize;
-            (cols, w / cols as f64, s, a + 0.5 * smax + 0.5 * (s - smax) + 1e-9)
+            (
+                cols,
+                w / cols as f64,
+                s,
+                a + 0.5 * smax + 0.5 * (s - smax) + 1e-9,
+            )
         }
     };
     let mut kinds: Vec<u8> = Vec::with_capacity(n);
@@ -64,9 +74,17 @@ pub fn initial_state(scene: &Scene) -> Frame {
         f.vz.push(sd * gauss(&mut rng));
     }
     if n > 1 {
-        let mt: f64 = f.species.iter().map(|&k| scene.species[k as usize].mass).sum();
-        let px: f64 = (0..n).map(|i| scene.species[f.species[i] as usize].mass * f.vx[i]).sum();
-        let pz: f64 = (0..n).map(|i| scene.species[f.species[i] as usize].mass * f.vz[i]).sum();
+        let mt: f64 = f
+            .species
+            .iter()
+            .map(|&k| scene.species[k as usize].mass)
+            .sum();
+        let px: f64 = (0..n)
+            .map(|i| scene.species[f.species[i] as usize].mass * f.vx[i])
+            .sum();
+        let pz: f64 = (0..n)
+            .map(|i| scene.species[f.species[i] as usize].mass * f.vz[i])
+            .sum();
         for i in 0..n {
             f.vx[i] -= px / mt;
             f.vz[i] -= pz / mt;

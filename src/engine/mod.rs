@@ -9,8 +9,8 @@ pub mod sim;
 
 use crate::observe::Frame;
 use crate::scene::{Scene, Top, Waveform};
-use serde::Serialize;
 pub use queue::QueueKind;
+use serde::Serialize;
 pub use sim::{SimOptions, Simulation};
 
 #[derive(Debug, thiserror::Error)]
@@ -45,7 +45,14 @@ pub struct EventCounts {
 
 impl EventCounts {
     pub fn total(&self) -> u64 {
-        self.pair + self.floor + self.ceiling + self.cell + self.phase + self.sample + self.stale + self.recheck
+        self.pair
+            + self.floor
+            + self.ceiling
+            + self.cell
+            + self.phase
+            + self.sample
+            + self.stale
+            + self.recheck
     }
 }
 
@@ -92,7 +99,11 @@ macro_rules! pick_rule {
 
 /// Build the event loop for a scene from a given state. The code path is chosen here,
 /// once: gravity, floor kind, number of species, inelasticity, TC, resting.
-pub fn build(scene: &Scene, init: &Frame, opts: SimOptions) -> Result<Box<dyn Simulation>, EngineError> {
+pub fn build(
+    scene: &Scene,
+    init: &Frame,
+    opts: SimOptions,
+) -> Result<Box<dyn Simulation>, EngineError> {
     let g = scene.gravity > 0.0;
     let w = match (&scene.top, &scene.floor) {
         (Top::Periodic { .. }, _) => sim::W_PERIODIC,
@@ -107,7 +118,11 @@ pub fn build(scene: &Scene, init: &Frame, opts: SimOptions) -> Result<Box<dyn Si
             let s0 = &scene.species[0];
             s.diameter != s0.diameter || s.mass != s0.mass
         })
-        || !scene.pair_restitution.iter().flatten().all(|&a| a == scene.pair_restitution[0][0]);
+        || !scene
+            .pair_restitution
+            .iter()
+            .flatten()
+            .all(|&a| a == scene.pair_restitution[0][0]);
     let inel = !scene.all_elastic() || scene.floor.as_ref().is_some_and(|f| f.restitution < 1.0);
     let tc = inel && scene.tc > 0.0;
     let rest = g && scene.floor.as_ref().is_some_and(|f| f.restitution < 1.0) && w != sim::W_SINE;

@@ -52,7 +52,11 @@ impl Tree {
         while k >= 1 {
             let (a, b) = (self.node[2 * k], self.node[2 * k + 1]);
             // Ties go to the lower index so the order is deterministic.
-            let w = if self.keys[b as usize] < self.keys[a as usize] { b } else { a };
+            let w = if self.keys[b as usize] < self.keys[a as usize] {
+                b
+            } else {
+                a
+            };
             let old = self.node[k];
             self.node[k] = w;
             // Unchanged winner with an unchanged key: nothing above can change.
@@ -184,7 +188,11 @@ mod tests {
         let mut h = Queue::new(QueueKind::Heap, n);
         for _ in 0..20000 {
             let l = rng.gen_range(0..n);
-            let k = if rng.gen_bool(0.05) { f64::INFINITY } else { rng.gen::<f64>() };
+            let k = if rng.gen_bool(0.05) {
+                f64::INFINITY
+            } else {
+                rng.gen::<f64>()
+            };
             keys[l] = k;
             t.set(l, k);
             h.set(l, k);

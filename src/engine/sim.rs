@@ -145,8 +145,14 @@ pub struct Sim<
     trace: std::collections::VecDeque<(f64, u32, u32, u8)>,
 }
 
-impl<const G: bool, const W: u8, const MIX: bool, const INEL: bool, const TC: bool, const REST: bool>
-    Sim<G, W, MIX, INEL, TC, REST>
+impl<
+        const G: bool,
+        const W: u8,
+        const MIX: bool,
+        const INEL: bool,
+        const TC: bool,
+        const REST: bool,
+    > Sim<G, W, MIX, INEL, TC, REST>
 {
     pub fn new(scene: &Scene, init: &Frame, opts: SimOptions) -> Result<Self, EngineError> {
         let n = init.len();
@@ -224,7 +230,11 @@ impl<const G: bool, const W: u8, const MIX: bool, const INEL: bool, const TC: bo
             next: vec![NONE; n],
             prev: vec![NONE; n],
             head: vec![NONE; ncell],
-            last: if TC { vec![f64::NEG_INFINITY; n] } else { Vec::new() },
+            last: if TC {
+                vec![f64::NEG_INFINITY; n]
+            } else {
+                Vec::new()
+            },
             ns,
             m0: mass[0],
             r0: rad[0],
@@ -290,11 +300,17 @@ impl<const G: bool, const W: u8, const MIX: bool, const INEL: bool, const TC: bo
                 sp: init.species[i],
                 resting: false,
             };
-            if !(x.is_finite() && z.is_finite() && init.vx[i].is_finite() && init.vz[i].is_finite()) {
-                return Err(EngineError::Setup(format!("disk {i} has a non-finite initial state")));
+            if !(x.is_finite() && z.is_finite() && init.vx[i].is_finite() && init.vz[i].is_finite())
+            {
+                return Err(EngineError::Setup(format!(
+                    "disk {i} has a non-finite initial state"
+                )));
             }
             if (init.species[i] as usize) >= ns {
-                return Err(EngineError::Setup(format!("disk {i} has unknown species {}", init.species[i])));
+                return Err(EngineError::Setup(format!(
+                    "disk {i} has unknown species {}",
+                    init.species[i]
+                )));
             }
             let c = sim.cell_of(row, col as u32);
             sim.d[i].cell = c;
@@ -302,7 +318,9 @@ impl<const G: bool, const W: u8, const MIX: bool, const INEL: bool, const TC: bo
         }
         let mo = sim.max_overlap();
         if mo > 1e-9 {
-            return Err(EngineError::Setup(format!("initial state overlaps by {mo:.3e}")));
+            return Err(EngineError::Setup(format!(
+                "initial state overlaps by {mo:.3e}"
+            )));
         }
         for i in 0..n {
             sim.predict_full(i);
@@ -540,7 +558,11 @@ impl<const G: bool, const W: u8, const MIX: bool, const INEL: bool, const TC: bo
             if !bottom {
                 // Down: the later root of z + vz t − g t²/2 = zlo (always exists).
                 let disc = d.vz * d.vz + 2.0 * self.g * (d.z - zlo);
-                let t = if disc <= 0.0 { 0.0 } else { ((d.vz + disc.sqrt()) / self.g).max(0.0) };
+                let t = if disc <= 0.0 {
+                    0.0
+                } else {
+                    ((d.vz + disc.sqrt()) / self.g).max(0.0)
+                };
                 best = min_ev(best, (t, K_ZM));
             }
         } else if d.vz > 0.0 {
@@ -552,7 +574,10 @@ impl<const G: bool, const W: u8, const MIX: bool, const INEL: bool, const TC: bo
             let r = self.rad_of(d.sp);
             match W {
                 W_STATIC => {
-                    best = min_ev(best, (roots::gap_time(d.z - r, d.vz, 0.5 * self.g), K_FLOOR));
+                    best = min_ev(
+                        best,
+                        (roots::gap_time(d.z - r, d.vz, 0.5 * self.g), K_FLOOR),
+                    );
                 }
                 W_BIPARABOLIC => {
                     let (y, u, a) = self.floor_state(self.now);
@@ -668,7 +693,9 @@ impl<const G: bool, const W: u8, const MIX: bool, const INEL: bool, const TC: bo
                     self.predict_full(i);
                 }
                 _ => {
-                    return Err(EngineError::Stalled(format!("disk {i} popped with no event")));
+                    return Err(EngineError::Stalled(format!(
+                        "disk {i} popped with no event"
+                    )));
                 }
             }
         }
@@ -827,7 +854,11 @@ impl<const G: bool, const W: u8, const MIX: bool, const INEL: bool, const TC: bo
         let e = self.ev[i];
         let valid = e.partner != NONE && self.d[e.partner as usize].ctr == e.pctr;
         let (to, k) = self.predict_other(i);
-        let mut best = if valid { (e.tp - self.now, e.partner) } else { (NEVER, NONE) };
+        let mut best = if valid {
+            (e.tp - self.now, e.partner)
+        } else {
+            (NEVER, NONE)
+        };
         if valid || e.partner == NONE {
             for s in -1..=1 {
                 let nc = if dc != 0 {
@@ -845,7 +876,11 @@ impl<const G: bool, const W: u8, const MIX: bool, const INEL: bool, const TC: bo
             tp: now + best.0,
             to: now + to,
             partner: best.1,
-            pctr: if best.1 != NONE { self.d[best.1 as usize].ctr } else { 0 },
+            pctr: if best.1 != NONE {
+                self.d[best.1 as usize].ctr
+            } else {
+                0
+            },
             kind: k,
         };
         self.push(i);
@@ -943,7 +978,11 @@ impl<const G: bool, const W: u8, const MIX: bool, const INEL: bool, const TC: bo
                         W_BIPARABOLIC => self.floor.biparabolic_state(t, self.phase_k),
                         _ => (0.0, 0.0, 0.0),
                     };
-                    let r = if MIX { self.rad[d.sp as usize] } else { self.r0 };
+                    let r = if MIX {
+                        self.rad[d.sp as usize]
+                    } else {
+                        self.r0
+                    };
                     (d.x + d.vx * tau, y + r, d.vx, v)
                 } else if G {
                     (
@@ -957,7 +996,11 @@ impl<const G: bool, const W: u8, const MIX: bool, const INEL: bool, const TC: bo
                 }
             };
             f.x[i] = x.rem_euclid(self.lx);
-            f.z[i] = if W == W_PERIODIC { z.rem_euclid(self.lz) } else { z };
+            f.z[i] = if W == W_PERIODIC {
+                z.rem_euclid(self.lz)
+            } else {
+                z
+            };
             f.vx[i] = vx;
             f.vz[i] = vz;
             f.species[i] = self.d[i].sp;
@@ -1064,7 +1107,11 @@ fn min_ev(a: (f64, u8), b: (f64, u8)) -> (f64, u8) {
 pub trait Simulation {
     /// Run until `t_end`, calling `on_sample` at every sample (scheduled by
     /// [`Simulation::schedule_samples`]).
-    fn run_until(&mut self, t_end: f64, on_sample: &mut dyn FnMut(&Frame)) -> Result<(), EngineError>;
+    fn run_until(
+        &mut self,
+        t_end: f64,
+        on_sample: &mut dyn FnMut(&Frame),
+    ) -> Result<(), EngineError>;
     /// Process exactly `n` events (system events included).
     fn run_events(&mut self, n: u64) -> Result<(), EngineError>;
     fn schedule_samples(&mut self, first: f64, interval: f64, count: u64);
@@ -1081,10 +1128,20 @@ pub trait Simulation {
     fn variant(&self) -> String;
 }
 
-impl<const G: bool, const W: u8, const MIX: bool, const INEL: bool, const TC: bool, const REST: bool>
-    Simulation for Sim<G, W, MIX, INEL, TC, REST>
+impl<
+        const G: bool,
+        const W: u8,
+        const MIX: bool,
+        const INEL: bool,
+        const TC: bool,
+        const REST: bool,
+    > Simulation for Sim<G, W, MIX, INEL, TC, REST>
 {
-    fn run_until(&mut self, t_end: f64, on_sample: &mut dyn FnMut(&Frame)) -> Result<(), EngineError> {
+    fn run_until(
+        &mut self,
+        t_end: f64,
+        on_sample: &mut dyn FnMut(&Frame),
+    ) -> Result<(), EngineError> {
         self.t_end = t_end;
         self.update_sys();
         let before = self.stats.samples;

@@ -298,7 +298,7 @@ fn moving_floor_engines_agree_on_bounces() {
     for waveform in ["biparabolic", "sine"] {
         let s = scene_with(
             &floor_scene_text(waveform),
-            &["gravity=1.0", "run.sampling=1.0"],
+            &["gravity=1.0", "run.sampling=1.0", "collapse.tc=1e-4"],
         );
         let mut st = Frame::default();
         for (sp, x) in [(0u8, 3.0), (1u8, 8.0)] {

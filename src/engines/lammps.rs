@@ -247,7 +247,7 @@ mod tests {
 
     #[test]
     fn sine_floor_uses_a_sine() {
-        let s = scene_with(MIX, &["floor.waveform=sine"]);
+        let s = scene_with(MIX, &["floor.waveform=sine", "collapse.tc=1e-4"]);
         let d = deck(&s);
         assert!(
             d.contains("variable floor_y equal 0.01*sin(100*time)"),

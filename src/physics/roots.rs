@@ -195,7 +195,13 @@ pub fn pair_time_accel(dx: f64, dz: f64, vx: f64, vz: f64, q: f64, sig2: f64, tm
     if lo >= hi {
         return NEVER;
     }
-    let c = [c0, c1, vx * vx + vz * vz + 2.0 * dz * q, 2.0 * vz * q, q * q];
+    let c = [
+        c0,
+        c1,
+        vx * vx + vz * vz + 2.0 * dz * q,
+        2.0 * vz * q,
+        q * q,
+    ];
     let dc = [c[1], 2.0 * c[2], 3.0 * c[3], 4.0 * c[4]];
     let mut roots = [0.0; 4];
     let nr = poly_roots_into(&c, lo, hi, &mut roots);
@@ -204,7 +210,11 @@ pub fn pair_time_accel(dx: f64, dz: f64, vx: f64, vz: f64, q: f64, sig2: f64, tm
         // Touching and (for now) opening, but the relative acceleration may turn the
         // motion around before they part: then they meet when the approach begins, i.e.
         // at the first maximum of f reached while f ≤ 0.
-        let parted = roots[..nr].iter().cloned().find(|&t| slope(t) > 0.0).unwrap_or(NEVER);
+        let parted = roots[..nr]
+            .iter()
+            .cloned()
+            .find(|&t| slope(t) > 0.0)
+            .unwrap_or(NEVER);
         let mut crit = [0.0; 4];
         let ncr = poly_roots_into(&dc, lo, hi, &mut crit);
         let turn = crit[..ncr]
@@ -217,7 +227,11 @@ pub fn pair_time_accel(dx: f64, dz: f64, vx: f64, vz: f64, q: f64, sig2: f64, tm
         }
     }
     // A closing crossing: f goes from + to −.
-    roots[..nr].iter().cloned().find(|&t| slope(t) < 0.0).unwrap_or(NEVER)
+    roots[..nr]
+        .iter()
+        .cloned()
+        .find(|&t| slope(t) < 0.0)
+        .unwrap_or(NEVER)
 }
 
 /// First time in [0, tmax) at which a disk in free flight (gap to a sine floor
@@ -367,9 +381,15 @@ mod brute {
                 }
             }
             if tb.is_finite() {
-                assert!(t <= tb + 1e-9 && t > tb - 2e-4, "case {case}: solver {t} march {tb} ({dx},{dz},{vx},{vz},{q})");
+                assert!(
+                    t <= tb + 1e-9 && t > tb - 2e-4,
+                    "case {case}: solver {t} march {tb} ({dx},{dz},{vx},{vz},{q})"
+                );
             } else {
-                assert!(!t.is_finite() || t > 19.99 - 1e-3, "case {case}: solver {t} but march none");
+                assert!(
+                    !t.is_finite() || t > 19.99 - 1e-3,
+                    "case {case}: solver {t} but march none"
+                );
             }
         }
     }

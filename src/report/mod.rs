@@ -71,7 +71,12 @@ pub fn summary(scene: &Scene, obs: &Observables, info: &EngineInfo) -> Value {
 }
 
 /// Write a run's outputs into `dir` (created if needed).
-pub fn write_run(dir: &Path, scene: &Scene, obs: &Observables, info: &EngineInfo) -> Result<Value, OutputError> {
+pub fn write_run(
+    dir: &Path,
+    scene: &Scene,
+    obs: &Observables,
+    info: &EngineInfo,
+) -> Result<Value, OutputError> {
     std::fs::create_dir_all(dir).map_err(|e| OutputError::io(dir, e))?;
     write_profiles_csv(&dir.join("profiles.csv"), obs, scene)?;
     write_gr_csv(&dir.join("gr.csv"), obs.gr())?;

@@ -164,7 +164,7 @@ impl Scene {
     pub fn from_str(text: &str, file: &str, sets: &[String]) -> Result<Scene, SceneError> {
         let mut value: toml::Value = toml::from_str(text).map_err(|e| SceneError::Parse {
             file: file.to_string(),
-            msg: e.to_string().trim().replace('\n', " ").replace("  ", " "),
+            msg: one_line_toml_error(&e.to_string()),
         })?;
         for s in sets {
             apply_set(&mut value, s)?;
@@ -173,8 +173,20 @@ impl Scene {
             let key = e.path().to_string();
             SceneError::Key {
                 file: file.to_string(),
-                key: if key == "." { "(top level)".into() } else { key },
-                msg: e.into_inner().to_string(),
+                key: if key == "." {
+                    "(top level)".into()
+                } else {
+                    key
+                },
+                // The TOML deserializer appends "\nin `KEY`": the key is already named.
+                msg: e
+                    .into_inner()
+                    .to_string()
+                    .lines()
+                    .next()
+                    .unwrap_or("")
+                    .trim_end()
+                    .to_string(),
             }
         })?;
         validate(raw, file)
@@ -283,7 +295,10 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
     if raw.version != 1 {
         return Err(bad(
             "version",
-            format!("unsupported scene version {}; this nutcracker reads version 1", raw.version),
+            format!(
+                "unsupported scene version {}; this nutcracker reads version 1",
+                raw.version
+            ),
         ));
     }
     let width = pos("box.width", raw.box_.width)?;
@@ -361,11 +376,17 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
                         ));
                     }
                 }
-                (0.0, f.omega.map(|w| pos("floor.omega", w)).transpose()?.unwrap_or(1.0))
+                (
+                    0.0,
+                    f.omega
+                        .map(|w| pos("floor.omega", w))
+                        .transpose()?
+                        .unwrap_or(1.0),
+                )
             } else {
-                let a = f.amplitude.ok_or_else(|| {
-                    bad("floor.amplitude", "required for a moving floor".into())
-                })?;
+                let a = f
+                    .amplitude
+                    .ok_or_else(|| bad("floor.amplitude", "required for a moving floor".into()))?;
                 if !(a.is_finite() && a >= 0.0) {
                     return Err(bad(
                         "floor.amplitude",
@@ -393,7 +414,10 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
     }
 
     if raw.species.is_empty() {
-        return Err(bad("species", "at least one [[species]] is required".into()));
+        return Err(bad(
+            "species",
+            "at least one [[species]] is required".into(),
+        ));
     }
     if raw.species.len() > 8 {
         return Err(bad("species", "at most 8 species are supported".into()));
@@ -401,17 +425,27 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
     let mut species = Vec::new();
     for (i, s) in raw.species.iter().enumerate() {
         let k = |f: &str| format!("species[{i}].{f}");
-        if s.name.is_empty() || s.name.chars().any(|c| !c.is_ascii_alphanumeric() && c != '_') {
+        if s.name.is_empty()
+            || s.name
+                .chars()
+                .any(|c| !c.is_ascii_alphanumeric() && c != '_')
+        {
             return Err(bad(
                 &k("name"),
                 format!("`{}` is not a valid name (letters, digits, _)", s.name),
             ));
         }
         if species.iter().any(|o: &Species| o.name == s.name) {
-            return Err(bad(&k("name"), format!("duplicate species name `{}`", s.name)));
+            return Err(bad(
+                &k("name"),
+                format!("duplicate species name `{}`", s.name),
+            ));
         }
         if s.count <= 0 {
-            return Err(bad(&k("count"), format!("must be a positive integer, got {}", s.count)));
+            return Err(bad(
+                &k("count"),
+                format!("must be a positive integer, got {}", s.count),
+            ));
         }
         species.push(Species {
             name: s.name.clone(),
@@ -466,7 +500,12 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
     // The simulator puts disks to rest on a static or bi-parabolic inelastic floor, but
     // not on a sine floor: there, only the TC model stops the infinite bounce sequence.
     if let Some(f) = &floor {
-        if gravity > 0.0 && f.moving() && f.waveform == Waveform::Sine && f.restitution < 1.0 && tc == 0.0 {
+        if gravity > 0.0
+            && f.moving()
+            && f.waveform == Waveform::Sine
+            && f.restitution < 1.0
+            && tc == 0.0
+        {
             return Err(bad(
                 "collapse.tc",
                 format!(
@@ -506,7 +545,10 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
     };
 
     let r = &raw.run;
-    let sigma_min = species.iter().map(|s| s.diameter).fold(f64::INFINITY, f64::min);
+    let sigma_min = species
+        .iter()
+        .map(|s| s.diameter)
+        .fold(f64::INFINITY, f64::min);
     let run = Run {
         warmup: nonneg("run.warmup", r.warmup)?,
         sampling: nonneg("run.sampling", r.sampling)?,
@@ -551,12 +593,21 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
     }
     let (region_h, what) = match (top, init.height) {
         (Top::Periodic { height }, _) => (height, "box.height"),
-        (Top::Wall { height }, None) => (height - floor.as_ref().map_or(0.0, |f| f.amplitude), "box.height"),
+        (Top::Wall { height }, None) => (
+            height - floor.as_ref().map_or(0.0, |f| f.amplitude),
+            "box.height",
+        ),
         (_, Some(h)) => (h, "init.height"),
         (Top::Open, None) => (f64::INFINITY, "init.height"),
     };
     if region_h.is_finite() {
-        let cap = lattice_capacity(width, region_h, smax, init.spacing, matches!(top, Top::Periodic { .. }));
+        let cap = lattice_capacity(
+            width,
+            region_h,
+            smax,
+            init.spacing,
+            matches!(top, Top::Periodic { .. }),
+        );
         if n > cap {
             return Err(bad(
                 what,
@@ -569,7 +620,10 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
     }
     if let (Top::Wall { height }, Some(h)) = (top, init.height) {
         if h > height {
-            return Err(bad("init.height", format!("{h} exceeds box.height {height}")));
+            return Err(bad(
+                "init.height",
+                format!("{h} exceeds box.height {height}"),
+            ));
         }
     }
 
@@ -605,4 +659,18 @@ pub fn lattice_capacity(w: f64, h: f64, smax: f64, spacing: f64, periodic: bool)
         ((h - smax) / s).floor() as usize + usize::from(h >= smax)
     };
     cols * rows
+}
+
+/// "TOML parse error at line L, column C" plus the reason, without the source excerpt.
+fn one_line_toml_error(msg: &str) -> String {
+    let mut lines = msg.lines().map(str::trim).filter(|l| !l.is_empty());
+    let head = lines.next().unwrap_or("TOML parse error").to_string();
+    let rest: Vec<&str> = lines
+        .filter(|l| !l.contains('|') && !l.starts_with('^'))
+        .collect();
+    if rest.is_empty() {
+        head
+    } else {
+        format!("{head}: {}", rest.join("; "))
+    }
 }

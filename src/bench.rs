@@ -1,0 +1,122 @@
+//! `nutcracker bench`: collisions per second and bytes per disk of the event loop, for
+//! the fig1b scene and for elastic disks in a periodic box at packing 0.3 and 0.7,
+//! N = 10³ … 10⁶, with both event queues. Each point is the median of repeated runs,
+//! measured in one process so ratios are side by side. Writes CSV with the machine.
+
+use crate::engine::{self, QueueKind, SimOptions};
+use crate::scene::Scene;
+use std::fmt::Write as _;
+use std::path::Path;
+
+pub struct Point {
+    pub case: String,
+    pub n: usize,
+    pub queue: QueueKind,
+    pub collisions_per_s: f64,
+    pub events_per_s: f64,
+    pub bytes_per_disk: f64,
+    pub code_path: String,
+}
+
+fn periodic(n: usize, packing: f64) -> Scene {
+    let l = (n as f64 * std::f64::consts::FRAC_PI_4 / packing).sqrt();
+    let text = format!(
+        "version = 1\nname = \"bench\"\n[box]\nwidth = {l}\nheight = {l}\ntop = \"periodic\"\n[[species]]\nname = \"A\"\ncount = {n}\ndiameter = 1.0\nmass = 1.0\nrestitution = 1.0\n[init]\nspacing = 1.0\n[run]\nwarmup = 0.0\nsampling = 1.0\ninterval = 0.01\nblocks = 2\n"
+    );
+    Scene::from_str(&text, "bench", &[]).expect("bench scene is valid")
+}
+
+/// Median collisions/s over `reps` runs of `events` events after `warm` events.
+fn measure(scene: &Scene, queue: QueueKind, warm: u64, events: u64, reps: usize) -> Point {
+    let init = engine::init::initial_state(scene);
+    let mut rates = Vec::new();
+    let mut erates = Vec::new();
+    let mut bytes = 0;
+    let mut path = String::new();
+    for _ in 0..reps {
+        let mut sim = engine::build(
+            scene,
+            &init,
+            SimOptions {
+                queue,
+                ..Default::default()
+            },
+        )
+        .expect("bench scene builds");
+        sim.run_events(warm).expect("warm-up runs");
+        let s0 = sim.stats();
+        let t = std::time::Instant::now();
+        sim.run_events(events).expect("bench runs");
+        let dt = t.elapsed().as_secs_f64();
+        let s1 = sim.stats();
+        rates.push((s1.collisions - s0.collisions) as f64 / dt);
+        erates.push((s1.events.total() - s0.events.total()) as f64 / dt);
+        bytes = sim.bytes();
+        path = sim.variant();
+    }
+    let med = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    Point {
+        case: scene.name.clone(),
+        n: scene.n_total(),
+        queue,
+        collisions_per_s: med(&mut rates),
+        events_per_s: med(&mut erates),
+        bytes_per_disk: bytes as f64 / scene.n_total() as f64,
+        code_path: path,
+    }
+}
+
+pub fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown cpu".into());
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    format!("{cpu}; {cores} cores; single-threaded event loop")
+}
+
+/// Run the benchmark. `fig1b` is the reference scene; `max_n` caps the periodic sizes.
+pub fn run(fig1b: &Scene, max_n: usize, reps: usize, out: &Path) -> std::io::Result<Vec<Point>> {
+    let mut pts = Vec::new();
+    let mut f = fig1b.clone();
+    f.name = "fig1b".into();
+    for q in [QueueKind::Tree, QueueKind::Heap] {
+        pts.push(measure(&f, q, 2_000_000, 3_000_000, reps));
+    }
+    for &eta in &[0.3, 0.7] {
+        let mut n = 1000;
+        while n <= max_n {
+            let mut s = periodic(n, eta);
+            s.name = format!("elastic-periodic-{eta}");
+            let queues: &[QueueKind] = if n <= 10_000 {
+                &[QueueKind::Tree, QueueKind::Heap]
+            } else {
+                &[QueueKind::Tree]
+            };
+            for &q in queues {
+                let warm = (2 * n as u64).max(500_000);
+                pts.push(measure(&s, q, warm, 3_000_000.max(n as u64 * 3), reps));
+            }
+            n *= 10;
+        }
+    }
+    let mut csv = format!("# machine: {}\n# nutcracker {}\ncase,n,queue,collisions_per_s,events_per_s,bytes_per_disk,code_path\n", machine(), crate::VERSION);
+    for p in &pts {
+        let _ = writeln!(
+            csv,
+            "{},{},{:?},{:.0},{:.0},{:.1},\"{}\"",
+            p.case, p.n, p.queue, p.collisions_per_s, p.events_per_s, p.bytes_per_disk, p.code_path
+        );
+    }
+    crate::observe::output::atomic_write(out, csv.as_bytes()).map_err(std::io::Error::other)?;
+    Ok(pts)
+}

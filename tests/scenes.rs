@@ -1,0 +1,337 @@
+//! Scenes: every bad scene in `tests/scenes/bad/` is refused with the message its first
+//! line names (`# error: <substring>`), the command line reports bad scenes and bad
+//! `--set` overrides as one line with exit code 2, every reference scene loads, and
+//! `--set` overrides reach the loaded scene by dotted path, array index and species name.
+
+use nutcracker::scene::{Scene, Top, Waveform};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The `.toml` files of a directory of the crate, sorted by name.
+fn tomls(dir: &str) -> Vec<PathBuf> {
+    let dir = root().join(dir);
+    let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().and_then(|e| e.to_str()) == Some("toml"))
+        .collect();
+    v.sort();
+    v
+}
+
+fn name(p: &Path) -> String {
+    p.file_name().unwrap().to_string_lossy().into_owned()
+}
+
+/// The expected message substring of a bad scene: its first line, `# error: <substring>`.
+fn expected(p: &Path) -> Result<String, String> {
+    let text = std::fs::read_to_string(p).map_err(|e| e.to_string())?;
+    let first = text.lines().next().unwrap_or("");
+    match first.strip_prefix("# error: ") {
+        Some(w) if !w.trim().is_empty() => Ok(w.trim_end().to_string()),
+        _ => Err(format!(
+            "first line is not `# error: <substring>`: {first:?}"
+        )),
+    }
+}
+
+fn fig1b() -> PathBuf {
+    root().join("reference/scenes/fig1b.toml")
+}
+
+fn load_with(sets: &[&str]) -> Scene {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    Scene::load(&fig1b(), &sets).unwrap_or_else(|e| panic!("{sets:?}: {e}"))
+}
+
+#[test]
+fn bad_scenes_are_refused_with_their_message() {
+    let files = tomls("tests/scenes/bad");
+    assert!(files.len() >= 20, "only {} bad scenes", files.len());
+    let mut problems = Vec::new();
+    for f in &files {
+        let want = match expected(f) {
+            Ok(w) => w,
+            Err(e) => {
+                problems.push(format!("{}: {e}", name(f)));
+                continue;
+            }
+        };
+        match Scene::load(f, &[]) {
+            Ok(_) => problems.push(format!(
+                "{}: loaded, but should fail with `{want}`",
+                name(f)
+            )),
+            Err(e) => {
+                let msg = e.to_string();
+                if !msg.contains(&want) {
+                    problems.push(format!("{}: expected `{want}`\n    got `{msg}`", name(f)));
+                } else if !msg.contains(&name(f)) {
+                    problems.push(format!(
+                        "{}: the message does not name the file: `{msg}`",
+                        name(f)
+                    ));
+                }
+            }
+        }
+    }
+    assert!(
+        problems.is_empty(),
+        "{} of {} bad scenes misbehave:\n  {}",
+        problems.len(),
+        files.len(),
+        problems.join("\n  ")
+    );
+}
+
+/// The CLI prints an error as one line; so must every scene error be one line.
+#[test]
+fn bad_scene_messages_are_one_line() {
+    let mut problems = Vec::new();
+    for f in tomls("tests/scenes/bad") {
+        if let Err(e) = Scene::load(&f, &[]) {
+            let msg = e.to_string();
+            if msg.contains('\n') {
+                problems.push(format!("{}: {msg:?}", name(&f)));
+            }
+        }
+    }
+    assert!(
+        problems.is_empty(),
+        "{} scene errors span several lines:\n  {}",
+        problems.len(),
+        problems.join("\n  ")
+    );
+}
+
+/// Run the built binary; returns (exit code, stdout, stderr).
+fn cli(args: &[&str]) -> (Option<i32>, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_nutcracker"))
+        .args(args)
+        .env("RUST_BACKTRACE", "1")
+        .output()
+        .expect("run nutcracker");
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn cli_reports_bad_input_in_one_line_with_exit_code_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let out = out.to_str().unwrap();
+    let bad = root().join("tests/scenes/bad/count-negative.toml");
+    let bad = bad.to_str().unwrap();
+    let good = fig1b();
+    let good = good.to_str().unwrap();
+    // The guards keep a run short should a mistake ever go unnoticed.
+    let guard = [
+        "--set",
+        "run.warmup=0",
+        "--set",
+        "run.sampling=0",
+        "--quiet",
+    ];
+    let run = |extra: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> = ["run", good, "--out", out]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        v.extend(guard.iter().map(|s| s.to_string()));
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            ["run", bad, "--out", out]
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+            "species[1].count",
+        ),
+        (run(&["--set", "run.warmupp=1"]), "run.warmupp"),
+        (run(&["--set", "box.width=abc"]), "box.width"),
+        (run(&["--set", "box.width"]), "box.width"),
+        (run(&["--set", "species.C.mass=2"]), "species.C.mass"),
+        (run(&["--set", "species.5.mass=2"]), "species.5.mass"),
+        (
+            ["gen", "lammps", good, "--set", "box.width=abc", "-o", out]
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+            "box.width",
+        ),
+    ];
+    let mut problems = Vec::new();
+    for (args, key) in &cases {
+        let argv: Vec<&str> = args.iter().map(String::as_str).collect();
+        let (code, stdout, stderr) = cli(&argv);
+        let what = format!("nutcracker {}", argv.join(" "));
+        let mut p = Vec::new();
+        if code != Some(2) {
+            p.push(format!("exit code {code:?}, expected 2"));
+        }
+        let msg = stderr.trim_end();
+        if msg.lines().count() != 1 {
+            p.push(format!(
+                "{} lines on stderr, expected one",
+                msg.lines().count()
+            ));
+        }
+        if !msg.contains(key) {
+            p.push(format!("stderr does not name `{key}`"));
+        }
+        if ["panicked", "backtrace", "RUST_BACKTRACE"]
+            .iter()
+            .any(|w| msg.contains(w))
+        {
+            p.push("stderr shows a panic".into());
+        }
+        if !stdout.is_empty() {
+            p.push(format!("stdout is not empty: {stdout:?}"));
+        }
+        if !p.is_empty() {
+            problems.push(format!("{what}: {}\n    stderr: {stderr:?}", p.join("; ")));
+        }
+    }
+    assert!(
+        !Path::new(out).join("summary.json").exists(),
+        "a refused run wrote output"
+    );
+    assert!(problems.is_empty(), "\n  {}", problems.join("\n  "));
+}
+
+#[test]
+fn reference_scenes_load() {
+    let files = tomls("reference/scenes");
+    assert!(files.len() >= 5, "{files:?}");
+    let mut problems = Vec::new();
+    for f in &files {
+        match Scene::load(f, &[]) {
+            Ok(s) => {
+                let stem = f.file_stem().unwrap().to_string_lossy();
+                if s.name != stem {
+                    problems.push(format!(
+                        "{}: name `{}` differs from the file stem",
+                        name(f),
+                        s.name
+                    ));
+                }
+                if s.n_total() == 0 || s.floor.is_none() {
+                    problems.push(format!("{}: no disks or no floor", name(f)));
+                }
+            }
+            Err(e) => problems.push(e.to_string()),
+        }
+    }
+    assert!(problems.is_empty(), "\n  {}", problems.join("\n  "));
+}
+
+#[test]
+fn set_overrides_by_dotted_path() {
+    let s0 = load_with(&[]);
+    let s = load_with(&[
+        "box.width=60",
+        "gravity=0.2",
+        "floor.omega=50",
+        "floor.waveform=sine",
+        "init.spacing=1.2",
+        "dem.kn=2e6",
+        "run.blocks=10",
+    ]);
+    assert_eq!(s.width, 60.0);
+    assert_eq!(s.gravity, 0.2);
+    let f = s.floor.as_ref().unwrap();
+    assert_eq!(f.omega, 50.0);
+    assert_eq!(f.waveform, Waveform::Sine);
+    assert_eq!(f.amplitude, 0.01, "untouched keys keep their value");
+    assert_eq!(s.init.spacing, 1.2);
+    assert_eq!(s.dem.kn, 2e6);
+    assert_eq!(s.run.blocks, 10);
+    assert_eq!(s.top, Top::Open);
+    assert_ne!(s.hash, s0.hash, "overrides change the scene hash");
+    assert_eq!(s0.hash, load_with(&[]).hash, "the hash is stable");
+    // A missing table is created; the last override of a key wins.
+    let s = load_with(&[
+        "box.top=wall",
+        "box.height=80",
+        "gravity=0.1",
+        "gravity=0.3",
+    ]);
+    assert_eq!(s.top, Top::Wall { height: 80.0 });
+    assert_eq!(s.gravity, 0.3);
+    let s = Scene::from_str(
+        &std::fs::read_to_string(fig1b())
+            .unwrap()
+            .replace("[collapse]\ntc = 1e-4\n", ""),
+        "no-collapse",
+        &["collapse.tc=2e-4".to_string()],
+    )
+    .unwrap();
+    assert_eq!(s.tc, 2e-4);
+}
+
+#[test]
+fn set_overrides_species_by_index() {
+    let s = load_with(&["species.1.restitution=0.6"]);
+    assert_eq!(s.species[1].name, "B");
+    assert_eq!(s.species[1].restitution, 0.6);
+    assert_eq!(s.species[0].restitution, 1.0, "species A untouched");
+    assert_eq!(s.pair_restitution[1][1], 0.6);
+    // Unpaired species mix by the mean: (1 + 0.6) / 2.
+    assert!((s.pair_restitution[0][1] - 0.8).abs() < 1e-15);
+    assert_eq!(s.pair_restitution[1][0], s.pair_restitution[0][1]);
+    let s = load_with(&["species.0.count=600"]);
+    assert_eq!((s.species[0].count, s.species[1].count), (600, 40));
+}
+
+#[test]
+fn set_overrides_species_by_name() {
+    let s = load_with(&["species.B.mass=2"]);
+    assert_eq!(
+        s.species[1].mass, 2.0,
+        "an integer literal sets a float key"
+    );
+    assert_eq!(s.species[0].mass, 1.0, "species A untouched");
+    let s = load_with(&["species.A.diameter=0.9", "species.B.count=20"]);
+    assert_eq!(s.species[0].diameter, 0.9);
+    assert_eq!(s.species[1].count, 20);
+    assert_eq!(s.n_total(), 660);
+    // Index and name address the same element.
+    assert_eq!(
+        load_with(&["species.B.restitution=0.4"]).hash,
+        load_with(&["species.1.restitution=0.4"]).hash
+    );
+}
+
+#[test]
+fn set_mistakes_are_refused_naming_the_override() {
+    let cases = [
+        ("run.warmupp=1", "run.warmupp"),
+        ("box.width=abc", "box.width"),
+        ("box.width", "--set box.width: expected KEY=VALUE"),
+        ("=1", "empty key"),
+        ("species.C.mass=2", "no element named `C`"),
+        ("species.5.mass=2", "index 5 out of range (length 2)"),
+        ("box.width.x=1", "`box.width` is a value, not a table"),
+        ("species.B.restitution=1.5", "species[1].restitution"),
+    ];
+    let mut problems = Vec::new();
+    for (set, want) in cases {
+        match Scene::load(&fig1b(), &[set.to_string()]) {
+            Ok(_) => problems.push(format!("--set {set}: accepted")),
+            Err(e) if !e.to_string().contains(want) => {
+                problems.push(format!("--set {set}: expected `{want}`, got `{e}`"))
+            }
+            Err(_) => {}
+        }
+    }
+    assert!(problems.is_empty(), "\n  {}", problems.join("\n  "));
+}
