@@ -212,3 +212,62 @@ fn absent_effects_create_no_events() {
         v["events"]["phase"].as_u64().unwrap() > 0 && v["events"]["floor"].as_u64().unwrap() > 0
     );
 }
+
+/// Whether a DEM engine can run here: skip locally with a reason, fail under CI.
+fn engine_available(e: nutcracker::engines::Engine) -> bool {
+    match nutcracker::engines::runner::find_binary(e, None) {
+        Ok(_) => true,
+        Err(err) => {
+            assert!(
+                std::env::var_os("CI").is_none(),
+                "CI is set but {e} is missing: {err}"
+            );
+            eprintln!("skipping {e} run: {err}");
+            false
+        }
+    }
+}
+
+/// A short fig1b run through each DEM engine parses into profiles whose integrals give
+/// the particle count of each species, through the same observables code as the EDMD.
+#[test]
+fn fig1b_through_each_engine_gives_the_right_counts() {
+    use nutcracker::engines::Engine;
+    for e in [Engine::Lammps, Engine::Liggghts] {
+        if !engine_available(e) {
+            continue;
+        }
+        let s = ref_scene(
+            "fig1b",
+            &[
+                "run.warmup=0.2",
+                "run.sampling=0.4",
+                "run.interval=0.05",
+                "run.blocks=2",
+            ],
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let (obs, info) = run::run(&s, Which::Dem(e), dir.path(), &Default::default())
+            .unwrap_or_else(|err| panic!("{e}: {err}"));
+        assert_eq!(obs.n_frames, 8, "{e}: samples");
+        for (k, sp) in s.species.iter().enumerate() {
+            let integral = obs.density_integral(k);
+            assert!(
+                (integral - sp.count as f64).abs() < 1e-9 * sp.count as f64,
+                "{e}: ∫n_{} L dz = {integral}, N = {}",
+                sp.name,
+                sp.count
+            );
+        }
+        println!(
+            "{e}: {} in {:.1} s wall",
+            info.engine_version, info.wall_seconds
+        );
+        assert!(
+            info.engine_version
+                .to_lowercase()
+                .contains(&e.name().to_lowercase())
+                || !info.engine_version.is_empty()
+        );
+    }
+}
