@@ -461,6 +461,24 @@ impl<
         d.t = self.now;
     }
 
+    /// Minimum-image separation (periodic in x; in z too for a periodic box).
+    #[inline(always)]
+    fn min_image(&self, mut dx: f64, mut dz: f64) -> (f64, f64) {
+        if dx > 0.5 * self.lx {
+            dx -= self.lx;
+        } else if dx < -0.5 * self.lx {
+            dx += self.lx;
+        }
+        if W == W_PERIODIC {
+            if dz > 0.5 * self.lz {
+                dz -= self.lz;
+            } else if dz < -0.5 * self.lz {
+                dz += self.lz;
+            }
+        }
+        (dx, dz)
+    }
+
     // ---- prediction ----
     /// Earliest collision of disk i (already at `now`) with disks in cell c; updates best.
     #[inline(always)]
@@ -471,20 +489,7 @@ impl<
             let ju = j as usize;
             if ju != i {
                 let (xj, zj, vxj, vzj) = self.at(ju, self.now);
-                let mut dx = xj - di.x;
-                if dx > 0.5 * self.lx {
-                    dx -= self.lx;
-                } else if dx < -0.5 * self.lx {
-                    dx += self.lx;
-                }
-                let mut dz = zj - di.z;
-                if W == W_PERIODIC {
-                    if dz > 0.5 * self.lz {
-                        dz -= self.lz;
-                    } else if dz < -0.5 * self.lz {
-                        dz += self.lz;
-                    }
-                }
+                let (dx, dz) = self.min_image(xj - di.x, zj - di.z);
                 let s2 = self.sig2_of(di.sp, self.d[ju].sp);
                 let t = if REST && (di.resting || self.d[ju].resting) {
                     let q = 0.5 * (self.acc_of(ju) - self.acc_of(i));
@@ -612,10 +617,8 @@ impl<
 
     /// Floor event of disk i in the current half period only (used at a phase switch).
     fn predict_floor_only(&self, i: usize) -> f64 {
-        let d = self.d[i];
-        let (x, z, vx, vz) = self.at(i, self.now);
-        let _ = (x, vx);
-        let r = self.rad_of(d.sp);
+        let (_, z, _, vz) = self.at(i, self.now);
+        let r = self.rad_of(self.d[i].sp);
         let (y, u, a) = self.floor_state(self.now);
         let t = roots::gap_time(z - r - y, vz - u, 0.5 * (self.g + a));
         if self.now + t < self.next_phase {
@@ -709,20 +712,7 @@ impl<
         self.advance(i);
         self.advance(j);
         let (si, sj) = (self.d[i].sp, self.d[j].sp);
-        let mut dx = self.d[j].x - self.d[i].x;
-        if dx > 0.5 * self.lx {
-            dx -= self.lx;
-        } else if dx < -0.5 * self.lx {
-            dx += self.lx;
-        }
-        let mut dz = self.d[j].z - self.d[i].z;
-        if W == W_PERIODIC {
-            if dz > 0.5 * self.lz {
-                dz -= self.lz;
-            } else if dz < -0.5 * self.lz {
-                dz += self.lz;
-            }
-        }
+        let (dx, dz) = self.min_image(self.d[j].x - self.d[i].x, self.d[j].z - self.d[i].z);
         let dist = (dx * dx + dz * dz).sqrt();
         let (nx, nz) = (dx / dist, dz / dist);
         let mut un = (self.d[j].vx - self.d[i].vx) * nx + (self.d[j].vz - self.d[i].vz) * nz;
@@ -953,58 +943,32 @@ impl<
     fn sample(&mut self) {
         self.stats.events.sample += 1;
         self.fill_frame();
-        if let Some(mo) = Some(self.max_overlap()) {
-            self.stats.max_overlap = self.stats.max_overlap.max(mo);
-        }
+        self.stats.max_overlap = self.stats.max_overlap.max(self.max_overlap());
         self.stats.samples += 1;
     }
 
     fn fill_frame(&mut self) {
         let t = self.now;
-        let n = self.n;
-        let f = &mut self.frame;
+        let mut f = std::mem::take(&mut self.frame);
         f.t = t;
-        f.x.resize(n, 0.0);
-        f.z.resize(n, 0.0);
-        f.vx.resize(n, 0.0);
-        f.vz.resize(n, 0.0);
-        f.species.resize(n, 0);
-        for i in 0..n {
-            let (x, z, vx, vz) = {
-                let d = &self.d[i];
-                let tau = t - d.t;
-                if REST && d.resting {
-                    let (y, v, _) = match W {
-                        W_BIPARABOLIC => self.floor.biparabolic_state(t, self.phase_k),
-                        _ => (0.0, 0.0, 0.0),
-                    };
-                    let r = if MIX {
-                        self.rad[d.sp as usize]
-                    } else {
-                        self.r0
-                    };
-                    (d.x + d.vx * tau, y + r, d.vx, v)
-                } else if G {
-                    (
-                        d.x + d.vx * tau,
-                        d.z + (d.vz - 0.5 * self.g * tau) * tau,
-                        d.vx,
-                        d.vz - self.g * tau,
-                    )
-                } else {
-                    (d.x + d.vx * tau, d.z + d.vz * tau, d.vx, d.vz)
-                }
-            };
-            f.x[i] = x.rem_euclid(self.lx);
-            f.z[i] = if W == W_PERIODIC {
+        f.x.clear();
+        f.z.clear();
+        f.vx.clear();
+        f.vz.clear();
+        f.species.clear();
+        for i in 0..self.n {
+            let (x, z, vx, vz) = self.at(i, t);
+            f.x.push(x.rem_euclid(self.lx));
+            f.z.push(if W == W_PERIODIC {
                 z.rem_euclid(self.lz)
             } else {
                 z
-            };
-            f.vx[i] = vx;
-            f.vz[i] = vz;
-            f.species[i] = self.d[i].sp;
+            });
+            f.vx.push(vx);
+            f.vz.push(vz);
+            f.species.push(self.d[i].sp);
         }
+        self.frame = f;
     }
 
     /// Largest overlap (relative to σ_ij) and penetration of the floor at `now`.
@@ -1144,7 +1108,6 @@ impl<
     ) -> Result<(), EngineError> {
         self.t_end = t_end;
         self.update_sys();
-        let before = self.stats.samples;
         loop {
             let s0 = self.stats.samples;
             if !self.step()? {
@@ -1154,7 +1117,6 @@ impl<
                 on_sample(&self.frame);
             }
         }
-        let _ = before;
         self.stats.sim_time = self.now;
         Ok(())
     }

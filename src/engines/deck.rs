@@ -430,6 +430,24 @@ pub(crate) fn data_file(
     d
 }
 
+/// The end of every deck, the same in both engines: thermo output, the warm-up run, the
+/// sampling dump (`dump_modify` differs: LIGGGHTS needs a whole-line format) and the
+/// sampling run.
+pub(crate) fn run_section(p: &DeckParams, dump_modify: &str) -> String {
+    let mut s = String::from("\nthermo_style custom step atoms ke\n");
+    s += &format!("thermo {}\nthermo_modify flush yes\n", thermo_every(p));
+    if p.warmup_steps > 0 {
+        s += &format!("run {}\n", p.warmup_steps);
+    }
+    s += &format!(
+        "dump sample all custom {} {} id type x y vx vy\n{dump_modify}\nrun {}\n",
+        p.interval_steps,
+        super::DUMP,
+        p.sampling_steps
+    );
+    s
+}
+
 /// Thermo output interval: about a hundred lines per run.
 pub(crate) fn thermo_every(p: &DeckParams) -> u64 {
     (p.total_steps / 100).max(1)

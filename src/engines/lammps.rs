@@ -7,8 +7,8 @@
 //! LAMMPS manual (pair_style granular, fix wall/gran, fix wall/gran/region, region move);
 //! each verified on this machine (`shared/notes/engines.md`).
 
-use super::deck::{data_file, fnum, sim_box, thermo_every, DeckParams};
-use super::{header, DATA, DUMP, INPUT};
+use super::deck::{data_file, fnum, run_section, sim_box, DeckParams};
+use super::{header, DATA, INPUT};
 use crate::observe::Frame;
 use crate::scene::{Scene, Top, Waveform};
 
@@ -152,19 +152,10 @@ pub(crate) fn files(scene: &Scene, state: &Frame, p: &DeckParams) -> Vec<(String
         ));
     }
     l("fix planar all enforce2d");
-    l("");
-    l("thermo_style custom step atoms ke");
-    l(&format!("thermo {}", thermo_every(p)));
-    l("thermo_modify flush yes");
-    if p.warmup_steps > 0 {
-        l(&format!("run {}", p.warmup_steps));
-    }
-    l(&format!(
-        "dump sample all custom {} {DUMP} id type x y vx vy",
-        p.interval_steps
+    s.push_str(&run_section(
+        p,
+        "dump_modify sample sort id format float %.9g",
     ));
-    l("dump_modify sample sort id format float %.9g");
-    l(&format!("run {}", p.sampling_steps));
     let data = data_file(scene, state, ns, b, 0.5, " # sphere");
     vec![(INPUT.to_string(), s), (DATA.to_string(), data)]
 }

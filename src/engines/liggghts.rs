@@ -8,8 +8,8 @@
 //! strips about 2σ long (one long strip fails the mesh-quality check) with its own
 //! material type, moved by `fix move/mesh ... linear/variable` with the floor velocity.
 
-use super::deck::{data_file, fnum, sim_box, thermo_every, DeckParams};
-use super::{header, DATA, DUMP, FLOOR_STL, INPUT};
+use super::deck::{data_file, fnum, run_section, sim_box, DeckParams};
+use super::{header, DATA, FLOOR_STL, INPUT};
 use crate::observe::Frame;
 use crate::scene::{Scene, Top, Waveform};
 
@@ -199,19 +199,10 @@ pub(crate) fn files(scene: &Scene, state: &Frame, p: &DeckParams) -> Vec<(String
             fnum(height)
         ));
     }
-    l("");
-    l("thermo_style custom step atoms ke");
-    l(&format!("thermo {}", thermo_every(p)));
-    l("thermo_modify flush yes");
-    if p.warmup_steps > 0 {
-        l(&format!("run {}", p.warmup_steps));
-    }
-    l(&format!(
-        "dump sample all custom {} {DUMP} id type x y vx vy",
-        p.interval_steps
+    s.push_str(&run_section(
+        p,
+        "dump_modify sample sort id format \"%d %d %.9g %.9g %.9g %.9g\"",
     ));
-    l("dump_modify sample sort id format \"%d %d %.9g %.9g %.9g %.9g\"");
-    l(&format!("run {}", p.sampling_steps));
 
     let data = data_file(scene, state, n_types, b, zhalf, "");
     let mut files = vec![(INPUT.to_string(), s), (DATA.to_string(), data)];
