@@ -60,6 +60,34 @@ enum Cmd {
         #[arg(long, default_value_t = 3)]
         reps: usize,
     },
+    /// Run the EDMD, LAMMPS and LIGGGHTS on one scene, compare them and write a report.
+    /// Exit code 0: all agree; 1: a discrepancy; 2: an error.
+    Compare {
+        scene: PathBuf,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        /// Comma-separated engines (default: the scene's compare.engines, else all three)
+        #[arg(long, value_delimiter = ',')]
+        engines: Option<Vec<String>>,
+        #[arg(long, short)]
+        out: PathBuf,
+        /// Rerun engines even when a complete run of the same scene hash exists in OUT
+        #[arg(long)]
+        fresh: bool,
+        /// Discrepancy threshold in standard errors (default: compare.tolerance, else 3)
+        #[arg(long)]
+        tolerance: Option<f64>,
+        /// Runs at once (default: the number of cores)
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Print comparison.json on stdout
+        #[arg(long)]
+        json: bool,
+        #[arg(long)]
+        force: bool,
+        #[arg(long, short)]
+        quiet: bool,
+    },
     /// Write the equivalent LAMMPS or LIGGGHTS deck of a scene.
     Gen {
         /// lammps or liggghts
@@ -84,6 +112,55 @@ fn main() {
 
 fn real_main(cli: Cli) -> Result<()> {
     match cli.cmd {
+        Cmd::Compare {
+            scene,
+            sets,
+            engines,
+            out,
+            fresh,
+            tolerance,
+            jobs,
+            json,
+            force,
+            quiet,
+        } => {
+            use nutcracker::compare::harness;
+            let mut opts = harness::Options {
+                engines,
+                tolerance,
+                fresh,
+                progress: !quiet && !json,
+                force,
+                ..Default::default()
+            };
+            if let Some(j) = jobs {
+                opts.jobs = j;
+            }
+            let (c, data) = harness::compare(&scene, &sets, &out, &opts)
+                .with_context(|| format!("comparing {}", scene.display()))?;
+            let text = std::fs::read_to_string(&scene).unwrap_or_default();
+            nutcracker::report::compare::write(&out, &c, &data, &text)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&c)?);
+            } else if !quiet {
+                for e in &c.runs {
+                    let v = e.verdict.as_ref().map(|v| v.label.as_str()).unwrap_or("–");
+                    println!("{:<10} {:>8.1} s  {v}", e.label, e.wall_seconds);
+                }
+                if c.agree {
+                    println!("all engines agree within {} standard errors", c.tolerance);
+                } else {
+                    for d in &c.discrepancies {
+                        println!("DISCREPANCY [{}] {}: {}", d.kind, d.pair, d.detail);
+                    }
+                }
+                println!("report: {}", out.join("report.html").display());
+            }
+            if !c.agree {
+                std::process::exit(1);
+            }
+            Ok(())
+        }
         Cmd::Run {
             scene,
             out,

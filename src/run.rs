@@ -51,6 +51,10 @@ pub struct Options {
     pub dump_every: usize,
     pub force: bool,
     pub progress: bool,
+    /// Draw the progress bar inside this group (several runs at once).
+    pub multi: Option<indicatif::MultiProgress>,
+    /// Name on the progress bar (default: the engine's).
+    pub label: Option<String>,
     pub timeout: std::time::Duration,
 }
 
@@ -61,16 +65,27 @@ impl Default for Options {
             dump_every: 0,
             force: false,
             progress: false,
+            multi: None,
+            label: None,
             timeout: std::time::Duration::from_secs(6 * 3600),
         }
     }
 }
 
-fn bar(total: u64, on: bool, what: &str) -> indicatif::ProgressBar {
+fn bar(
+    total: u64,
+    on: bool,
+    what: &str,
+    multi: Option<&indicatif::MultiProgress>,
+) -> indicatif::ProgressBar {
     if !on {
         return indicatif::ProgressBar::hidden();
     }
     let pb = indicatif::ProgressBar::new(total);
+    let pb = match multi {
+        Some(m) => m.add(pb),
+        None => pb,
+    };
     pb.set_style(
         indicatif::ProgressStyle::with_template(&format!(
             "{what} [{{elapsed_precise}}] {{wide_bar}} {{percent}}% (eta {{eta}})"
@@ -113,7 +128,12 @@ pub fn run(
     let mut k = 0usize;
     let (info, frames_seen) = match which {
         Which::Edmd => {
-            let pb = bar(1000, opts.progress, "edmd");
+            let pb = bar(
+                1000,
+                opts.progress,
+                opts.label.as_deref().unwrap_or("edmd"),
+                opts.multi.as_ref(),
+            );
             let t_end = r.warmup + r.sampling;
             let mut writer = dump
                 .as_mut()
@@ -171,7 +191,12 @@ pub fn run(
             )
         }
         Which::Dem(e) => {
-            let pb = bar(1000, opts.progress, e.name());
+            let pb = bar(
+                1000,
+                opts.progress,
+                opts.label.as_deref().unwrap_or(e.name()),
+                opts.multi.as_ref(),
+            );
             let mut prog = |p: runner::Progress| {
                 if p.total_steps > 0 {
                     pb.set_position(1000 * p.step / p.total_steps);

@@ -3,6 +3,7 @@
 //! fail when `CI` is set.
 
 mod common;
+mod compare;
 mod decks;
 mod physics;
 mod runs;

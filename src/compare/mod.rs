@@ -1,1 +1,360 @@
-//! compare stage (in progress).
+//! Compare stage: statistics between runs of different engines on one scene, segregation
+//! verdicts, and the list of discrepancies that decides the exit code.
+//!
+//! Method (stated in every report):
+//! - Scalars (Z_i, Z_B/Z_A, δ, mean T_i): z = (a − b)/sqrt(σa² + σb²) with block-averaged
+//!   errors; a discrepancy when |z| > tolerance (default 3).
+//! - Profiles (n_i(z), T_i(z)): per-bin z-scores on the bins where both runs have at
+//!   least 2% of the species' peak density; χ² = Σ z², turned into an equivalent normal
+//!   deviate by Wilson & Hilferty (1931), z_χ = ((χ²/k)^{1/3} − (1 − 2/9k)) / sqrt(2/9k);
+//!   a discrepancy when z_χ > tolerance. One bin beyond 3σ among 60 is expected by chance,
+//!   a whole profile off is not.
+//! - Short runs: when a run's blocks are shorter than the correlation time (its own
+//!   block-size analysis did not reach a plateau) and a long EDMD run of the same scene
+//!   exists, its errors are inflated by the EDMD's ratio of plateau error to the error at
+//!   the same block duration ([`calibrate_errors`]).
+
+pub mod bias;
+pub mod data;
+pub mod harness;
+pub mod verdict;
+
+pub use data::RunData;
+pub use verdict::{verdict, Verdict, VerdictKind};
+
+use crate::observe::stats::{z_score, Estimate};
+use serde::Serialize;
+
+/// Bins with less than this fraction of a species' peak density are left out of the
+/// profile tests: their few samples give unreliable block errors.
+pub const MIN_DENSITY_FRACTION: f64 = 0.02;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ScalarDiff {
+    pub name: String,
+    pub a: Estimate,
+    pub b: Estimate,
+    pub z: f64,
+    pub beyond: bool,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ProfileDiff {
+    pub name: String,
+    pub bins: usize,
+    pub chi2: f64,
+    pub z_chi2: f64,
+    pub max_abs_z: f64,
+    pub z_of_max: f64,
+    pub bins_beyond: usize,
+    pub beyond: bool,
+}
+
+/// `a` against `b`.
+#[derive(Debug, Clone, Serialize)]
+pub struct PairComparison {
+    pub a: String,
+    pub b: String,
+    pub scalars: Vec<ScalarDiff>,
+    pub profiles: Vec<ProfileDiff>,
+}
+
+impl PairComparison {
+    pub fn agree(&self) -> bool {
+        self.scalars.iter().all(|s| !s.beyond) && self.profiles.iter().all(|p| !p.beyond)
+    }
+    pub fn worst_z(&self) -> f64 {
+        self.scalars
+            .iter()
+            .map(|s| s.z.abs())
+            .chain(self.profiles.iter().map(|p| p.z_chi2))
+            .fold(0.0, f64::max)
+    }
+}
+
+/// Wilson–Hilferty normal deviate of a χ² with `k` degrees of freedom.
+pub fn chi2_to_z(chi2: f64, k: usize) -> f64 {
+    if k == 0 {
+        return 0.0;
+    }
+    let k = k as f64;
+    let c = 2.0 / (9.0 * k);
+    ((chi2 / k).cbrt() - (1.0 - c)) / c.sqrt()
+}
+
+fn key(z: f64) -> i64 {
+    (z * 1e6).round() as i64
+}
+
+/// Per-bin comparison of profile `pa` on bins `za` with `pb` on `zb`, restricted to bins
+/// where both densities `da`, `db` exceed [`MIN_DENSITY_FRACTION`] of their peaks.
+#[allow(clippy::too_many_arguments)]
+pub fn compare_profile(
+    name: &str,
+    za: &[f64],
+    pa: &[Estimate],
+    da: &[Estimate],
+    zb: &[f64],
+    pb: &[Estimate],
+    db: &[Estimate],
+    tol: f64,
+) -> ProfileDiff {
+    let peak = |d: &[Estimate]| d.iter().map(|e| e.value).fold(0.0, f64::max);
+    let (ma, mb) = (peak(da), peak(db));
+    let index_b: std::collections::HashMap<i64, usize> =
+        zb.iter().enumerate().map(|(i, &z)| (key(z), i)).collect();
+    let mut chi2 = 0.0;
+    let mut bins = 0;
+    let mut max_abs = 0.0f64;
+    let mut z_of_max = f64::NAN;
+    let mut beyond = 0;
+    for (i, &z) in za.iter().enumerate() {
+        let Some(&j) = index_b.get(&key(z)) else {
+            continue;
+        };
+        if da[i].value < MIN_DENSITY_FRACTION * ma || db[j].value < MIN_DENSITY_FRACTION * mb {
+            continue;
+        }
+        if !(pa[i].stderr > 0.0 || pb[j].stderr > 0.0) {
+            continue;
+        }
+        let s = z_score(pa[i], pb[j]);
+        if !s.is_finite() {
+            continue;
+        }
+        chi2 += s * s;
+        bins += 1;
+        if s.abs() > max_abs {
+            max_abs = s.abs();
+            z_of_max = z;
+        }
+        if s.abs() > tol {
+            beyond += 1;
+        }
+    }
+    let zc = chi2_to_z(chi2, bins);
+    ProfileDiff {
+        name: name.into(),
+        bins,
+        chi2,
+        z_chi2: zc,
+        max_abs_z: max_abs,
+        z_of_max,
+        bins_beyond: beyond,
+        beyond: zc > tol,
+    }
+}
+
+/// Compare two runs of the same species list.
+pub fn compare_runs(a: &RunData, b: &RunData, la: &str, lb: &str, tol: f64) -> PairComparison {
+    let mut scalars = Vec::new();
+    let mut push = |name: String, x: Estimate, y: Estimate| {
+        let z = z_score(x, y);
+        scalars.push(ScalarDiff {
+            name,
+            a: x,
+            b: y,
+            z,
+            beyond: z.abs() > tol,
+        });
+    };
+    for (s, n) in a.species.iter().enumerate() {
+        let Some(t) = b.species.iter().position(|m| m == n) else {
+            continue;
+        };
+        push(format!("Z_{n}"), a.z_cm[s], b.z_cm[t]);
+        if a.mean_temperature[s].value.is_finite() && b.mean_temperature[t].value.is_finite() {
+            push(
+                format!("T_{n} (mean)"),
+                a.mean_temperature[s],
+                b.mean_temperature[t],
+            );
+        }
+    }
+    if let (Some(x), Some(y)) = (a.z_ratio, b.z_ratio) {
+        let n = &a.species;
+        push(format!("Z_{}/Z_{}", n[1], n[0]), x, y);
+    }
+    if let (Some(x), Some(y)) = (a.delta, b.delta) {
+        push("δ".into(), x, y);
+    }
+    let mut profiles = Vec::new();
+    for (s, n) in a.species.iter().enumerate() {
+        let Some(t) = b.species.iter().position(|m| m == n) else {
+            continue;
+        };
+        let (pa, pb) = (&a.profiles, &b.profiles);
+        profiles.push(compare_profile(
+            &format!("n_{n}(z)"),
+            &pa.z,
+            &pa.density[s],
+            &pa.density[s],
+            &pb.z,
+            &pb.density[t],
+            &pb.density[t],
+            tol,
+        ));
+        profiles.push(compare_profile(
+            &format!("T_{n}(z)"),
+            &pa.z,
+            &pa.temperature[s],
+            &pa.density[s],
+            &pb.z,
+            &pb.temperature[t],
+            &pb.density[t],
+            tol,
+        ));
+    }
+    PairComparison {
+        a: la.into(),
+        b: lb.into(),
+        scalars,
+        profiles,
+    }
+}
+
+/// Error of a long run at block duration `dur`, interpolated in log(block length) on its
+/// block-size table; the plateau value beyond the plateau.
+fn long_run_error_at(p: &crate::observe::stats::Plateau, interval: f64, dur: f64) -> f64 {
+    let pts: Vec<(f64, f64)> = p
+        .table
+        .iter()
+        .map(|&(len, s)| ((len as f64 * interval).ln(), s))
+        .collect();
+    let x = dur.ln();
+    if pts.is_empty() {
+        return f64::NAN;
+    }
+    if x <= pts[0].0 {
+        return pts[0].1;
+    }
+    for w in pts.windows(2) {
+        if x <= w[1].0 {
+            let f = (x - w[0].0) / (w[1].0 - w[0].0);
+            return w[0].1 + f * (w[1].1 - w[0].1);
+        }
+    }
+    pts.last().map(|p| p.1).unwrap_or(f64::NAN)
+}
+
+/// Inflate the errors of a short run whose blocks are shorter than the correlation time,
+/// using a long run (`reference`, plateau reached) of the same scene: per species, the
+/// factor is the reference's plateau error over its error at the short run's block
+/// duration (≥ 1). Applied to that species' Z, mean T and profiles; the largest factor
+/// to Z_B/Z_A and δ. Returns a note per inflated species.
+pub fn calibrate_errors(short: &mut RunData, reference: &RunData) -> Vec<String> {
+    let mut notes = Vec::new();
+    if short.n_blocks == 0 || short.sampling_time <= 0.0 {
+        return notes;
+    }
+    let block_dur = short.sampling_time / short.n_blocks as f64;
+    let ref_interval = reference.sampling_time / reference.n_samples.max(1) as f64;
+    let mut worst = 1.0f64;
+    for s in 0..short.species.len() {
+        let Some(r) = reference
+            .species
+            .iter()
+            .position(|m| *m == short.species[s])
+        else {
+            continue;
+        };
+        let Some(p) = reference.plateau[r].as_ref().filter(|p| p.reached) else {
+            continue;
+        };
+        let plateau_dur = p.block_len as f64 * ref_interval;
+        if block_dur >= plateau_dur {
+            continue;
+        }
+        let at = long_run_error_at(p, ref_interval, block_dur);
+        if !(at > 0.0) {
+            continue;
+        }
+        let f = (p.stderr / at).max(1.0);
+        if f > 1.0 {
+            short.error_inflation[s] = f;
+            worst = worst.max(f);
+            let scale = |v: &mut Vec<Estimate>| v.iter_mut().for_each(|e| e.stderr *= f);
+            short.z_cm[s].stderr *= f;
+            short.mean_temperature[s].stderr *= f;
+            scale(&mut short.profiles.density[s]);
+            scale(&mut short.profiles.temperature[s]);
+            if s >= 1 {
+                scale(&mut short.profiles.temperature_ratio[s - 1]);
+            }
+            notes.push(format!(
+                "{}: blocks of {:.0} time units are shorter than the correlation time of Z_{} \
+                 (the long EDMD run reaches its plateau at {:.0}); errors of species {} multiplied by {:.2}",
+                short.engine, block_dur, short.species[s], plateau_dur, short.species[s], f
+            ));
+        }
+    }
+    if worst > 1.0 {
+        for e in [short.z_ratio.as_mut(), short.delta.as_mut()]
+            .into_iter()
+            .flatten()
+        {
+            e.stderr *= worst;
+        }
+    }
+    notes
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wilson_hilferty_matches_chi2_quantiles() {
+        // 95th and 99.865th percentiles of χ²_50 are 67.505 and about 83.0.
+        assert!((chi2_to_z(67.505, 50) - 1.645).abs() < 0.01);
+        assert!((chi2_to_z(50.0 - 2.0 / 3.0, 50)).abs() < 0.02);
+        assert!(chi2_to_z(200.0, 50) > 3.0);
+        assert_eq!(chi2_to_z(0.0, 0), 0.0);
+    }
+
+    fn est(v: &[f64], e: f64) -> Vec<Estimate> {
+        v.iter().map(|&x| Estimate::new(x, e)).collect()
+    }
+
+    #[test]
+    fn profile_test_flags_a_shifted_profile_and_passes_noise() {
+        let z: Vec<f64> = (0..40).map(|i| 0.25 + 0.5 * i as f64).collect();
+        let d: Vec<f64> = z
+            .iter()
+            .map(|z| (-(z - 8.0) * (z - 8.0) / 18.0).exp())
+            .collect();
+        // b = a plus ±1σ alternating noise: χ²/k = 1.
+        let noisy: Vec<f64> = d
+            .iter()
+            .enumerate()
+            .map(|(i, x)| x + if i % 2 == 0 { 0.01 } else { -0.01 })
+            .collect();
+        let p = compare_profile(
+            "n",
+            &z,
+            &est(&d, 0.01 / 2f64.sqrt()),
+            &est(&d, 0.0),
+            &z,
+            &est(&noisy, 0.01 / 2f64.sqrt()),
+            &est(&noisy, 0.0),
+            3.0,
+        );
+        assert!(p.bins > 20 && !p.beyond, "{p:?}");
+        assert!((p.chi2 / p.bins as f64 - 1.0).abs() < 1e-9);
+        let shifted: Vec<f64> = z
+            .iter()
+            .map(|z| (-(z - 9.0) * (z - 9.0) / 18.0).exp())
+            .collect();
+        let p = compare_profile(
+            "n",
+            &z,
+            &est(&d, 0.01),
+            &est(&d, 0.0),
+            &z,
+            &est(&shifted, 0.01),
+            &est(&shifted, 0.0),
+            3.0,
+        );
+        assert!(p.beyond && p.z_chi2 > 10.0, "{p:?}");
+    }
+}

@@ -3,6 +3,9 @@
 //! temporary name and renamed; `summary.json` is written last, so its presence marks a
 //! complete result.
 
+pub mod compare;
+pub mod svg;
+
 use crate::observe::output::{write_gr_csv, write_json, write_profiles_csv, OutputError};
 use crate::observe::profiles::Observables;
 use crate::observe::stats::Estimate;

@@ -112,6 +112,26 @@ pub struct Dem {
     pub restitution_offset: f64,
 }
 
+/// Settings of `nutcracker compare` for this scene (the `[compare]` section).
+#[derive(Debug, Clone, Serialize)]
+pub struct CompareSpec {
+    pub engines: Vec<String>,
+    pub tolerance: f64,
+    pub twin: Vec<String>,
+    pub dem: Vec<String>,
+}
+
+impl Default for CompareSpec {
+    fn default() -> Self {
+        CompareSpec {
+            engines: vec!["edmd".into(), "lammps".into(), "liggghts".into()],
+            tolerance: 3.0,
+            twin: vec![],
+            dem: vec![],
+        }
+    }
+}
+
 /// A validated scene. Invariants: counts > 0, sizes and masses > 0, restitutions in
 /// (0, 1], `floor.is_none()` iff `top` is periodic, gravity 0 when periodic.
 #[derive(Debug, Clone, Serialize)]
@@ -129,6 +149,7 @@ pub struct Scene {
     pub init: Init,
     pub run: Run,
     pub dem: Dem,
+    pub compare: CompareSpec,
     /// Stable 64-bit hash (hex) of the canonical raw scene after overrides.
     pub hash: String,
     /// The raw scene after overrides, for provenance.
@@ -255,7 +276,7 @@ pub fn apply_set(root: &mut toml::Value, arg: &str) -> Result<(), SceneError> {
     Ok(())
 }
 
-fn fnv1a(bytes: &[u8]) -> u64 {
+pub fn fnv1a(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf29ce484222325;
     for &b in bytes {
         h ^= b as u64;
@@ -627,7 +648,12 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
         }
     }
 
-    let canon = serde_json::to_string(&raw).expect("raw scene serialises");
+    let compare = validate_compare(raw.compare.as_ref(), &bad)?;
+    // The [compare] section changes no run's result, so it stays out of the hash: a
+    // cached run stays valid when only the comparison settings change.
+    let mut hashed = raw.clone();
+    hashed.compare = None;
+    let canon = serde_json::to_string(&hashed).expect("raw scene serialises");
     let hash = format!("{:016x}", fnv1a(canon.as_bytes()));
     Ok(Scene {
         name: raw.name.clone().unwrap_or_else(|| "scene".into()),
@@ -642,9 +668,71 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
         init,
         run,
         dem,
+        compare,
         hash,
         raw,
     })
+}
+
+fn validate_compare(
+    c: Option<&raw::RawCompare>,
+    bad: &dyn Fn(&str, String) -> SceneError,
+) -> Result<CompareSpec, SceneError> {
+    let mut spec = CompareSpec::default();
+    let Some(c) = c else { return Ok(spec) };
+    if let Some(e) = &c.engines {
+        if e.is_empty() {
+            return Err(bad(
+                "compare.engines",
+                "must name at least one engine".into(),
+            ));
+        }
+        for (i, name) in e.iter().enumerate() {
+            if !["edmd", "lammps", "liggghts"].contains(&name.as_str()) {
+                return Err(bad(
+                    &format!("compare.engines[{i}]"),
+                    format!("unknown engine `{name}` (edmd, lammps, liggghts)"),
+                ));
+            }
+            if e[..i].contains(name) {
+                return Err(bad(
+                    &format!("compare.engines[{i}]"),
+                    format!("`{name}` given twice"),
+                ));
+            }
+        }
+        spec.engines = e.clone();
+    }
+    if let Some(t) = c.tolerance {
+        if !(t.is_finite() && t > 0.0) {
+            return Err(bad(
+                "compare.tolerance",
+                format!("must be a positive number, got {t}"),
+            ));
+        }
+        spec.tolerance = t;
+    }
+    for (what, list, dst) in [
+        ("compare.twin", &c.twin, &mut spec.twin),
+        ("compare.dem", &c.dem, &mut spec.dem),
+    ] {
+        for (i, s) in list.iter().flatten().enumerate() {
+            if !s.contains('=') {
+                return Err(bad(
+                    &format!("{what}[{i}]"),
+                    format!("expected KEY=VALUE, got `{s}`"),
+                ));
+            }
+            if s.trim_start().starts_with("compare.") {
+                return Err(bad(
+                    &format!("{what}[{i}]"),
+                    "cannot override the [compare] section".into(),
+                ));
+            }
+        }
+        *dst = list.clone().unwrap_or_default();
+    }
+    Ok(spec)
 }
 
 /// Number of lattice sites of spacing `spacing·smax` in a `w × h` region. In a periodic

@@ -22,6 +22,10 @@ pub struct RawScene {
     pub init: Option<RawInit>,
     pub run: RawRun,
     pub dem: Option<RawDem>,
+    /// How `nutcracker compare` treats this scene; not part of the scene hash (it changes
+    /// no result of a run).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub compare: Option<RawCompare>,
 }
 
 #[derive(Debug, Clone, Deserialize, Serialize)]
@@ -112,4 +116,19 @@ pub struct RawDem {
     pub steps_per_contact: Option<f64>,
     /// Extra restitution offset applied to DEM decks only (for testing the harness).
     pub restitution_offset: Option<f64>,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawCompare {
+    /// Engines to run: any of "edmd", "lammps", "liggghts" (default: all three).
+    pub engines: Option<Vec<String>>,
+    /// Discrepancy threshold in standard errors (default 3).
+    pub tolerance: Option<f64>,
+    /// `KEY=VALUE` overrides that turn the scene into the twin the DEM engines run (same
+    /// A·ω, larger A: a softer, cheaper DEM resolves the floor). The EDMD runs both and
+    /// checks that they agree.
+    pub twin: Option<Vec<String>>,
+    /// `KEY=VALUE` overrides for the DEM runs only: run length, stiffness, timestep.
+    pub dem: Option<Vec<String>>,
 }
