@@ -134,7 +134,7 @@ struct Task {
 }
 
 pub const METHOD: &str = "Errors: block averaging over contiguous blocks of samples (Flyvbjerg–Petersen block-size analysis checks the plateau); Z_B/Z_A and δ by jackknife over blocks. \
-Runs whose blocks are shorter than the correlation time get their errors inflated by the long EDMD run's plateau-to-block ratio. \
+Runs whose blocks are shorter than the correlation time get their errors (Z_i, T_i, profiles, Z_B/Z_A, δ) inflated by the long EDMD run's plateau-to-block ratio for Z_i — conservative for the profiles, whose bins decorrelate faster (compare χ²/bin with 1). \
 Scalars: z = (a − b)/sqrt(σa² + σb²), a discrepancy when |z| exceeds the tolerance. \
 Profiles: per-bin z-scores on bins holding ≥ 2% of the species' peak density in both runs; χ² = Σz² mapped to a normal deviate z_χ (Wilson–Hilferty), a discrepancy when z_χ exceeds the tolerance (bins are treated as independent). \
 Verdicts: sandwich when n_B has maxima below and above A's maximum, each 2σ above the dip between them; otherwise B on top / at the bottom when the 95% interval of Z_B/Z_A lies above / below 1, else mixed.";
@@ -147,6 +147,7 @@ fn completed(dir: &Path, engine: &str, hash: &str) -> bool {
         return false;
     };
     v.get("engine").and_then(|e| e.as_str()) == Some(engine)
+        && v.get("nutcracker_version").and_then(|e| e.as_str()) == Some(crate::VERSION)
         && v.pointer("/scene/hash").and_then(|h| h.as_str()) == Some(hash)
         && dir.join("profiles.csv").exists()
 }

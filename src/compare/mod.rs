@@ -11,8 +11,8 @@
 //!   a whole profile off is not.
 //! - Short runs: when a run's blocks are shorter than the correlation time (its own
 //!   block-size analysis did not reach a plateau) and a long EDMD run of the same scene
-//!   exists, its errors are inflated by the EDMD's ratio of plateau error to the error at
-//!   the same block duration ([`calibrate_errors`]).
+//!   exists, its errors are inflated by the EDMD's ratio of plateau error to the error
+//!   at the same block duration ([`calibrate_errors`]; conservative for profiles).
 
 pub mod bias;
 pub mod data;
@@ -240,8 +240,12 @@ fn long_run_error_at(p: &crate::observe::stats::Plateau, interval: f64, dur: f64
 /// Inflate the errors of a short run whose blocks are shorter than the correlation time,
 /// using a long run (`reference`, plateau reached) of the same scene: per species, the
 /// factor is the reference's plateau error over its error at the short run's block
-/// duration (≥ 1). Applied to that species' Z, mean T and profiles; the largest factor
-/// to Z_B/Z_A and δ. Returns a note per inflated species.
+/// duration (≥ 1). Applied to that species' Z, mean T and profiles, the largest factor
+/// to Z_B/Z_A and δ. For the profiles this is the conservative choice: their bins carry
+/// the bed's slow breathing mode too (uninflated, two DEM engines on the 60-disk test
+/// scene gave χ²/bin ≈ 2), but local densities also decorrelate faster than Z, so the
+/// factor can overshoot (χ²/bin ≈ 0.3 on fig1b). The report prints χ²/bin. Returns a
+/// note per inflated species.
 pub fn calibrate_errors(short: &mut RunData, reference: &RunData) -> Vec<String> {
     let mut notes = Vec::new();
     if short.n_blocks == 0 || short.sampling_time <= 0.0 {
@@ -283,8 +287,8 @@ pub fn calibrate_errors(short: &mut RunData, reference: &RunData) -> Vec<String>
             }
             notes.push(format!(
                 "{}: blocks of {:.0} time units are shorter than the correlation time of Z_{} \
-                 (the long EDMD run reaches its plateau at {:.0}); errors of species {} multiplied by {:.2}",
-                short.engine, block_dur, short.species[s], plateau_dur, short.species[s], f
+                 (the long EDMD run reaches its plateau at {:.0}); errors of Z_{}, T_{} (mean and profiles), n_{}(z), Z_B/Z_A and δ multiplied by {:.2}",
+                short.engine, block_dur, short.species[s], plateau_dur, short.species[s], short.species[s], short.species[s], f
             ));
         }
     }
@@ -302,6 +306,7 @@ pub fn calibrate_errors(short: &mut RunData, reference: &RunData) -> Vec<String>
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::observe::stats::Plateau;
 
     #[test]
     fn wilson_hilferty_matches_chi2_quantiles() {
@@ -356,5 +361,72 @@ mod tests {
             3.0,
         );
         assert!(p.beyond && p.z_chi2 > 10.0, "{p:?}");
+    }
+
+    fn run(sampling: f64, n_samples: u64, n_blocks: u64, plateau: Option<Plateau>) -> RunData {
+        let e = Estimate::new(1.0, 0.1);
+        RunData {
+            dir: ".".into(),
+            engine: "x".into(),
+            engine_version: String::new(),
+            scene_name: String::new(),
+            scene_hash: String::new(),
+            seed: 1,
+            wall_seconds: 1.0,
+            sampling_time: sampling,
+            n_samples,
+            n_blocks,
+            species: vec!["A".into()],
+            z_cm: vec![e],
+            plateau: vec![plateau],
+            mean_temperature: vec![e],
+            z_ratio: None,
+            delta: None,
+            profiles: data::Profiles {
+                z: vec![0.25],
+                density: vec![vec![e]],
+                temperature: vec![vec![e]],
+                temperature_ratio: vec![],
+            },
+            gr: Default::default(),
+            deck: None,
+            error_inflation: vec![1.0],
+        }
+    }
+
+    #[test]
+    fn short_runs_get_the_long_runs_plateau_ratio() {
+        // Long run: interval 1, error doubles from block length 1 to its plateau at 64.
+        let p = Plateau {
+            table: vec![(1, 0.01), (4, 0.014), (16, 0.018), (64, 0.02), (256, 0.02)],
+            table_err: vec![0.0; 5],
+            reached: true,
+            stderr: 0.02,
+            block_len: 64,
+        };
+        let long = run(10_000.0, 10_000, 20, Some(p.clone()));
+        // Blocks of 16 time units: factor 0.02 / 0.018.
+        let mut short = run(160.0, 160, 10, None);
+        let notes = calibrate_errors(&mut short, &long);
+        assert_eq!(notes.len(), 1);
+        assert!((short.error_inflation[0] - 0.02 / 0.018).abs() < 1e-12);
+        assert!((short.z_cm[0].stderr - 0.1 * 0.02 / 0.018).abs() < 1e-12);
+        assert!((short.profiles.density[0][0].stderr - 0.1 * 0.02 / 0.018).abs() < 1e-12);
+        // Blocks longer than the plateau: untouched.
+        let mut ok = run(1000.0, 1000, 10, None);
+        assert!(calibrate_errors(&mut ok, &long).is_empty());
+        assert_eq!(ok.z_cm[0].stderr, 0.1);
+        // No plateau in the long run: nothing to calibrate with.
+        let mut short = run(160.0, 160, 10, None);
+        let unreached = run(
+            10_000.0,
+            10_000,
+            20,
+            Some(Plateau {
+                reached: false,
+                ..p
+            }),
+        );
+        assert!(calibrate_errors(&mut short, &unreached).is_empty());
     }
 }

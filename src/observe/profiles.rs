@@ -24,7 +24,10 @@ pub const MAX_BINS: usize = 1 << 16;
 /// Geometry of the z-bins shared by profiles and the g(r) height histograms.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Binning {
-    /// Lower edge of bin 0: −A (floor amplitude) or 0.
+    /// Lower edge of bin 0: 0 in a periodic box; otherwise the first multiple of the bin
+    /// width at or below the floor's lowest point −A, so that bin edges sit on multiples
+    /// of the width whatever A is and scenes with different amplitudes (a scene and its
+    /// twin) share their bins.
     pub z0: f64,
     pub dz: f64,
     /// Periodic boxes bin [0, height) into a fixed number of bins.
@@ -39,7 +42,10 @@ impl Binning {
         };
         let z0 = match period {
             Some(_) => 0.0,
-            None => -scene.floor.as_ref().map_or(0.0, |f| f.amplitude),
+            None => {
+                let a = scene.floor.as_ref().map_or(0.0, |f| f.amplitude);
+                -scene.run.bin_width * (a / scene.run.bin_width).ceil()
+            }
         };
         Binning {
             z0,
@@ -782,15 +788,15 @@ mod tests {
     }
 
     #[test]
-    fn density_integral_is_exact_and_bins_start_at_minus_a() {
+    fn density_integral_is_exact_and_bins_sit_on_multiples_of_the_width() {
         let scene = floor_scene(100, 20);
         let o = run(&scene, 50, 50, 1, |s, rng| expo(rng, 2.0 + s as f64));
         assert!((o.density_integral(0) - 100.0).abs() < 1e-9);
         assert!((o.density_integral(1) - 20.0).abs() < 1e-9);
-        assert_eq!(o.binning.z0, -0.1);
-        // Bin k is [−A + k dz, −A + (k+1) dz).
-        let k0 = ((o.z[0] - 0.25 + 0.1) / 0.5).round();
-        assert!((o.z[0] - (-0.1 + (k0 + 0.5) * 0.5)).abs() < 1e-12);
+        // A = 0.1, dz = 0.5: bin 0 is [−0.5, 0), bin k is [(k − 1) dz, k dz).
+        assert_eq!(o.binning.z0, -0.5);
+        let k0 = ((o.z[0] - 0.25) / 0.5).round();
+        assert!((o.z[0] - (k0 + 0.5) * 0.5).abs() < 1e-12);
         assert_eq!(o.n_frames, 50);
         assert_eq!(o.n_blocks, 10);
         assert_eq!(o.sampling_time, 50.0);
@@ -1058,7 +1064,9 @@ mod tests {
         let scene = floor_scene(1, 1);
         let b = Binning::new(&scene);
         assert_eq!(b.index(-0.1), Some(0));
-        assert_eq!(b.index(-0.11), Some(-1));
+        assert_eq!(b.index(-0.5), Some(0));
+        assert_eq!(b.index(-0.51), Some(-1));
+        assert_eq!(b.index(0.0), Some(1));
         assert_eq!(b.index(1e300), None);
         let mut bins: Bins<f64> = Bins::default();
         *bins.slot(5).unwrap() += 1.0;

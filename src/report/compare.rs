@@ -141,12 +141,15 @@ fn pair_table_md(p: &PairComparison, tol: f64) -> String {
     for x in &p.profiles {
         let _ = writeln!(
             s,
-            "| {} | χ² = {:.1} / {} bins | max abs z = {:.2} at z = {:.1} | z_χ = {:.2} | {} |",
+            "| {} | χ² = {:.1} / {} bins | {} | z_χ = {:.2} | {} |",
             x.name,
             x.chi2,
             x.bins,
-            x.max_abs_z,
-            x.z_of_max,
+            if x.bins > 0 {
+                format!("max abs z = {:.2} at z = {:.2}", x.max_abs_z, x.z_of_max)
+            } else {
+                "no common populated bins".into()
+            },
             x.z_chi2,
             if x.beyond { "**beyond**" } else { "ok" }
         );
