@@ -135,8 +135,8 @@ struct Task {
 
 pub const METHOD: &str = "Errors: block averaging over contiguous blocks of samples (Flyvbjerg–Petersen block-size analysis checks the plateau); Z_B/Z_A and δ by jackknife over blocks. \
 Runs whose blocks are shorter than the correlation time get their errors (Z_i, T_i, profiles, Z_B/Z_A, δ) inflated by the long EDMD run's plateau-to-block ratio for Z_i — conservative for the profiles, whose bins decorrelate faster (compare χ²/bin with 1). \
-Scalars: z = (a − b)/sqrt(σa² + σb²), a discrepancy when |z| exceeds the tolerance. \
-Profiles: per-bin z-scores on bins holding ≥ 2% of the species' peak density in both runs; χ² = Σz² mapped to a normal deviate z_χ (Wilson–Hilferty), a discrepancy when z_χ exceeds the tolerance (bins are treated as independent). \
+Scalars: t = (a − b)/sqrt(σa² + σb²), a Student t whose degrees of freedom (Welch–Satterthwaite, blocks − 1 per run) account for errors estimated from few blocks, turned into the normal deviate z of equal tail probability (Wallace 1959); a discrepancy when |z| exceeds the tolerance. \
+Profiles: per-bin z (the same way) on bins holding ≥ 2% of the species' peak density in both runs; χ² = Σz² mapped to a normal deviate z_χ (Wilson–Hilferty), a discrepancy when z_χ exceeds the tolerance (bins are treated as independent). \
 Verdicts: sandwich when n_B has maxima below and above A's maximum, each 2σ above the dip between them; otherwise B on top / at the bottom when the 95% interval of Z_B/Z_A lies above / below 1, else mixed.";
 
 fn completed(dir: &Path, engine: &str, hash: &str) -> bool {
@@ -397,8 +397,8 @@ pub fn compare(
                 pair: name.clone(),
                 what: s.name.clone(),
                 detail: format!(
-                    "{} = {:.4} ± {:.4} vs {:.4} ± {:.4}: z = {:.2}",
-                    s.name, s.a.value, s.a.stderr, s.b.value, s.b.stderr, s.z
+                    "{} = {:.4} ± {:.4} vs {:.4} ± {:.4}: z = {:.2} (t = {:.2}, {:.0} dof)",
+                    s.name, s.a.value, s.a.stderr, s.b.value, s.b.stderr, s.z, s.t, s.dof
                 ),
             };
             let sp = data[0]

@@ -34,6 +34,11 @@ pub struct ScalarDiff {
     pub name: String,
     pub a: Estimate,
     pub b: Estimate,
+    /// (a − b)/sqrt(σa² + σb²): a Student t, since both errors are estimated from blocks.
+    pub t: f64,
+    /// Effective degrees of freedom of that t (Welch–Satterthwaite).
+    pub dof: f64,
+    /// The normal deviate with the same tail probability as `t` (what is tested).
     pub z: f64,
     pub beyond: bool,
 }
@@ -72,6 +77,39 @@ impl PairComparison {
     }
 }
 
+/// Welch–Satterthwaite degrees of freedom of σa² + σb² when σa² and σb² were estimated
+/// with `nu_a` and `nu_b` degrees of freedom (infinite for an exact error).
+pub fn welch_dof(sa: f64, nu_a: f64, sb: f64, nu_b: f64) -> f64 {
+    let (va, vb) = (sa * sa, sb * sb);
+    let den = va * va / nu_a + vb * vb / nu_b;
+    if den > 0.0 {
+        (va + vb).powi(2) / den
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// Normal deviate with (nearly) the same tail probability as a Student t with `nu`
+/// degrees of freedom: Wallace (1959), z = (8ν + 1)/(8ν + 3) · sqrt(ν ln(1 + t²/ν)).
+/// A block error from 10 blocks has 9 degrees of freedom; treating its t as normal
+/// would flag 1.5% of honest 3σ tests instead of 0.27% and bias χ² per bin to 1.29.
+pub fn t_to_z(t: f64, nu: f64) -> f64 {
+    if !t.is_finite() || !nu.is_finite() || nu > 1e6 {
+        return t;
+    }
+    let nu = nu.max(1.0);
+    t.signum() * (8.0 * nu + 1.0) / (8.0 * nu + 3.0) * (nu * (t * t / nu).ln_1p()).sqrt()
+}
+
+/// Degrees of freedom of a block error from `n_blocks` blocks (∞ when unknown).
+pub fn block_dof(n_blocks: u64) -> f64 {
+    if n_blocks >= 2 {
+        (n_blocks - 1) as f64
+    } else {
+        f64::INFINITY
+    }
+}
+
 /// Wilson–Hilferty normal deviate of a χ² with `k` degrees of freedom.
 pub fn chi2_to_z(chi2: f64, k: usize) -> f64 {
     if k == 0 {
@@ -87,7 +125,9 @@ fn key(z: f64) -> i64 {
 }
 
 /// Per-bin comparison of profile `pa` on bins `za` with `pb` on `zb`, restricted to bins
-/// where both densities `da`, `db` exceed [`MIN_DENSITY_FRACTION`] of their peaks.
+/// where both densities `da`, `db` exceed [`MIN_DENSITY_FRACTION`] of their peaks. Each
+/// bin's t (errors with `nu` = (ν_a, ν_b) degrees of freedom) is turned into its normal
+/// deviate before squaring.
 #[allow(clippy::too_many_arguments)]
 pub fn compare_profile(
     name: &str,
@@ -97,6 +137,7 @@ pub fn compare_profile(
     zb: &[f64],
     pb: &[Estimate],
     db: &[Estimate],
+    nu: (f64, f64),
     tol: f64,
 ) -> ProfileDiff {
     let peak = |d: &[Estimate]| d.iter().map(|e| e.value).fold(0.0, f64::max);
@@ -118,10 +159,11 @@ pub fn compare_profile(
         if !(pa[i].stderr > 0.0 || pb[j].stderr > 0.0) {
             continue;
         }
-        let s = z_score(pa[i], pb[j]);
-        if !s.is_finite() {
+        let t = z_score(pa[i], pb[j]);
+        if !t.is_finite() {
             continue;
         }
+        let s = t_to_z(t, welch_dof(pa[i].stderr, nu.0, pb[j].stderr, nu.1));
         chi2 += s * s;
         bins += 1;
         if s.abs() > max_abs {
@@ -148,12 +190,17 @@ pub fn compare_profile(
 /// Compare two runs of the same species list.
 pub fn compare_runs(a: &RunData, b: &RunData, la: &str, lb: &str, tol: f64) -> PairComparison {
     let mut scalars = Vec::new();
+    let nu = (block_dof(a.n_blocks), block_dof(b.n_blocks));
     let mut push = |name: String, x: Estimate, y: Estimate| {
-        let z = z_score(x, y);
+        let t = z_score(x, y);
+        let dof = welch_dof(x.stderr, nu.0, y.stderr, nu.1);
+        let z = t_to_z(t, dof);
         scalars.push(ScalarDiff {
             name,
             a: x,
             b: y,
+            t,
+            dof,
             z,
             beyond: z.abs() > tol,
         });
@@ -192,6 +239,7 @@ pub fn compare_runs(a: &RunData, b: &RunData, la: &str, lb: &str, tol: f64) -> P
             &pb.z,
             &pb.density[t],
             &pb.density[t],
+            nu,
             tol,
         ));
         profiles.push(compare_profile(
@@ -202,6 +250,7 @@ pub fn compare_runs(a: &RunData, b: &RunData, la: &str, lb: &str, tol: f64) -> P
             &pb.z,
             &pb.temperature[t],
             &pb.density[t],
+            nu,
             tol,
         ));
     }
@@ -309,6 +358,26 @@ mod tests {
     use crate::observe::stats::Plateau;
 
     #[test]
+    fn student_t_maps_to_the_normal_deviate_of_equal_tail() {
+        // t_{0.975, 9} = 2.262 and t_{0.99865, 9} ≈ 4.09 are the 1.96 and 3σ points.
+        assert!(
+            (t_to_z(2.262, 9.0) - 1.96).abs() < 0.01,
+            "{}",
+            t_to_z(2.262, 9.0)
+        );
+        assert!(
+            (t_to_z(-4.09, 9.0) + 3.0).abs() < 0.03,
+            "{}",
+            t_to_z(-4.09, 9.0)
+        );
+        assert_eq!(t_to_z(2.5, f64::INFINITY), 2.5);
+        assert!((t_to_z(2.5, 1e5) - 2.5).abs() < 1e-3);
+        // Equal errors from 9 and 9 dof: 18 dof; an exact error on one side: the other's.
+        assert!((welch_dof(1.0, 9.0, 1.0, 9.0) - 18.0).abs() < 1e-12);
+        assert!((welch_dof(0.0, 19.0, 1.0, 9.0) - 9.0).abs() < 1e-12);
+    }
+
+    #[test]
     fn wilson_hilferty_matches_chi2_quantiles() {
         // 95th and 99.865th percentiles of χ²_50 are 67.505 and about 83.0.
         assert!((chi2_to_z(67.505, 50) - 1.645).abs() < 0.01);
@@ -342,6 +411,7 @@ mod tests {
             &z,
             &est(&noisy, 0.01 / 2f64.sqrt()),
             &est(&noisy, 0.0),
+            (f64::INFINITY, f64::INFINITY),
             3.0,
         );
         assert!(p.bins > 20 && !p.beyond, "{p:?}");
@@ -358,6 +428,7 @@ mod tests {
             &z,
             &est(&shifted, 0.01),
             &est(&shifted, 0.0),
+            (9.0, 9.0),
             3.0,
         );
         assert!(p.beyond && p.z_chi2 > 10.0, "{p:?}");

@@ -124,17 +124,19 @@ fn cost_to_match(c: &Comparison, data: &[RunData]) -> Vec<String> {
 
 fn pair_table_md(p: &PairComparison, tol: f64) -> String {
     let mut s = format!(
-        "| {} vs {} | {} | {} | z | |\n|---|---|---|---|---|\n",
+        "| {} vs {} | {} | {} | z (t, dof) | |\n|---|---|---|---|---|\n",
         p.a, p.b, p.a, p.b
     );
     for x in &p.scalars {
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {:.2} | {} |",
+            "| {} | {} | {} | {:.2} ({:.2}, {:.0}) | {} |",
             x.name,
             pm(&x.a),
             pm(&x.b),
             x.z,
+            x.t,
+            x.dof,
             if x.beyond { "**beyond**" } else { "ok" }
         );
     }
