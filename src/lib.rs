@@ -2,7 +2,8 @@
 //! a harness that compares them on vibrated granular mixtures (Brito & Soto 2009).
 //!
 //! Pipeline, one stage per module: [`scene`] → [`physics`] → [`engine`] → [`observe`]
-//! → [`engines`] → [`compare`] → [`report`].
+//! → [`engines`] → [`compare`] → [`report`];
+//! [`sweep`] runs grids of scenes and [`reproduce`] checks the paper's claims on them.
 
 pub mod bench;
 pub mod compare;
@@ -11,8 +12,10 @@ pub mod engines;
 pub mod observe;
 pub mod physics;
 pub mod report;
+pub mod reproduce;
 pub mod run;
 pub mod scene;
+pub mod sweep;
 
 /// Version string written into every result's provenance.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

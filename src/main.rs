@@ -72,6 +72,47 @@ enum Cmd {
         #[arg(long)]
         force: bool,
     },
+    /// Run a grid of scenes (resumable; in parallel, or as a Slurm job array).
+    Sweep {
+        sweep: PathBuf,
+        #[arg(long, short)]
+        out: PathBuf,
+        /// Points run at once (default: all cores)
+        #[arg(long, short, default_value_t = 0)]
+        jobs: usize,
+        /// Write DIR/sweep.slurm (a job array, one point per task) instead of running
+        #[arg(long)]
+        slurm: bool,
+        /// Run only point I (0-based; what a Slurm array task does)
+        #[arg(long, value_name = "I")]
+        point: Option<usize>,
+        /// Stop after starting N points, as if interrupted
+        #[arg(long, value_name = "N", hide = true)]
+        max_points: Option<usize>,
+        /// Override a scene key for every point, after the sweep file's `set`
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Merge the points written by Slurm array tasks into DIR/points.csv.
+    Gather { dir: PathBuf },
+    /// Run the paper's claims (reference/paper-claims.toml) and write DIR/report.md.
+    Reproduce {
+        #[arg(long, short)]
+        out: PathBuf,
+        /// Few points' worth of sampling, baseline reading only (minutes, for CI)
+        #[arg(long)]
+        quick: bool,
+        /// Points run at once (default: all cores)
+        #[arg(long, short, default_value_t = 0)]
+        jobs: usize,
+        /// The claims file
+        #[arg(long, value_name = "FILE")]
+        claims: Option<PathBuf>,
+        #[arg(long, short)]
+        quiet: bool,
+    },
 }
 
 fn main() {
@@ -156,7 +197,141 @@ fn real_main(cli: Cli) -> Result<()> {
             print!("{}", deck.params);
             Ok(())
         }
+        Cmd::Sweep {
+            sweep,
+            out,
+            jobs,
+            slurm,
+            point,
+            max_points,
+            sets,
+            quiet,
+        } => {
+            let opts = nutcracker::sweep::SweepOptions {
+                jobs,
+                point,
+                max_points,
+                progress: !quiet,
+                stop: None,
+            };
+            sweep_cmd(&sweep, &out, opts, slurm, &sets)
+        }
+        Cmd::Reproduce {
+            out,
+            quick,
+            jobs,
+            claims,
+            quiet,
+        } => reproduce_cmd(&out, quick, jobs, claims, quiet),
+        Cmd::Gather { dir } => {
+            let (sw, missing) = nutcracker::sweep::gather(&dir)?;
+            let n = sw.points.len();
+            println!(
+                "{}: {} of {n} points gathered into {}",
+                sw.name,
+                n - missing.len(),
+                dir.join(nutcracker::sweep::exec::POINTS_CSV).display()
+            );
+            if !missing.is_empty() {
+                anyhow::bail!("{} point(s) missing: {}", missing.len(), missing.join(", "));
+            }
+            Ok(())
+        }
     }
+}
+
+fn sweep_cmd(
+    file: &std::path::Path,
+    out: &std::path::Path,
+    opts: nutcracker::sweep::SweepOptions,
+    slurm: bool,
+    sets: &[String],
+) -> Result<()> {
+    use nutcracker::sweep;
+    let sw = sweep::Sweep::load(file, sets)?;
+    if slurm {
+        let p = sweep::write_slurm(&sw, out)?;
+        println!(
+            "{}: {} points; submit with `sbatch {}`, then `nutcracker gather {}`",
+            sw.name,
+            sw.points.len(),
+            p.display(),
+            out.display()
+        );
+        return Ok(());
+    }
+    let opts = sweep::SweepOptions {
+        stop: Some(sweep::exec::install_signal_handlers()?),
+        ..opts
+    };
+    let quiet = !opts.progress;
+    let o = sweep::run_sweep(&sw, out, &opts)?;
+    if !quiet {
+        println!(
+            "{}: {} points: {} already done, {} run now, {} missing ({:.1} s)",
+            sw.name,
+            o.total,
+            o.skipped,
+            o.ran.len(),
+            o.missing.len(),
+            o.wall_seconds
+        );
+    }
+    if o.interrupted {
+        anyhow::bail!(
+            "sweep interrupted: {} of {} points finished; rerun the same command to continue",
+            o.total - o.missing.len(),
+            o.total
+        );
+    }
+    Ok(())
+}
+
+fn reproduce_cmd(
+    out: &std::path::Path,
+    quick: bool,
+    jobs: usize,
+    claims: Option<PathBuf>,
+    quiet: bool,
+) -> Result<()> {
+    use nutcracker::reproduce;
+    let claims = claims.unwrap_or_else(|| {
+        let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("reference/paper-claims.toml");
+        if p.exists() {
+            p
+        } else {
+            PathBuf::from("reference/paper-claims.toml")
+        }
+    });
+    let opts = reproduce::Options {
+        claims_file: claims,
+        quick,
+        sweep: nutcracker::sweep::SweepOptions {
+            jobs,
+            progress: !quiet,
+            stop: Some(nutcracker::sweep::exec::install_signal_handlers()?),
+            ..Default::default()
+        },
+    };
+    let r = reproduce::reproduce(out, &opts)?;
+    for row in &r.rows {
+        println!(
+            "{:40} {:16} {:15} {}",
+            row.claim.id,
+            row.reading,
+            row.eval.outcome.to_string(),
+            row.eval.ours
+        );
+    }
+    println!(
+        "report: {} ({:.0} s)",
+        out.join("report.md").display(),
+        r.wall_seconds
+    );
+    if r.interrupted {
+        anyhow::bail!("reproduction interrupted; rerun the same command to continue");
+    }
+    Ok(())
 }
 
 fn print_summary(s: &serde_json::Value) {

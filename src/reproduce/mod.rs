@@ -1,0 +1,698 @@
+//! Reproduce stage: run the sweeps the paper's claims need (each under every reading of
+//! the conventions the paper leaves open), judge every claim, and write `report.md`,
+//! `report.html` (inline SVG plots in the manner of the paper's figures) and
+//! `claims.json`. Sweeps go to `DIR/sweeps/<sweep>--<reading>/` and resume like any
+//! sweep, so an interrupted reproduction continues where it stopped.
+
+pub mod claims;
+pub mod svg;
+
+use crate::observe::output::{atomic_write, write_json};
+use crate::observe::stats::Estimate;
+use crate::sweep::derive;
+use crate::sweep::exec::{collect, PointResult};
+use crate::sweep::{run_sweep, Sweep, SweepError, SweepOptions};
+use claims::{short_key, Claim, ClaimsFile, Evaluation, Outcome};
+use serde_json::json;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ReproduceError {
+    #[error("{file}: {msg}")]
+    Claims { file: String, msg: String },
+    #[error(transparent)]
+    Sweep(#[from] SweepError),
+    #[error(transparent)]
+    Output(#[from] crate::observe::output::OutputError),
+}
+
+#[derive(Clone, Default)]
+pub struct Options {
+    pub claims_file: PathBuf,
+    pub quick: bool,
+    pub sweep: SweepOptions,
+}
+
+/// One (claim, reading) row of the report.
+#[derive(Debug, Clone)]
+pub struct Row {
+    pub claim: Claim,
+    pub reading: String,
+    pub eval: Evaluation,
+}
+
+pub struct Report {
+    pub rows: Vec<Row>,
+    pub interrupted: bool,
+    pub wall_seconds: f64,
+}
+
+/// A sweep under one reading.
+struct Job {
+    sweep: String,
+    reading: String,
+    dir: PathBuf,
+    loaded: Option<Sweep>,
+    wall: f64,
+}
+
+pub fn load_claims(path: &Path) -> Result<ClaimsFile, ReproduceError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| ReproduceError::Claims {
+        file: file.clone(),
+        msg: format!("cannot read: {e}"),
+    })?;
+    let de = toml::Deserializer::new(&text);
+    let c: ClaimsFile =
+        serde_path_to_error::deserialize(de).map_err(|e| ReproduceError::Claims {
+            file: file.clone(),
+            msg: format!(
+                "key `{}`: {}",
+                e.path(),
+                e.inner().to_string().lines().next().unwrap_or("")
+            ),
+        })?;
+    for cl in &c.claim {
+        for r in &cl.readings {
+            if !c.reading.iter().any(|x| &x.name == r) {
+                return Err(ReproduceError::Claims {
+                    file,
+                    msg: format!("claim `{}`: unknown reading `{r}`", cl.id),
+                });
+            }
+        }
+    }
+    Ok(c)
+}
+
+fn readings_of<'a>(claim: &'a Claim, quick: bool, cf: &ClaimsFile) -> Vec<&'a String> {
+    let mode = if quick { &cf.mode.quick } else { &cf.mode.full };
+    claim
+        .readings
+        .iter()
+        .filter(|r| mode.readings.as_ref().map_or(true, |m| m.contains(r)))
+        .collect()
+}
+
+/// Run every claim's sweeps into `out` and write the report there.
+pub fn reproduce(out: &Path, opts: &Options) -> Result<Report, ReproduceError> {
+    let start = std::time::Instant::now();
+    let cf = load_claims(&opts.claims_file)?;
+    let base = opts.claims_file.parent().unwrap_or(Path::new("."));
+    let sweeps_dir = base.join(&cf.sweeps_dir);
+    let mode = if opts.quick {
+        &cf.mode.quick
+    } else {
+        &cf.mode.full
+    };
+    // Baseline first (in claims order), then the other readings: an interrupted run
+    // still has every claim under the baseline reading.
+    let mut jobs: Vec<Job> = Vec::new();
+    for pass in 0..2 {
+        for c in &cf.claim {
+            for r in readings_of(c, opts.quick, &cf) {
+                if (pass == 0) != (r == "baseline") {
+                    continue;
+                }
+                if !jobs.iter().any(|j| j.sweep == c.sweep && &j.reading == r) {
+                    jobs.push(Job {
+                        sweep: c.sweep.clone(),
+                        reading: r.clone(),
+                        dir: out.join("sweeps").join(format!("{}--{r}", c.sweep)),
+                        loaded: None,
+                        wall: 0.0,
+                    });
+                }
+            }
+        }
+    }
+    let mut interrupted = false;
+    for j in &mut jobs {
+        let reading = cf
+            .reading
+            .iter()
+            .find(|x| x.name == j.reading)
+            .expect("checked in load_claims");
+        let mut sets = mode.sets.clone();
+        sets.extend(reading.sets.iter().cloned());
+        let sw = Sweep::load(&sweeps_dir.join(format!("{}.toml", j.sweep)), &sets)?;
+        if !interrupted {
+            if opts.sweep.progress {
+                eprintln!(
+                    "sweep {} ({}): {} points",
+                    j.sweep,
+                    j.reading,
+                    sw.points.len()
+                );
+            }
+            let o = run_sweep(&sw, &j.dir, &opts.sweep)?;
+            j.wall = o.wall_seconds;
+            interrupted = o.interrupted;
+        }
+        j.loaded = Some(sw);
+    }
+    let mut rows = Vec::new();
+    for c in &cf.claim {
+        for r in readings_of(c, opts.quick, &cf) {
+            let j = jobs
+                .iter()
+                .find(|j| j.sweep == c.sweep && &j.reading == r)
+                .expect("planned");
+            let sw = j.loaded.as_ref().expect("loaded");
+            let (pts, missing) = collect(sw, &j.dir);
+            let mut eval = claims::evaluate(c, &pts).unwrap_or_else(|e| Evaluation {
+                outcome: Outcome::Inconclusive,
+                ours: "error".into(),
+                note: e,
+            });
+            if !missing.is_empty() {
+                eval.note = format!(
+                    "{} of {} points missing (not run); {}",
+                    missing.len(),
+                    sw.points.len(),
+                    eval.note
+                );
+                if eval.outcome == Outcome::Reproduced {
+                    eval.outcome = Outcome::Inconclusive;
+                }
+            }
+            rows.push(Row {
+                claim: c.clone(),
+                reading: r.clone(),
+                eval,
+            });
+        }
+    }
+    let wall = start.elapsed().as_secs_f64();
+    write_report(out, &cf, &jobs, &rows, opts, wall, interrupted)?;
+    Ok(Report {
+        rows,
+        interrupted,
+        wall_seconds: wall,
+    })
+}
+
+fn git(dir: &Path, args: &[&str]) -> Option<String> {
+    let o = std::process::Command::new("git")
+        .arg("-C")
+        .arg(dir)
+        .args(args)
+        .output()
+        .ok()?;
+    o.status
+        .success()
+        .then(|| String::from_utf8_lossy(&o.stdout).trim().to_string())
+}
+
+/// UTC date and time from the system clock (days-from-civil inverse, Howard Hinnant's
+/// published algorithm), so the report needs no date crate.
+fn utc_now() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs() as i64)
+        .unwrap_or(0);
+    let (days, rem) = (secs.div_euclid(86400), secs.rem_euclid(86400));
+    let z = days + 719468;
+    let era = z.div_euclid(146097);
+    let doe = z - era * 146097;
+    let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02} {:02}:{:02}:{:02} UTC",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+fn md_escape(s: &str) -> String {
+    s.replace('|', "\\|")
+}
+
+struct Figure {
+    name: String,
+    caption: String,
+    svg: String,
+}
+
+fn z_curves(pts: &[PointResult], x: &str, group: &[&str]) -> Vec<svg::Curve> {
+    let mut out = Vec::new();
+    for (k, name) in [(0usize, "Z_A"), (1, "Z_B")] {
+        for s in derive::series(pts, x, group, |p| p.z.get(k).copied()) {
+            out.push(svg::Curve {
+                label: format!(
+                    "{name} {}",
+                    group
+                        .iter()
+                        .zip(&s.group)
+                        .map(|(g, v)| format!("{}={v}", short_key(g)))
+                        .collect::<Vec<_>>()
+                        .join(",")
+                ),
+                pts: s
+                    .x
+                    .iter()
+                    .zip(&s.y)
+                    .map(|(x, y)| (*x, y.value, y.stderr))
+                    .collect(),
+                dashed: false,
+            });
+        }
+    }
+    out
+}
+
+fn quantity_curves(
+    pts: &[PointResult],
+    x: &str,
+    group: &[&str],
+    name: &str,
+    q: impl Fn(&PointResult) -> Option<Estimate>,
+) -> Vec<svg::Curve> {
+    derive::series(pts, x, group, q)
+        .into_iter()
+        .map(|s| svg::Curve {
+            label: format!(
+                "{name} {}",
+                group
+                    .iter()
+                    .zip(&s.group)
+                    .map(|(g, v)| format!("{}={v}", short_key(g)))
+                    .collect::<Vec<_>>()
+                    .join(",")
+            ),
+            pts: s
+                .x
+                .iter()
+                .zip(&s.y)
+                .map(|(x, y)| (*x, y.value, y.stderr))
+                .collect(),
+            dashed: false,
+        })
+        .collect()
+}
+
+fn profile_figures(job: &Job, pts: &[PointResult], sw: &Sweep) -> Vec<Figure> {
+    let mut figs = Vec::new();
+    for p in pts {
+        let Ok(pr) = claims::read_profiles(&p.dir.join("profiles.csv")) else {
+            continue;
+        };
+        let sc = &sw
+            .points
+            .iter()
+            .find(|x| x.id == p.id)
+            .expect("point")
+            .scene;
+        let (na, nb) = (sc.species[0].count as f64, sc.species[1].count as f64);
+        // The paper rescales n_B by N_A/N_B so that unsegregated profiles coincide.
+        let n = |k: usize, scale: f64, label: &str, dashed: bool| svg::Curve {
+            label: label.into(),
+            pts: pr
+                .z
+                .iter()
+                .zip(&pr.n[k])
+                .map(|(z, e)| (*z, e.value * scale, 0.0))
+                .collect(),
+            dashed,
+        };
+        let t = |k: usize, label: &str, dashed: bool| svg::Curve {
+            label: label.into(),
+            pts: pr
+                .z
+                .iter()
+                .zip(&pr.t[k])
+                .zip(&pr.n[k])
+                .filter(|(_, nn)| nn.value >= 0.005)
+                .map(|((z, e), _)| (*z, e.value, 0.0))
+                .collect(),
+            dashed,
+        };
+        let lab = if p.keys.is_empty() {
+            String::new()
+        } else {
+            format!(
+                " ({})",
+                p.keys
+                    .iter()
+                    .map(|(k, v)| format!("{}={v}", short_key(k)))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        };
+        let tag = format!("{}--{}-{}", job.sweep, job.reading, p.id);
+        figs.push(Figure {
+            name: format!("{tag}-density.svg"),
+            caption: format!(
+                "Density profiles, {}{lab}, reading {}",
+                job.sweep, job.reading
+            ),
+            svg: svg::plot(
+                &format!("{}{lab}", job.sweep),
+                "z [σ_A]",
+                "n [1/σ_A²]",
+                &[n(0, 1.0, "n_A", false), n(1, na / nb, "n_B N_A/N_B", true)],
+            ),
+        });
+        figs.push(Figure {
+            name: format!("{tag}-temperature.svg"),
+            caption: format!(
+                "Temperature profiles (bins with n ≥ 0.005), {}{lab}, reading {}",
+                job.sweep, job.reading
+            ),
+            svg: svg::plot(
+                &format!("{}{lab}", job.sweep),
+                "z [σ_A]",
+                "T",
+                &[t(0, "T_A", false), t(1, "T_B", true)],
+            ),
+        });
+    }
+    figs
+}
+
+/// The plots in the manner of the paper's figures, for every sweep that ran.
+fn figures(jobs: &[Job]) -> Vec<Figure> {
+    let mut figs = Vec::new();
+    for j in jobs {
+        let Some(sw) = &j.loaded else { continue };
+        let (pts, _) = collect(sw, &j.dir);
+        if pts.is_empty() {
+            continue;
+        }
+        let tag = format!("{}--{}", j.sweep, j.reading);
+        let mut add =
+            |suffix: &str, caption: String, title: &str, xl: &str, yl: &str, c: Vec<svg::Curve>| {
+                figs.push(Figure {
+                    name: format!("{tag}-{suffix}.svg"),
+                    caption,
+                    svg: svg::plot(title, xl, yl, &c),
+                })
+            };
+        let ab = "species.B.restitution";
+        match j.sweep.as_str() {
+            "fig4-delta" => add(
+                "delta",
+                format!("δ vs α_B for several N_B (paper Fig. 4), reading {}", j.reading),
+                "δ vs α_B (α_A = 1)",
+                "α_B",
+                "δ",
+                quantity_curves(&pts, ab, &["species.B.count"], "δ", |p| p.delta),
+            ),
+            "fig5-mass-elastic-a" => add(
+                "z",
+                format!("Z_A, Z_B vs m_B at α_A = 1 (paper Fig. 5 top), reading {}", j.reading),
+                "Z vs m_B/m_A (α_A = 1)",
+                "m_B/m_A",
+                "Z",
+                z_curves(&pts, "species.B.mass", &[ab]),
+            ),
+            "fig6-mass-alpha-a-0.9" => add(
+                "z",
+                format!(
+                    "Z_A, Z_B vs m_B at α_A = 0.9, elastic B (paper Fig. 5 bottom), reading {}",
+                    j.reading
+                ),
+                "Z vs m_B/m_A (α_A = 0.9, α_B = 1)",
+                "m_B/m_A",
+                "Z",
+                z_curves(&pts, "species.B.mass", &[]),
+            ),
+            "fig9-rbne-bne" => {
+                add(
+                    "z",
+                    format!(
+                        "Z_A, Z_B vs α_B, σ_B = 1.5, α_A = 0.9 (paper Fig. 9), reading {}",
+                        j.reading
+                    ),
+                    "Z vs α_B (σ_B = 1.5, α_A = 0.9)",
+                    "α_B",
+                    "Z",
+                    z_curves(&pts, ab, &[]),
+                );
+                add(
+                    "delta",
+                    format!("δ vs α_B, σ_B = 1.5, α_A = 0.9, reading {}", j.reading),
+                    "δ vs α_B (σ_B = 1.5, α_A = 0.9)",
+                    "α_B",
+                    "δ",
+                    quantity_curves(&pts, ab, &[], "δ", |p| p.delta),
+                );
+                let sel: Vec<PointResult> = pts
+                    .iter()
+                    .filter(|p| p.num(ab).is_some_and(|a| (a - 0.3).abs() < 1e-9))
+                    .cloned()
+                    .collect();
+                figs.extend(profile_figures(j, &sel, sw));
+            }
+            "fig10-size" => add(
+                "z",
+                format!("Z_A, Z_B vs σ_B at m_B = 1, α_A = 1 (paper Fig. 10), reading {}", j.reading),
+                "Z vs σ_B/σ_A (m_B = 1, α_A = 1)",
+                "σ_B/σ_A",
+                "Z",
+                z_curves(&pts, "species.B.diameter", &[ab]),
+            ),
+            "fig8-rbne-elastic-a" => add(
+                "z",
+                format!("Z_A, Z_B vs α_B, σ_B = 2, neutrally buoyant, α_A = 1 (paper Fig. 8), reading {}", j.reading),
+                "Z vs α_B (σ_B = 2, m_B = 4, α_A = 1)",
+                "α_B",
+                "Z",
+                z_curves(&pts, ab, &[]),
+            ),
+            "fig1a" | "fig1b" => figs.extend(profile_figures(j, &pts, sw)),
+            _ => {}
+        }
+    }
+    figs
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_report(
+    out: &Path,
+    cf: &ClaimsFile,
+    jobs: &[Job],
+    rows: &[Row],
+    opts: &Options,
+    wall: f64,
+    interrupted: bool,
+) -> Result<(), ReproduceError> {
+    let here = opts.claims_file.parent().unwrap_or(Path::new("."));
+    let commit = git(here, &["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".into());
+    let dirty = git(here, &["status", "--porcelain", "--untracked-files=no"])
+        .is_some_and(|s| !s.is_empty());
+    let mode = if opts.quick {
+        &cf.mode.quick
+    } else {
+        &cf.mode.full
+    };
+    let mut compute = 0.0;
+    let mut n_points = 0;
+    let mut n_done = 0;
+    let mut sweep_lines = Vec::new();
+    for j in jobs {
+        let Some(sw) = &j.loaded else { continue };
+        let (pts, missing) = collect(sw, &j.dir);
+        let c: f64 = pts
+            .iter()
+            .map(|p| p.wall_seconds)
+            .filter(|w| w.is_finite())
+            .sum();
+        compute += c;
+        n_points += sw.points.len();
+        n_done += pts.len();
+        sweep_lines.push(format!(
+            "| {} | {} | {} | {} | {:.0} |",
+            j.sweep,
+            j.reading,
+            sw.points.len(),
+            sw.points.len() - missing.len(),
+            c
+        ));
+    }
+    let date = utc_now();
+    let count = |o: Outcome| rows.iter().filter(|r| r.eval.outcome == o).count();
+    let mut md = String::new();
+    md.push_str("# Brito & Soto (2009): claims checked by nutcracker\n\n");
+    md.push_str(&format!(
+        "Generated by `nutcracker reproduce{}` — nutcracker {}, commit {}{}, {date}.\n\n",
+        if opts.quick { " --quick" } else { "" },
+        crate::VERSION,
+        commit,
+        if dirty {
+            " (with uncommitted changes)"
+        } else {
+            ""
+        }
+    ));
+    md.push_str(&format!(
+        "- Mode: {} — overrides for every point: `{}`; {} parallel job(s).\n",
+        if opts.quick { "quick" } else { "full" },
+        mode.sets.join("`, `"),
+        if opts.sweep.jobs == 0 {
+            "all cores".to_string()
+        } else {
+            opts.sweep.jobs.to_string()
+        }
+    ));
+    md.push_str(&format!(
+        "- Points: {n_done} of {n_points} finished{}; compute (sum of the points' wall times): {:.0} s; this invocation's wall time: {:.0} s.\n",
+        if interrupted { " (interrupted: rerun the same command to continue)" } else { "" },
+        compute,
+        wall
+    ));
+    md.push_str(&format!(
+        "- Verdicts: {} reproduced, {} not reproduced, {} inconclusive (of {} claim × reading rows).\n",
+        count(Outcome::Reproduced),
+        count(Outcome::NotReproduced),
+        count(Outcome::Inconclusive),
+        rows.len()
+    ));
+    md.push_str(&format!(
+        "- Rule: a measurement passes when its whole ±{s}σ interval satisfies the paper's inequality \
+         (for \"≈ v\": |ours − v| ≤ tol + {s}σ with {s}σ ≤ tol), fails when the interval lies entirely on the wrong side \
+         (or farther than tol + {s}σ), and is unclear otherwise; a claim is reproduced when every measurement passes, \
+         not reproduced when one fails, inconclusive otherwise. Errors are block-averaging standard errors of single runs.\n\n",
+        s = claims::SIGMAS
+    ));
+    md.push_str("## Readings of the open conventions\n\n");
+    for r in &cf.reading {
+        md.push_str(&format!(
+            "- **{}**: {} (`{}`)\n",
+            r.name,
+            r.text,
+            if r.sets.is_empty() {
+                "no overrides".to_string()
+            } else {
+                r.sets.join("`, `")
+            }
+        ));
+    }
+    md.push_str("\n## Claims\n\n| claim | paper | ours | verdict | reading | sweep | notes |\n|---|---|---|---|---|---|---|\n");
+    for r in rows {
+        md.push_str(&format!(
+            "| **{}**: {} ({}) | {} | {} | {} | {} | {} | {} |\n",
+            r.claim.id,
+            md_escape(&r.claim.text),
+            md_escape(&r.claim.source),
+            md_escape(&r.claim.paper),
+            md_escape(&r.eval.ours),
+            r.eval.outcome,
+            r.reading,
+            r.claim.sweep,
+            md_escape(&r.eval.note)
+        ));
+    }
+    // Which reading reproduces the convention-dependent claims.
+    let multi: Vec<&Claim> = cf
+        .claim
+        .iter()
+        .filter(|c| readings_of(c, opts.quick, cf).len() > 1)
+        .collect();
+    if !multi.is_empty() {
+        md.push_str("\n## Convention-dependent claims: which reading reproduces\n\n");
+        for c in multi {
+            let per: Vec<String> = rows
+                .iter()
+                .filter(|r| r.claim.id == c.id)
+                .map(|r| format!("{}: {} ({})", r.reading, r.eval.outcome, r.eval.ours))
+                .collect();
+            md.push_str(&format!("- **{}** — {}\n", c.id, per.join("; ")));
+        }
+    }
+    md.push_str("\n## Sweeps\n\n| sweep | reading | points | finished | compute [s] |\n|---|---|---|---|---|\n");
+    for l in &sweep_lines {
+        md.push_str(l);
+        md.push('\n');
+    }
+    md.push_str("\nEach sweep's `points.csv` (keys, seed, Z_i ± err, Z_B/Z_A ± err, δ ± err, verdict, wall time) is in `sweeps/<sweep>--<reading>/`.\n");
+    let figs = figures(jobs);
+    if !figs.is_empty() {
+        md.push_str("\n## Figures\n\n");
+        for f in &figs {
+            md.push_str(&format!("![{}](figures/{})\n\n", f.caption, f.name));
+        }
+        let fdir = out.join("figures");
+        std::fs::create_dir_all(&fdir)
+            .map_err(|e| crate::observe::output::OutputError::io(&fdir, e))?;
+        for f in &figs {
+            atomic_write(&fdir.join(&f.name), f.svg.as_bytes())?;
+        }
+    }
+    atomic_write(&out.join("report.md"), md.as_bytes())?;
+
+    let mut html = String::from("<!doctype html><html><head><meta charset=\"utf-8\"><title>nutcracker: Brito &amp; Soto (2009) reproduction</title><style>body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:3px 6px;font-size:13px;vertical-align:top}.reproduced{background:#dfd}.not{background:#fdd}.inconclusive{background:#ffd}</style></head><body>\n");
+    html.push_str(&format!(
+        "<h1>Brito &amp; Soto (2009): claims checked by nutcracker</h1><p>nutcracker {}, commit {}{}, {date}; mode {}; {n_done} of {n_points} points; compute {:.0} s; wall {:.0} s.</p>\n",
+        crate::VERSION,
+        commit,
+        if dirty { " (dirty)" } else { "" },
+        if opts.quick { "quick" } else { "full" },
+        compute,
+        wall
+    ));
+    html.push_str("<table><tr><th>claim</th><th>paper</th><th>ours</th><th>verdict</th><th>reading</th><th>sweep</th><th>notes</th></tr>\n");
+    let esc = |s: &str| {
+        s.replace('&', "&amp;")
+            .replace('<', "&lt;")
+            .replace('>', "&gt;")
+    };
+    for r in rows {
+        let class = match r.eval.outcome {
+            Outcome::Reproduced => "reproduced",
+            Outcome::NotReproduced => "not",
+            Outcome::Inconclusive => "inconclusive",
+        };
+        html.push_str(&format!(
+            "<tr><td><b>{}</b>: {} ({})</td><td>{}</td><td>{}</td><td class=\"{class}\">{}</td><td>{}</td><td>{}</td><td>{}</td></tr>\n",
+            esc(&r.claim.id),
+            esc(&r.claim.text),
+            esc(&r.claim.source),
+            esc(&r.claim.paper),
+            esc(&r.eval.ours),
+            r.eval.outcome,
+            esc(&r.reading),
+            esc(&r.claim.sweep),
+            esc(&r.eval.note)
+        ));
+    }
+    html.push_str("</table>\n");
+    for f in &figs {
+        html.push_str(&format!(
+            "<figure>{}<figcaption>{}</figcaption></figure>\n",
+            f.svg,
+            esc(&f.caption)
+        ));
+    }
+    html.push_str("</body></html>\n");
+    atomic_write(&out.join("report.html"), html.as_bytes())?;
+
+    write_json(
+        &out.join("claims.json"),
+        &json!({
+            "nutcracker_version": crate::VERSION,
+            "commit": commit,
+            "dirty": dirty,
+            "date": date,
+            "mode": if opts.quick { "quick" } else { "full" },
+            "sets": mode.sets,
+            "jobs": opts.sweep.jobs,
+            "interrupted": interrupted,
+            "wall_seconds": wall,
+            "compute_seconds": compute,
+            "points": n_points,
+            "points_finished": n_done,
+            "rows": rows.iter().map(|r| json!({
+                "claim": r.claim.id, "reading": r.reading, "sweep": r.claim.sweep,
+                "paper": r.claim.paper, "ours": r.eval.ours,
+                "verdict": r.eval.outcome.to_string(), "note": r.eval.note,
+            })).collect::<Vec<_>>(),
+        }),
+    )?;
+    Ok(())
+}

@@ -1,0 +1,223 @@
+//! Derived quantities from a sweep's points: curves y(x) grouped by other keys, and
+//! critical ratios where Z_A = Z_B, by linear interpolation between the bracketing
+//! points with the standard errors propagated.
+
+use super::exec::PointResult;
+use crate::observe::stats::Estimate;
+
+/// A curve: y ± err against a swept key, for one value of the grouping keys.
+#[derive(Debug, Clone)]
+pub struct Series {
+    /// `key=value, …` of the grouping keys (empty when there are none).
+    pub label: String,
+    pub group: Vec<f64>,
+    pub x: Vec<f64>,
+    pub y: Vec<Estimate>,
+}
+
+/// Group `points` by the values of `group_by` and sort each group by `x_key`; `y`
+/// picks the quantity (points where it gives None are left out).
+pub fn series(
+    points: &[PointResult],
+    x_key: &str,
+    group_by: &[&str],
+    y: impl Fn(&PointResult) -> Option<Estimate>,
+) -> Vec<Series> {
+    let mut out: Vec<Series> = Vec::new();
+    for p in points {
+        let (Some(x), Some(v)) = (p.num(x_key), y(p)) else {
+            continue;
+        };
+        let g: Vec<f64> = group_by
+            .iter()
+            .map(|k| p.num(k).unwrap_or(f64::NAN))
+            .collect();
+        let i = match out.iter().position(|s| same(&s.group, &g)) {
+            Some(i) => i,
+            None => {
+                out.push(Series {
+                    label: group_by
+                        .iter()
+                        .zip(&g)
+                        .map(|(k, v)| format!("{k}={v}"))
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    group: g,
+                    x: vec![],
+                    y: vec![],
+                });
+                out.len() - 1
+            }
+        };
+        out[i].x.push(x);
+        out[i].y.push(v);
+    }
+    for s in &mut out {
+        let mut idx: Vec<usize> = (0..s.x.len()).collect();
+        idx.sort_by(|&a, &b| s.x[a].total_cmp(&s.x[b]));
+        s.x = idx.iter().map(|&i| s.x[i]).collect();
+        s.y = idx.iter().map(|&i| s.y[i]).collect();
+    }
+    out.sort_by(|a, b| {
+        a.group
+            .iter()
+            .zip(&b.group)
+            .map(|(x, y)| x.total_cmp(y))
+            .find(|o| o.is_ne())
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    out
+}
+
+fn same(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
+/// Z_B − Z_A with the standard errors added in quadrature (the two centres of mass come
+/// from the same run; ignoring their correlation makes the error conservative).
+pub fn z_gap(p: &PointResult) -> Option<Estimate> {
+    let (a, b) = (p.z.first()?, p.z.get(1)?);
+    Some(Estimate::new(
+        b.value - a.value,
+        (a.stderr.powi(2) + b.stderr.powi(2)).sqrt(),
+    ))
+}
+
+/// Where a curve crosses zero.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Crossing {
+    pub x: f64,
+    pub stderr: f64,
+    /// Index of the lower bracketing point.
+    pub lo: usize,
+}
+
+/// Every sign change of y between neighbouring x (sorted ascending), located by linear
+/// interpolation x* = x₁ + (x₂ − x₁)·y₁/(y₁ − y₂), with
+/// σ² = (x₂ − x₁)²·(y₂²σ₁² + y₁²σ₂²)/(y₁ − y₂)⁴ from the two points' errors.
+/// A point exactly at zero counts as a crossing there.
+pub fn crossings(x: &[f64], y: &[Estimate]) -> Vec<Crossing> {
+    let mut out = Vec::new();
+    for i in 0..x.len().min(y.len()) {
+        let y1 = y[i];
+        if y1.value == 0.0 {
+            out.push(Crossing {
+                x: x[i],
+                stderr: 0.0,
+                lo: i,
+            });
+            continue;
+        }
+        if i + 1 >= x.len().min(y.len()) {
+            break;
+        }
+        let y2 = y[i + 1];
+        if y2.value == 0.0 || (y1.value > 0.0) == (y2.value > 0.0) {
+            continue;
+        }
+        let (x1, x2) = (x[i], x[i + 1]);
+        let d = y1.value - y2.value;
+        let xs = x1 + (x2 - x1) * y1.value / d;
+        let var = (x2 - x1).powi(2)
+            * (y2.value.powi(2) * y1.stderr.powi(2) + y1.value.powi(2) * y2.stderr.powi(2))
+            / d.powi(4);
+        out.push(Crossing {
+            x: xs,
+            stderr: var.sqrt(),
+            lo: i,
+        });
+    }
+    out
+}
+
+/// The critical value of `x_key` where Z_A = Z_B for each group: the first crossing of
+/// Z_B − Z_A (None for a group whose curve never changes sign).
+pub fn critical(
+    points: &[PointResult],
+    x_key: &str,
+    group_by: &[&str],
+) -> Vec<(Series, Option<Crossing>)> {
+    series(points, x_key, group_by, z_gap)
+        .into_iter()
+        .map(|s| {
+            let c = crossings(&s.x, &s.y).first().copied();
+            (s, c)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    fn e(v: f64, s: f64) -> Estimate {
+        Estimate::new(v, s)
+    }
+
+    fn point(m: f64, alpha: f64, za: f64, zb: f64) -> PointResult {
+        PointResult {
+            id: format!("m{m}a{alpha}"),
+            keys: vec![
+                ("species.B.mass".into(), toml::Value::Float(m)),
+                ("species.B.restitution".into(), toml::Value::Float(alpha)),
+            ],
+            seed: 1,
+            z: vec![e(za, 0.03), e(zb, 0.04)],
+            ratio: None,
+            delta: None,
+            verdict: None,
+            wall_seconds: 0.0,
+            dir: PathBuf::new(),
+        }
+    }
+
+    #[test]
+    fn crossing_of_a_line_is_exact_and_its_error_propagates() {
+        // y = 2x − 1 → x* = 0.5; with σ₁ = σ₂ = σ and y₁ = −y₂ the formula gives
+        // σ_x = Δx·σ·sqrt(2)·|y|/(2|y|)² = Δx σ / (sqrt(2)·2|y|).
+        let x = [0.0, 1.0];
+        let y = [e(-1.0, 0.1), e(1.0, 0.1)];
+        let c = crossings(&x, &y);
+        assert_eq!(c.len(), 1);
+        assert!((c[0].x - 0.5).abs() < 1e-15);
+        let want = 0.1 * 2f64.sqrt() / 4.0;
+        assert!((c[0].stderr - want).abs() < 1e-15, "{}", c[0].stderr);
+        // Off-centre: y = 4x − 1 on [0, 0.5, 1] → x* = 0.25, in the first interval.
+        let c = crossings(&[0.0, 0.5, 1.0], &[e(-1.0, 0.0), e(1.0, 0.0), e(3.0, 0.0)]);
+        assert_eq!((c.len(), c[0].lo), (1, 0));
+        assert!((c[0].x - 0.25).abs() < 1e-15 && c[0].stderr == 0.0);
+        // No sign change: none; two sign changes: both.
+        assert!(crossings(&x, &[e(1.0, 0.1), e(2.0, 0.1)]).is_empty());
+        let c = crossings(&[0.0, 1.0, 2.0], &[e(1.0, 0.0), e(-1.0, 0.0), e(1.0, 0.0)]);
+        assert_eq!(c.iter().map(|c| c.x).collect::<Vec<_>>(), [0.5, 1.5]);
+    }
+
+    #[test]
+    fn critical_mass_ratio_on_synthetic_points() {
+        // Z_B − Z_A = 2(m − m*(α)) with m*(0.5) = 0.6, m*(0.8) = 0.45: shuffled input.
+        let mstar = |a: f64| if a < 0.6 { 0.6 } else { 0.45 };
+        let mut pts = Vec::new();
+        for &m in &[1.0, 0.3, 0.7, 0.5] {
+            for &a in &[0.8, 0.5] {
+                pts.push(point(m, a, 10.0, 10.0 - 2.0 * (m - mstar(a))));
+            }
+        }
+        let c = critical(&pts, "species.B.mass", &["species.B.restitution"]);
+        assert_eq!(c.len(), 2);
+        assert_eq!(c[0].0.group, [0.5]);
+        assert_eq!(c[0].0.x, [0.3, 0.5, 0.7, 1.0]);
+        let (c5, c8) = (c[0].1.unwrap(), c[1].1.unwrap());
+        assert!((c5.x - 0.6).abs() < 1e-12, "{c5:?}");
+        assert!((c8.x - 0.45).abs() < 1e-12, "{c8:?}");
+        // Gap error 0.05 at both ends of a 0.2 interval, y = ±0.2 at m* = 0.6 mid-way.
+        let want = 0.2 * (2.0f64 * 0.2 * 0.2 * 0.05 * 0.05).sqrt() / 0.4f64.powi(2);
+        assert!((c5.stderr - want).abs() < 1e-12, "{} vs {want}", c5.stderr);
+        // A group that never crosses gives None.
+        let flat: Vec<PointResult> = [0.3, 0.5]
+            .iter()
+            .map(|&m| point(m, 0.5, 10.0, 9.0))
+            .collect();
+        assert!(critical(&flat, "species.B.mass", &[])[0].1.is_none());
+    }
+}

@@ -1,0 +1,424 @@
+//! Running a sweep: points in parallel (rayon), each into `DIR/points/<id>/` with
+//! `summary.json` written last as its completion marker; finished points whose stored
+//! scene hash matches are skipped, so an interrupted sweep resumes where it stopped.
+//! Also the Slurm array script, `gather`, and `points.csv`.
+
+use super::spec::{Point, Sweep, SweepError};
+use super::{verdict, Verdict};
+use crate::observe::output::{atomic_write, write_json};
+use crate::observe::stats::Estimate;
+use crate::run::{self, Which};
+use rayon::prelude::*;
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+
+pub const MANIFEST: &str = "sweep.json";
+pub const POINTS_CSV: &str = "points.csv";
+pub const SLURM: &str = "sweep.slurm";
+
+#[derive(Default, Clone)]
+pub struct SweepOptions {
+    /// Worker threads (0 = all cores).
+    pub jobs: usize,
+    /// Run only this point index (a Slurm array task); no points.csv is written.
+    pub point: Option<usize>,
+    /// Start at most this many points in this invocation, then stop as if interrupted
+    /// (lets tests interrupt a sweep deterministically).
+    pub max_points: Option<usize>,
+    pub progress: bool,
+    /// Set by a signal handler: start no new point.
+    pub stop: Option<Arc<AtomicBool>>,
+}
+
+#[derive(Debug, Clone)]
+pub struct SweepOutcome {
+    pub total: usize,
+    /// Points already finished before this invocation (not recomputed).
+    pub skipped: usize,
+    /// Points run to completion by this invocation.
+    pub ran: Vec<String>,
+    /// Points without a valid result after this invocation.
+    pub missing: Vec<String>,
+    pub interrupted: bool,
+    pub wall_seconds: f64,
+}
+
+/// One point's row of `points.csv`.
+#[derive(Debug, Clone)]
+pub struct PointResult {
+    pub id: String,
+    pub keys: Vec<(String, toml::Value)>,
+    pub seed: u64,
+    pub z: Vec<Estimate>,
+    pub ratio: Option<Estimate>,
+    pub delta: Option<Estimate>,
+    pub verdict: Option<Verdict>,
+    pub wall_seconds: f64,
+    pub dir: PathBuf,
+}
+
+impl PointResult {
+    pub fn num(&self, key: &str) -> Option<f64> {
+        self.keys
+            .iter()
+            .find(|(k, _)| k == key)
+            .and_then(|(_, v)| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
+    }
+}
+
+/// Register SIGINT/SIGTERM: the first sets the returned flag (no new points start);
+/// a second one exits at once with code 130, leaving running points without results.
+pub fn install_signal_handlers() -> Result<Arc<AtomicBool>, SweepError> {
+    let flag = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        let e = |e: std::io::Error| SweepError::Failed(format!("signal handler: {e}"));
+        // Registered first, so it sees the flag still false on the first signal.
+        signal_hook::flag::register_conditional_shutdown(sig, 130, Arc::clone(&flag)).map_err(e)?;
+        signal_hook::flag::register(sig, Arc::clone(&flag)).map_err(e)?;
+    }
+    Ok(flag)
+}
+
+fn point_dir(out: &Path, id: &str) -> PathBuf {
+    out.join("points").join(id)
+}
+
+/// The stored summary of a point if it is complete and was made from the same scene.
+pub fn finished(out: &Path, p: &Point) -> Option<Value> {
+    let text = std::fs::read_to_string(point_dir(out, &p.id).join("summary.json")).ok()?;
+    let v: Value = serde_json::from_str(&text).ok()?;
+    (v["scene"]["hash"].as_str() == Some(p.scene.hash.as_str())).then_some(v)
+}
+
+fn manifest(sweep: &Sweep) -> Value {
+    json!({
+        "nutcracker_version": crate::VERSION,
+        "name": sweep.name,
+        "description": sweep.description,
+        "sweep_file": sweep.file.display().to_string(),
+        "scene_file": sweep.scene_file.display().to_string(),
+        "extra_sets": sweep.extra_sets,
+        "keys": sweep.keys,
+        "species": sweep.species,
+        "points": sweep.points.iter().map(|p| json!({
+            "id": p.id,
+            "keys": p.keys.iter().map(|(k, v)| json!([k, v.to_string()])).collect::<Vec<_>>(),
+            "seed": p.seed,
+            "sets": p.sets,
+            "hash": p.scene.hash,
+        })).collect::<Vec<_>>(),
+    })
+}
+
+fn io_err(path: &Path, e: impl std::fmt::Display) -> SweepError {
+    SweepError::Output {
+        path: path.display().to_string(),
+        msg: e.to_string(),
+    }
+}
+
+fn run_point(out: &Path, p: &Point) -> Result<f64, SweepError> {
+    let dir = point_dir(out, &p.id);
+    std::fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
+    // A stale result (other scene hash) must not pass for complete if this run dies.
+    let sum = dir.join("summary.json");
+    if sum.exists() {
+        std::fs::remove_file(&sum).map_err(|e| io_err(&sum, e))?;
+    }
+    write_json(
+        &dir.join("point.json"),
+        &json!({
+            "id": p.id,
+            "keys": p.keys.iter().map(|(k, v)| json!([k, v.to_string()])).collect::<Vec<_>>(),
+            "seed": p.seed, "sets": p.sets, "hash": p.scene.hash,
+        }),
+    )?;
+    let s = run::run_to_dir(&p.scene, Which::Edmd, &dir, run::Options::default())
+        .map_err(|e| SweepError::Failed(format!("point {} ({}): {e}", p.id, p.label())))?;
+    Ok(s["wall_seconds"].as_f64().unwrap_or(0.0))
+}
+
+fn progress_bar(total: u64, on: bool, name: &str) -> indicatif::ProgressBar {
+    if !on {
+        return indicatif::ProgressBar::hidden();
+    }
+    let pb = indicatif::ProgressBar::new(total);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{name} [{{elapsed_precise}}] {{wide_bar}} {{pos}}/{{len}} points (eta {{eta}}) {{msg}}"
+        ))
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    pb
+}
+
+/// Run (or resume) a sweep into `out`. Writes `sweep.json` (the point list) first and
+/// `points.csv` at the end (not for a single `--point`).
+pub fn run_sweep(
+    sweep: &Sweep,
+    out: &Path,
+    opts: &SweepOptions,
+) -> Result<SweepOutcome, SweepError> {
+    let start = std::time::Instant::now();
+    std::fs::create_dir_all(out).map_err(|e| io_err(out, e))?;
+    write_json(&out.join(MANIFEST), &manifest(sweep))?;
+    let chosen: Vec<&Point> = match opts.point {
+        Some(i) => vec![sweep.points.get(i).ok_or_else(|| {
+            SweepError::Failed(format!(
+                "--point {i}: the sweep has {} points (0–{})",
+                sweep.points.len(),
+                sweep.points.len().saturating_sub(1)
+            ))
+        })?],
+        None => sweep.points.iter().collect(),
+    };
+    let pending: Vec<&Point> = chosen
+        .iter()
+        .copied()
+        .filter(|p| finished(out, p).is_none())
+        .collect();
+    let skipped = chosen.len() - pending.len();
+    let pb = progress_bar(chosen.len() as u64, opts.progress, &sweep.name);
+    pb.set_position(skipped as u64);
+    let started = AtomicUsize::new(0);
+    let stopped = AtomicBool::new(false);
+    let ran = Mutex::new(Vec::new());
+    let errors = Mutex::new(Vec::new());
+    let jobs = if opts.jobs == 0 {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    } else {
+        opts.jobs
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .map_err(|e| SweepError::Failed(format!("thread pool: {e}")))?;
+    pool.install(|| {
+        pending.par_iter().with_max_len(1).for_each(|p| {
+            let signalled = opts.stop.as_ref().is_some_and(|f| f.load(Ordering::SeqCst));
+            let over_budget = opts
+                .max_points
+                .is_some_and(|m| started.fetch_add(1, Ordering::SeqCst) >= m);
+            if signalled || over_budget {
+                stopped.store(true, Ordering::SeqCst);
+                return;
+            }
+            pb.set_message(p.label());
+            match run_point(out, p) {
+                Ok(_) => ran.lock().expect("lock").push(p.id.clone()),
+                Err(e) => errors.lock().expect("lock").push(e.to_string()),
+            }
+            pb.inc(1);
+        })
+    });
+    pb.finish_and_clear();
+    let errors = errors.into_inner().expect("lock");
+    let mut ran = ran.into_inner().expect("lock");
+    ran.sort();
+    let missing: Vec<String> = chosen
+        .iter()
+        .filter(|p| finished(out, p).is_none())
+        .map(|p| p.id.clone())
+        .collect();
+    if opts.point.is_none() {
+        write_points_csv(sweep, out)?;
+    }
+    if !errors.is_empty() {
+        return Err(SweepError::Failed(format!(
+            "{} point(s) failed: {}",
+            errors.len(),
+            errors.join("; ")
+        )));
+    }
+    Ok(SweepOutcome {
+        total: chosen.len(),
+        skipped,
+        ran,
+        missing,
+        interrupted: stopped.load(Ordering::SeqCst),
+        wall_seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+fn estimate(v: &Value) -> Option<Estimate> {
+    Some(Estimate {
+        value: v.get("value")?.as_f64()?,
+        stderr: v.get("stderr")?.as_f64()?,
+    })
+}
+
+/// Results of every finished point (in point order); the rest are missing.
+pub fn collect(sweep: &Sweep, out: &Path) -> (Vec<PointResult>, Vec<String>) {
+    let mut done = Vec::new();
+    let mut missing = Vec::new();
+    for p in &sweep.points {
+        match finished(out, p) {
+            None => missing.push(p.id.clone()),
+            Some(s) => {
+                let z: Vec<Estimate> = sweep
+                    .species
+                    .iter()
+                    .map(|n| estimate(&s["z_cm"][n]).unwrap_or(Estimate::new(f64::NAN, f64::NAN)))
+                    .collect();
+                let ratio = estimate(&s["z_ratio"]);
+                done.push(PointResult {
+                    id: p.id.clone(),
+                    keys: p.keys.clone(),
+                    seed: p.seed,
+                    z,
+                    ratio,
+                    delta: estimate(&s["delta"]),
+                    verdict: ratio.map(verdict),
+                    wall_seconds: s["wall_seconds"].as_f64().unwrap_or(f64::NAN),
+                    dir: point_dir(out, &p.id),
+                });
+            }
+        }
+    }
+    (done, missing)
+}
+
+fn fmt(e: Option<Estimate>) -> [String; 2] {
+    match e {
+        Some(e) => [e.value.to_string(), e.stderr.to_string()],
+        None => [String::new(), String::new()],
+    }
+}
+
+/// `points.csv`: one row per point (missing ones with `status = missing` and empty
+/// results), columns `point,status,<keys>,seed,Z_<s>,Z_<s>_err…,Z_B_over_Z_A,…_err,
+/// delta,delta_err,verdict,wall_seconds`.
+pub fn write_points_csv(sweep: &Sweep, out: &Path) -> Result<Vec<String>, SweepError> {
+    let (done, missing) = collect(sweep, out);
+    let sp = &sweep.species;
+    let mut header: Vec<String> = vec!["point".into(), "status".into()];
+    header.extend(sweep.keys.iter().cloned());
+    header.push("seed".into());
+    for n in sp {
+        header.push(format!("Z_{n}"));
+        header.push(format!("Z_{n}_err"));
+    }
+    let ratio = if sp.len() >= 2 {
+        format!("Z_{}_over_Z_{}", sp[1], sp[0])
+    } else {
+        "Z_ratio".into()
+    };
+    header.push(ratio.clone());
+    header.push(format!("{ratio}_err"));
+    header.extend(["delta", "delta_err", "verdict", "wall_seconds"].map(String::from));
+    let path = out.join(POINTS_CSV);
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let werr = |e: csv::Error| io_err(&path, e);
+    w.write_record(&header).map_err(werr)?;
+    let mut it = done.iter().peekable();
+    for p in &sweep.points {
+        let mut row: Vec<String> = vec![p.id.clone()];
+        let r = it.next_if(|r| r.id == p.id);
+        row.push(if r.is_some() { "done" } else { "missing" }.into());
+        row.extend(p.keys.iter().map(|(_, v)| match v {
+            toml::Value::String(s) => s.clone(),
+            v => v.to_string(),
+        }));
+        row.push(p.seed.to_string());
+        match r {
+            Some(r) => {
+                for z in &r.z {
+                    row.extend(fmt(Some(*z)));
+                }
+                row.extend(fmt(r.ratio));
+                row.extend(fmt(r.delta));
+                row.push(r.verdict.map(|v| v.to_string()).unwrap_or_default());
+                row.push(r.wall_seconds.to_string());
+            }
+            None => row.extend(std::iter::repeat(String::new()).take(header.len() - row.len())),
+        }
+        w.write_record(&row).map_err(werr)?;
+    }
+    let bytes = w.into_inner().map_err(|e| io_err(&path, e))?;
+    atomic_write(&path, &bytes)?;
+    Ok(missing)
+}
+
+/// Single-quote for a POSIX shell.
+fn sh(s: &str) -> String {
+    format!("'{}'", s.replace('\'', r"'\''"))
+}
+
+/// The Slurm job-array script: one array task per point, each running this binary on
+/// the same sweep file into the same directory.
+pub fn slurm_script(sweep: &Sweep, sweep_file: &Path, out: &Path, exe: &Path) -> String {
+    let n = sweep.points.len();
+    let mut cmd = format!(
+        "{} sweep {} --out {} --point \"$SLURM_ARRAY_TASK_ID\"",
+        sh(&exe.display().to_string()),
+        sh(&sweep_file.display().to_string()),
+        sh(&out.display().to_string())
+    );
+    for s in &sweep.extra_sets {
+        cmd.push_str(&format!(" --set {}", sh(s)));
+    }
+    format!(
+        "#!/bin/bash\n\
+         # nutcracker sweep `{name}`: {n} points, one per array task.\n\
+         # Submit with `sbatch {script}`, then merge with `nutcracker gather {dir}`.\n\
+         #SBATCH --job-name=nutcracker-{name}\n\
+         #SBATCH --array=0-{last}\n\
+         #SBATCH --ntasks=1\n\
+         #SBATCH --cpus-per-task=1\n\
+         #SBATCH --output={dir}/slurm-%A_%a.out\n\
+         set -euo pipefail\n\
+         {cmd} --jobs 1 --quiet\n",
+        name = sweep.name,
+        script = out.join(SLURM).display(),
+        dir = out.display(),
+        last = n.saturating_sub(1),
+    )
+}
+
+/// Write `DIR/sweep.slurm` (and the manifest, so that `gather` works before any task).
+pub fn write_slurm(sweep: &Sweep, out: &Path) -> Result<PathBuf, SweepError> {
+    std::fs::create_dir_all(out).map_err(|e| io_err(out, e))?;
+    let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+    let exe =
+        std::env::current_exe().map_err(|e| SweepError::Failed(format!("current exe: {e}")))?;
+    let script = slurm_script(sweep, &abs(&sweep.file), &abs(out), &exe);
+    write_json(&out.join(MANIFEST), &manifest(sweep))?;
+    let path = out.join(SLURM);
+    atomic_write(&path, script.as_bytes())?;
+    Ok(path)
+}
+
+/// Merge what the array tasks wrote: re-read the sweep named in `DIR/sweep.json`,
+/// write `points.csv`, return (the sweep, missing point ids).
+pub fn gather(out: &Path) -> Result<(Sweep, Vec<String>), SweepError> {
+    let mpath = out.join(MANIFEST);
+    let text = std::fs::read_to_string(&mpath).map_err(|e| SweepError::Io {
+        file: mpath.display().to_string(),
+        msg: format!("{e} (run `nutcracker sweep … --slurm` or a sweep first)"),
+    })?;
+    let m: Value = serde_json::from_str(&text).map_err(|e| SweepError::Parse {
+        file: mpath.display().to_string(),
+        msg: e.to_string(),
+    })?;
+    let key = |k: &str| SweepError::Key {
+        file: mpath.display().to_string(),
+        key: k.into(),
+        msg: "missing or not a string".into(),
+    };
+    let file = m["sweep_file"].as_str().ok_or_else(|| key("sweep_file"))?;
+    let extra: Vec<String> = m["extra_sets"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|s| s.as_str().map(String::from))
+                .collect()
+        })
+        .unwrap_or_default();
+    let sweep = Sweep::load(Path::new(file), &extra)?;
+    let missing = write_points_csv(&sweep, out)?;
+    Ok((sweep, missing))
+}
