@@ -7,3 +7,4 @@ mod decks;
 mod physics;
 mod runs;
 mod scenes;
+mod sweep;

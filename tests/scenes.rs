@@ -2,6 +2,7 @@
 //! line names (`# error: <substring>`), the command line reports bad scenes and bad
 //! `--set` overrides as one line with exit code 2, every reference scene loads, and
 //! `--set` overrides reach the loaded scene by dotted path, array index and species name.
+//! Bad sweep files in `tests/scenes/bad/sweeps/` are checked the same way.
 
 use nutcracker::scene::{Scene, Top, Waveform};
 use std::path::{Path, PathBuf};
@@ -82,6 +83,62 @@ fn bad_scenes_are_refused_with_their_message() {
     assert!(
         problems.is_empty(),
         "{} of {} bad scenes misbehave:\n  {}",
+        problems.len(),
+        files.len(),
+        problems.join("\n  ")
+    );
+}
+
+/// Every bad sweep file is refused with its `# error:` message, naming the file, on
+/// one line; through the command line too (exit code 2).
+#[test]
+fn bad_sweeps_are_refused_with_their_message() {
+    let files = tomls("tests/scenes/bad/sweeps");
+    assert!(files.len() >= 15, "only {} bad sweeps", files.len());
+    let mut problems = Vec::new();
+    for f in &files {
+        let want = match expected(f) {
+            Ok(w) => w,
+            Err(e) => {
+                problems.push(format!("{}: {e}", name(f)));
+                continue;
+            }
+        };
+        match nutcracker::sweep::Sweep::load(f, &[]) {
+            Ok(_) => problems.push(format!(
+                "{}: loaded, but should fail with `{want}`",
+                name(f)
+            )),
+            Err(e) => {
+                let msg = e.to_string();
+                if !msg.contains(&want) || !msg.contains(&name(f)) || msg.contains('\n') {
+                    problems.push(format!(
+                        "{}: expected one line naming the file and `{want}`\n    got `{msg}`",
+                        name(f)
+                    ));
+                }
+            }
+        }
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let f = root().join("tests/scenes/bad/sweeps/zip-length-mismatch.toml");
+    let (code, _, err) = cli(&[
+        "sweep",
+        f.to_str().unwrap(),
+        "--out",
+        tmp.path().to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(code, Some(2), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(err.contains("zip[0].species.B.mass"), "{err}");
+    assert!(
+        std::fs::read_dir(tmp.path()).unwrap().next().is_none(),
+        "a refused sweep wrote files"
+    );
+    assert!(
+        problems.is_empty(),
+        "{} of {} bad sweeps misbehave:\n  {}",
         problems.len(),
         files.len(),
         problems.join("\n  ")

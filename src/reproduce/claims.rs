@@ -17,6 +17,10 @@ pub struct ClaimsFile {
     pub version: u32,
     /// Sweep files, relative to the claims file.
     pub sweeps_dir: String,
+    /// Sweeps to run first (the rest follow in claims order), so that an interrupted
+    /// reproduction has the most telling claims done.
+    #[serde(default)]
+    pub run_order: Vec<String>,
     #[serde(default)]
     pub reading: Vec<Reading>,
     pub mode: Modes,

@@ -126,6 +126,12 @@ pub fn reproduce(out: &Path, opts: &Options) -> Result<Report, ReproduceError> {
             }
         }
     }
+    let rank = |j: &Job| {
+        let pass = usize::from(j.reading != "baseline");
+        let pos = cf.run_order.iter().position(|s| s == &j.sweep);
+        (pass, pos.unwrap_or(usize::MAX))
+    };
+    jobs.sort_by_key(rank);
     let mut interrupted = false;
     for j in &mut jobs {
         let reading = cf

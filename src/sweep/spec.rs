@@ -16,6 +16,9 @@
 //! "species.B.diameter" = [1.5, 2.0]
 //! "species.B.mass" = [2.25, 4.0]
 //! ```
+//!
+//! TOML tables are unordered, so `[grid]` axes are taken in key-name order, then the
+//! zip groups in file order; the last axis varies fastest, replicas innermost.
 
 use crate::scene::Scene;
 use std::path::{Path, PathBuf};
