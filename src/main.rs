@@ -110,6 +110,9 @@ enum Cmd {
         /// The claims file
         #[arg(long, value_name = "FILE")]
         claims: Option<PathBuf>,
+        /// Run no new points: judge what has finished and rewrite the report
+        #[arg(long)]
+        report_only: bool,
         #[arg(long, short)]
         quiet: bool,
     },
@@ -221,8 +224,9 @@ fn real_main(cli: Cli) -> Result<()> {
             quick,
             jobs,
             claims,
+            report_only,
             quiet,
-        } => reproduce_cmd(&out, quick, jobs, claims, quiet),
+        } => reproduce_cmd(&out, quick, jobs, claims, report_only, quiet),
         Cmd::Gather { dir } => {
             let (sw, missing) = nutcracker::sweep::gather(&dir)?;
             let n = sw.points.len();
@@ -292,6 +296,7 @@ fn reproduce_cmd(
     quick: bool,
     jobs: usize,
     claims: Option<PathBuf>,
+    report_only: bool,
     quiet: bool,
 ) -> Result<()> {
     use nutcracker::reproduce;
@@ -310,6 +315,7 @@ fn reproduce_cmd(
             jobs,
             progress: !quiet,
             stop: Some(nutcracker::sweep::exec::install_signal_handlers()?),
+            max_points: report_only.then_some(0),
             ..Default::default()
         },
     };

@@ -266,6 +266,7 @@ fn z_curves(pts: &[PointResult], x: &str, group: &[&str]) -> Vec<svg::Curve> {
                     .map(|(x, y)| (*x, y.value, y.stderr))
                     .collect(),
                 dashed: false,
+                markers: true,
             });
         }
     }
@@ -298,6 +299,7 @@ fn quantity_curves(
                 .map(|(x, y)| (*x, y.value, y.stderr))
                 .collect(),
             dashed: false,
+            markers: true,
         })
         .collect()
 }
@@ -325,6 +327,7 @@ fn profile_figures(job: &Job, pts: &[PointResult], sw: &Sweep) -> Vec<Figure> {
                 .map(|(z, e)| (*z, e.value * scale, 0.0))
                 .collect(),
             dashed,
+            markers: false,
         };
         let t = |k: usize, label: &str, dashed: bool| svg::Curve {
             label: label.into(),
@@ -337,6 +340,7 @@ fn profile_figures(job: &Job, pts: &[PointResult], sw: &Sweep) -> Vec<Figure> {
                 .map(|((z, e), _)| (*z, e.value, 0.0))
                 .collect(),
             dashed,
+            markers: false,
         };
         let lab = if p.keys.is_empty() {
             String::new()

@@ -7,8 +7,9 @@ pub struct Curve {
     pub label: String,
     /// (x, y, stderr of y)
     pub pts: Vec<(f64, f64, f64)>,
-    /// Dashed line without markers (profiles) instead of markers joined by lines.
     pub dashed: bool,
+    /// Markers with error bars at the points (sweep results), or a bare line (profiles).
+    pub markers: bool,
 }
 
 const COLOURS: [&str; 8] = [
@@ -90,9 +91,14 @@ pub fn plot(title: &str, xlabel: &str, ylabel: &str, curves: &[Curve]) -> String
         let step = nice_step(hi - lo);
         let mut v = (lo / step).ceil() * step;
         while v <= hi + 1e-12 * step.abs() {
-            let lab = format!("{}", (v / step).round() * step);
-            let lab = lab.trim_end_matches('0').trim_end_matches('.').to_string();
-            let lab = if lab.is_empty() || lab == "-" {
+            // As many decimals as the step needs: 0.1-steps print 0.3, not 0.30000000000000004.
+            let dec = (-step.log10().floor()).max(0.0) as usize;
+            let lab = format!("{:.dec$}", (v / step).round() * step);
+            let lab = if lab
+                .trim_start_matches('-')
+                .chars()
+                .all(|c| c == '0' || c == '.')
+            {
                 "0".to_string()
             } else {
                 lab
@@ -146,7 +152,7 @@ pub fn plot(title: &str, xlabel: &str, ylabel: &str, curves: &[Curve]) -> String
             r#"<polyline fill="none" stroke="{col}" stroke-width="1.5"{dash} points="{}"/>"#,
             path.join(" ")
         );
-        if !c.dashed {
+        if c.markers {
             for p in &pts {
                 let (x, y) = (px(p.0), py(p.1));
                 let e = err(p);
@@ -186,12 +192,23 @@ mod tests {
             label: "δ, N_B<40>".into(),
             pts: vec![(0.0, 0.0, 0.1), (1.0, 1.0, 0.1), (2.0, f64::NAN, 0.0)],
             dashed: false,
+            markers: true,
         };
         let s = plot("t", "x", "y", &[c]);
         assert!(s.starts_with("<svg") && s.trim_end().ends_with("</svg>"));
         assert_eq!(s.matches("<circle").count(), 2, "the NaN point is skipped");
         assert!(s.contains("N_B&lt;40&gt;"));
         assert!(!s.contains("NaN"));
+        // Tick labels are short even for steps like 0.1 (no 0.30000000000000004).
+        let c = Curve {
+            label: "c".into(),
+            pts: vec![(0.3, 0.0, 0.0), (0.9, 0.25, 0.0)],
+            dashed: false,
+            markers: true,
+        };
+        let s = plot("t", "x", "y", &[c]);
+        assert!(s.contains(">0.3<") && s.contains(">0.05<"), "{s}");
+        assert!(!s.contains("0000001"), "{s}");
         assert!(plot("t", "x", "y", &[]).contains("no data"));
     }
 }
