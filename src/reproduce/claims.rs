@@ -17,8 +17,9 @@ pub struct ClaimsFile {
     pub version: u32,
     /// Sweep files, relative to the claims file.
     pub sweeps_dir: String,
-    /// Sweeps to run first (the rest follow in claims order), so that an interrupted
-    /// reproduction has the most telling claims done.
+    /// Sweeps to run first: `sweep` (its baseline reading) or `sweep--reading`; the rest
+    /// follow in claims order, baseline readings first. An interrupted reproduction then
+    /// has the most telling claims done.
     #[serde(default)]
     pub run_order: Vec<String>,
     #[serde(default)]

@@ -105,8 +105,7 @@ pub fn reproduce(out: &Path, opts: &Options) -> Result<Report, ReproduceError> {
     } else {
         &cf.mode.full
     };
-    // Baseline first (in claims order), then the other readings: an interrupted run
-    // still has every claim under the baseline reading.
+    // Planned in claims order, then sorted by `run_order` (see below).
     let mut jobs: Vec<Job> = Vec::new();
     for pass in 0..2 {
         for c in &cf.claim {
@@ -126,10 +125,18 @@ pub fn reproduce(out: &Path, opts: &Options) -> Result<Report, ReproduceError> {
             }
         }
     }
+    // `run_order` names sweeps (their baseline reading) or `sweep--reading`; the rest
+    // follow, baseline readings first.
     let rank = |j: &Job| {
-        let pass = usize::from(j.reading != "baseline");
-        let pos = cf.run_order.iter().position(|s| s == &j.sweep);
-        (pass, pos.unwrap_or(usize::MAX))
+        let full = format!("{}--{}", j.sweep, j.reading);
+        let pos = cf
+            .run_order
+            .iter()
+            .position(|s| *s == full || (*s == j.sweep && j.reading == "baseline"));
+        match pos {
+            Some(p) => (0, p),
+            None => (1 + usize::from(j.reading != "baseline"), 0),
+        }
     };
     jobs.sort_by_key(rank);
     let mut interrupted = false;
