@@ -8,3 +8,4 @@ mod decks;
 mod physics;
 mod runs;
 mod scenes;
+mod sweep;
