@@ -6,6 +6,7 @@
 
 pub mod bench;
 pub mod compare;
+pub mod cost;
 pub mod engine;
 pub mod engines;
 pub mod observe;

@@ -88,6 +88,9 @@ enum Cmd {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// What accuracy costs in time: EDMD errors vs sampling, DEM distance vs kn and dt,
+    /// the frontier, a recommended (kn, dt) and the speed headline; writes OUT/cost.html.
+    Cost(CostArgs),
     /// Write the equivalent LAMMPS or LIGGGHTS deck of a scene.
     Gen {
         /// lammps or liggghts
@@ -102,6 +105,99 @@ enum Cmd {
     },
 }
 
+#[derive(clap::Args)]
+struct CostArgs {
+    scene: PathBuf,
+    #[arg(long, short)]
+    out: PathBuf,
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+    /// Wall seconds the runs may take; longer runs are planned, not run
+    #[arg(long, default_value_t = 1500.0)]
+    budget: f64,
+    /// Requested standard error on Z_B/Z_A: recommend (kn, dt) for it
+    #[arg(long)]
+    accuracy: Option<f64>,
+    /// Comma-separated DEM engines (default lammps,liggghts; `none` for EDMD only)
+    #[arg(long, value_delimiter = ',')]
+    engines: Option<Vec<String>>,
+    /// EDMD sampling times (prefixes of one run)
+    #[arg(long, value_delimiter = ',')]
+    samplings: Option<Vec<f64>>,
+    /// DEM stiffnesses
+    #[arg(long, value_delimiter = ',')]
+    kn: Option<Vec<f64>>,
+    /// DEM steps per contact (at the DEM scene's kn)
+    #[arg(long, value_delimiter = ',')]
+    steps: Option<Vec<f64>>,
+    /// TC model t_c values
+    #[arg(long, value_delimiter = ',')]
+    tc: Option<Vec<f64>>,
+    #[arg(long)]
+    tc_sampling: Option<f64>,
+    #[arg(long)]
+    dem_sampling: Option<f64>,
+    #[arg(long)]
+    dem_warmup: Option<f64>,
+    /// Scene multiples for cost vs N (0 = none)
+    #[arg(long, value_delimiter = ',')]
+    sizes: Option<Vec<usize>>,
+    /// Rerun even when a complete run of the same scene hash exists in OUT
+    #[arg(long)]
+    fresh: bool,
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+fn cost(a: CostArgs) -> Result<()> {
+    use nutcracker::cost;
+    let mut o = cost::Options {
+        budget: a.budget,
+        accuracy: a.accuracy,
+        samplings: a.samplings,
+        kns: a.kn,
+        tcs: a.tc,
+        tc_sampling: a.tc_sampling,
+        dem_sampling: a.dem_sampling,
+        dem_warmup: a.dem_warmup,
+        fresh: a.fresh,
+        progress: !a.quiet,
+        ..Default::default()
+    };
+    if let Some(e) = a.engines {
+        o.engines = e
+            .iter()
+            .filter(|e| e.as_str() != "none")
+            .map(|e| {
+                e.parse::<Engine>()
+                    .map_err(|_| anyhow::anyhow!("unknown engine `{e}`"))
+            })
+            .collect::<Result<_>>()?;
+    }
+    if let Some(s) = a.steps {
+        o.steps = s;
+    }
+    if let Some(s) = a.sizes {
+        o.sizes = s.into_iter().filter(|&k| k > 0).collect();
+    }
+    let c = cost::study(&a.scene, &a.sets, &a.out, &o)
+        .with_context(|| format!("cost study of {}", a.scene.display()))?;
+    cost::report::write(&a.out, &c)?;
+    if !a.quiet {
+        for h in &c.headline {
+            println!(
+                "{}: DEM (kn {:e}) / EDMD = {:.0}× for error {:.4} on the Z ratio",
+                h.engine, h.kn, h.ratio, h.accuracy
+            );
+        }
+        for r in &c.recommendation {
+            println!("{} for accuracy {}: {}", r.engine, r.accuracy, r.gen_args);
+        }
+        println!("report: {}", a.out.join("cost.html").display());
+    }
+    Ok(())
+}
+
 fn main() {
     let cli = Cli::parse();
     if let Err(e) = real_main(cli) {
@@ -112,6 +208,7 @@ fn main() {
 
 fn real_main(cli: Cli) -> Result<()> {
     match cli.cmd {
+        Cmd::Cost(a) => cost(a),
         Cmd::Compare {
             scene,
             sets,

@@ -4,6 +4,7 @@
 
 mod common;
 mod compare;
+mod cost;
 mod decks;
 mod physics;
 mod runs;

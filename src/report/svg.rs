@@ -213,6 +213,215 @@ pub fn line_plot(
     s
 }
 
+/// How a series of a log–log plot is drawn.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub enum Style {
+    Line,
+    Dashed,
+    /// Markers with ±1σ error bars, no line.
+    Points,
+}
+
+pub struct LogSeries {
+    pub label: String,
+    pub color: &'static str,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    /// One standard error per point (empty = none); drawn as bars for `Points`.
+    pub err: Vec<f64>,
+    pub style: Style,
+}
+
+/// Tick values of a log axis over [lo, hi] (both > 0): decades, with 2 and 5 when the
+/// range spans fewer than three decades.
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let (a, b) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+    let mults: &[f64] = if b - a < 3 { &[1.0, 2.0, 5.0] } else { &[1.0] };
+    let mut out = Vec::new();
+    for d in a..=b {
+        for m in mults {
+            let v = m * 10f64.powi(d);
+            if v >= lo * (1.0 - 1e-9) && v <= hi * (1.0 + 1e-9) {
+                out.push(v);
+            }
+        }
+    }
+    out
+}
+
+fn fmt_log_tick(v: f64) -> String {
+    if (1e-3..1e5).contains(&v) {
+        fmt_tick(v)
+    } else {
+        let e = v.log10().floor() as i32;
+        let m = v / 10f64.powi(e);
+        if (m - 1.0).abs() < 1e-9 {
+            format!("1e{e}")
+        } else {
+            format!("{m:.0}e{e}")
+        }
+    }
+}
+
+/// A plot with logarithmic x and y axes; points with non-positive coordinates are left
+/// out.
+pub fn loglog_plot(title: &str, xlabel: &str, ylabel: &str, series: &[LogSeries]) -> String {
+    let (w, h) = (600.0, 380.0);
+    let (ml, mr, mt, mb) = (62.0, 170.0, 30.0, 46.0);
+    let good = |x: f64, y: f64| x > 0.0 && y > 0.0 && x.is_finite() && y.is_finite();
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, 0.0f64, f64::INFINITY, 0.0f64);
+    for se in series {
+        for i in 0..se.x.len() {
+            if good(se.x[i], se.y[i]) {
+                x0 = x0.min(se.x[i]);
+                x1 = x1.max(se.x[i]);
+                y0 = y0.min(se.y[i]);
+                y1 = y1.max(se.y[i]);
+            }
+        }
+    }
+    if !(x0.is_finite() && x1 > 0.0) {
+        (x0, x1) = (1.0, 10.0);
+    }
+    if !(y0.is_finite() && y1 > 0.0) {
+        (y0, y1) = (1.0, 10.0);
+    }
+    // At least a factor 3 on each axis, and a margin of 10%.
+    let widen = |lo: f64, hi: f64| {
+        let (lo, hi) = if hi / lo < 3.0 {
+            let c = (lo * hi).sqrt();
+            (c / 3f64.sqrt(), c * 3f64.sqrt())
+        } else {
+            (lo, hi)
+        };
+        (lo / 1.1, hi * 1.1)
+    };
+    let ((x0, x1), (y0, y1)) = (widen(x0, x1), widen(y0, y1));
+    let (lx0, lx1, ly0, ly1) = (x0.log10(), x1.log10(), y0.log10(), y1.log10());
+    let sx = |x: f64| ml + (x.log10() - lx0) / (lx1 - lx0) * (w - ml - mr);
+    let sy = |y: f64| h - mb - (y.max(y0).log10() - ly0) / (ly1 - ly0) * (h - mt - mb);
+    let mut s = String::new();
+    let _ = write!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {w} {h}" width="{w}" height="{h}" font-family="sans-serif" font-size="12">"#
+    );
+    let _ = write!(
+        s,
+        r#"<text x="{}" y="18" text-anchor="middle" font-size="14" font-weight="bold">{}</text>"#,
+        (ml + w - mr) / 2.0,
+        esc(title)
+    );
+    let _ = write!(
+        s,
+        r##"<rect x="{ml}" y="{mt}" width="{}" height="{}" fill="none" stroke="#444"/>"##,
+        w - ml - mr,
+        h - mt - mb
+    );
+    for t in log_ticks(x0, x1) {
+        let x = sx(t);
+        let _ = write!(
+            s,
+            r##"<line x1="{x:.1}" y1="{mt}" x2="{x:.1}" y2="{}" stroke="#ddd"/><text x="{x:.1}" y="{}" text-anchor="middle">{}</text>"##,
+            h - mb,
+            h - mb + 15.0,
+            fmt_log_tick(t)
+        );
+    }
+    for t in log_ticks(y0, y1) {
+        let y = sy(t);
+        let _ = write!(
+            s,
+            r##"<line x1="{ml}" y1="{y:.1}" x2="{}" y2="{y:.1}" stroke="#ddd"/><text x="{}" y="{:.1}" text-anchor="end">{}</text>"##,
+            w - mr,
+            ml - 5.0,
+            y + 4.0,
+            fmt_log_tick(t)
+        );
+    }
+    let _ = write!(
+        s,
+        r#"<text x="{}" y="{}" text-anchor="middle">{}</text><text x="14" y="{}" text-anchor="middle" transform="rotate(-90 14 {})">{}</text>"#,
+        (ml + w - mr) / 2.0,
+        h - 8.0,
+        esc(xlabel),
+        (mt + h - mb) / 2.0,
+        (mt + h - mb) / 2.0,
+        esc(ylabel)
+    );
+    let clip = format!("l{:x}", crate::scene::fnv1a(title.as_bytes()));
+    let _ = write!(
+        s,
+        r#"<clipPath id="{clip}"><rect x="{ml}" y="{mt}" width="{}" height="{}"/></clipPath><g clip-path="url(#{clip})">"#,
+        w - ml - mr,
+        h - mt - mb
+    );
+    for se in series {
+        let idx: Vec<usize> = (0..se.x.len())
+            .filter(|&i| good(se.x[i], se.y[i]))
+            .collect();
+        match se.style {
+            Style::Points => {
+                for &i in &idx {
+                    let (x, y) = (sx(se.x[i]), sy(se.y[i]));
+                    if let Some(&e) = se.err.get(i).filter(|e| **e > 0.0) {
+                        let _ = write!(
+                            s,
+                            r#"<line x1="{x:.1}" y1="{:.1}" x2="{x:.1}" y2="{:.1}" stroke="{}"/>"#,
+                            sy(se.y[i] + e),
+                            sy(se.y[i] - e),
+                            se.color
+                        );
+                    }
+                    let _ = write!(
+                        s,
+                        r#"<circle cx="{x:.1}" cy="{y:.1}" r="3.5" fill="{}"/>"#,
+                        se.color
+                    );
+                }
+            }
+            Style::Line | Style::Dashed => {
+                let mut line = String::new();
+                for &i in &idx {
+                    let _ = write!(line, "{:.1},{:.1} ", sx(se.x[i]), sy(se.y[i]));
+                }
+                let dash = if se.style == Style::Dashed {
+                    r#" stroke-dasharray="6 3""#
+                } else {
+                    ""
+                };
+                let _ = write!(
+                    s,
+                    r#"<polyline points="{line}" fill="none" stroke="{}" stroke-width="1.6"{dash}/>"#,
+                    se.color
+                );
+            }
+        }
+    }
+    s.push_str("</g>");
+    for (k, se) in series.iter().enumerate() {
+        let y = mt + 10.0 + 16.0 * k as f64;
+        let x = w - mr + 8.0;
+        let _ = write!(
+            s,
+            r#"<line x1="{x}" y1="{}" x2="{}" y2="{}" stroke="{}" stroke-width="3"{}/><text x="{}" y="{}" font-size="11">{}</text>"#,
+            y - 4.0,
+            x + 16.0,
+            y - 4.0,
+            se.color,
+            if se.style == Style::Dashed {
+                r#" stroke-dasharray="4 2""#
+            } else {
+                ""
+            },
+            x + 20.0,
+            y,
+            esc(&se.label)
+        );
+    }
+    s.push_str("</svg>");
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -239,5 +448,28 @@ mod tests {
         assert!(svg.starts_with("<svg") && svg.ends_with("</svg>"));
         assert!(svg.contains("a&lt;b") && svg.contains("<polyline") && svg.contains("<polygon"));
         assert!(!svg.contains("NaN"));
+    }
+
+    #[test]
+    fn loglog_plot_places_decades_evenly_and_skips_non_positive_points() {
+        assert_eq!(log_ticks(1.0, 1000.0), vec![1.0, 10.0, 100.0, 1000.0]);
+        assert_eq!(log_ticks(1.5, 12.0), vec![2.0, 5.0, 10.0]);
+        let s = LogSeries {
+            label: "edmd".into(),
+            color: COLORS[0],
+            x: vec![1.0, 10.0, 100.0, -1.0],
+            y: vec![1.0, 0.1, 0.01, 0.5],
+            err: vec![0.1, 0.01, 0.001, 0.0],
+            style: Style::Points,
+        };
+        let svg = loglog_plot("f", "s", "err", &[s]);
+        assert_eq!(svg.matches("<circle").count(), 3);
+        // Equal ratios are equal distances: the three points lie on a straight line.
+        let cx: Vec<f64> = svg
+            .match_indices("cx=\"")
+            .map(|(i, _)| svg[i + 4..].split('"').next().unwrap().parse().unwrap())
+            .collect();
+        assert!(((cx[1] - cx[0]) - (cx[2] - cx[1])).abs() < 0.2, "{cx:?}");
+        assert!(!svg.contains("NaN") && !svg.contains("inf"));
     }
 }
