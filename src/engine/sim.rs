@@ -516,12 +516,28 @@ impl<
         self.cell_of(row + drow, c)
     }
 
+    /// Row offsets (hashed row × nx) and columns of the 3×3 block around disk i's cell,
+    /// for Δrow, Δcol = −1, 0, 1. Neighbours differ by one, so a compare replaces the
+    /// two `rem_euclid` divisions per cell (they cost ~10% of a fig1b run).
+    #[inline(always)]
+    fn stencil(&self, i: usize) -> ([u32; 3], [u32; 3]) {
+        let (cell, col) = (self.d[i].cell, self.d[i].col);
+        let nx = self.nx as u32;
+        let last_row = (self.nz as u32 - 1) * nx;
+        let base = cell - col;
+        let down = if base == 0 { last_row } else { base - nx };
+        let up = if base == last_row { 0 } else { base + nx };
+        let left = if col == 0 { nx - 1 } else { col - 1 };
+        let right = if col + 1 == nx { 0 } else { col + 1 };
+        ([down, base, up], [left, col, right])
+    }
+
     fn predict_pairs_all(&self, i: usize) -> (f64, u32) {
-        let (row, col) = (self.d[i].row, self.d[i].col);
+        let (rows, cols) = self.stencil(i);
         let mut best = (NEVER, NONE);
-        for dr in -1..=1 {
-            for dc in -1..=1 {
-                self.scan_cell(i, self.neighbor_cell(row, col, dr, dc), &mut best);
+        for r in rows {
+            for c in cols {
+                self.scan_cell(i, r + c, &mut best);
             }
         }
         best
@@ -850,11 +866,12 @@ impl<
             (NEVER, NONE)
         };
         if valid || e.partner == NONE {
-            for s in -1..=1 {
+            let (rows, cols) = self.stencil(i);
+            for s in 0..3 {
                 let nc = if dc != 0 {
-                    self.neighbor_cell(row, col, s, dc)
+                    rows[s] + cols[(dc + 1) as usize]
                 } else {
-                    self.neighbor_cell(row, col, dr, s)
+                    rows[(dr + 1) as usize] + cols[s]
                 };
                 self.scan_cell(i, nc, &mut best);
             }
