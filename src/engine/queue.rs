@@ -27,49 +27,52 @@ impl std::str::FromStr for QueueKind {
 
 pub struct Tree {
     m: usize,
-    keys: Vec<f64>,
-    /// node → index of the leaf with the smallest key below it (node 1 is the root).
-    node: Vec<u32>,
+    /// Node k (1 = root, leaves at m..2m) holds the smallest key below it. Only keys are
+    /// stored: an update is then one load and one `min` per level, and the winning leaf
+    /// is found at pop time by walking down towards the child that holds the root key.
+    key: Vec<f64>,
 }
 
 impl Tree {
     fn new(n: usize) -> Self {
         let m = n.next_power_of_two().max(2);
-        let keys = vec![f64::INFINITY; m];
-        let mut node = vec![0u32; 2 * m];
-        for l in 0..m {
-            node[m + l] = l as u32;
+        Tree {
+            m,
+            key: vec![f64::INFINITY; 2 * m],
         }
-        for k in (1..m).rev() {
-            node[k] = node[2 * k];
-        }
-        Tree { m, keys, node }
     }
     #[inline]
     fn set(&mut self, leaf: usize, key: f64) {
-        self.keys[leaf] = key;
-        let mut k = (self.m + leaf) >> 1;
-        while k >= 1 {
-            let (a, b) = (self.node[2 * k], self.node[2 * k + 1]);
-            // Ties go to the lower index so the order is deterministic.
-            let w = if self.keys[b as usize] < self.keys[a as usize] {
-                b
-            } else {
-                a
-            };
-            let old = self.node[k];
-            self.node[k] = w;
-            // Unchanged winner with an unchanged key: nothing above can change.
-            if old == w && w as usize != leaf {
-                break;
+        let mut k = self.m + leaf;
+        assert!(k < self.key.len());
+        let mut w = key;
+        // SAFETY: k < 2m = key.len() (checked above) and only decreases; k ^ 1 < 2m too.
+        unsafe {
+            *self.key.get_unchecked_mut(k) = w;
+            while k > 1 {
+                let s = *self.key.get_unchecked(k ^ 1);
+                if s < w {
+                    w = s;
+                }
+                k >>= 1;
+                let p = self.key.get_unchecked_mut(k);
+                // Same minimum here: nothing above can change.
+                if *p == w {
+                    break;
+                }
+                *p = w;
             }
-            k >>= 1;
         }
     }
     #[inline]
     fn min(&self) -> (usize, f64) {
-        let l = self.node[1] as usize;
-        (l, self.keys[l])
+        let top = self.key[1];
+        let mut k = 1;
+        // Left on ties, so among equal keys the lowest leaf wins: a deterministic order.
+        while k < self.m {
+            k = 2 * k + (self.key[2 * k] != top) as usize;
+        }
+        (k - self.m, top)
     }
 }
 
@@ -168,7 +171,7 @@ impl Queue {
     }
     pub fn bytes(&self) -> usize {
         match self {
-            Queue::Tree(q) => q.keys.capacity() * 8 + q.node.capacity() * 4,
+            Queue::Tree(q) => q.key.capacity() * 8,
             Queue::Heap(q) => q.heap.capacity() * 16 + q.gen.capacity() * 4 + q.keys.capacity() * 8,
         }
     }
