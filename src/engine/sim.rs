@@ -38,8 +38,9 @@ const K_FLOOR: u8 = 5;
 const K_CEIL: u8 = 6;
 const K_RECHECK: u8 = 7;
 
+/// One cache line per disk: a pair scan touches only this line per candidate.
 #[derive(Clone, Copy, Debug, Default)]
-#[repr(C)]
+#[repr(C, align(64))]
 struct Disk {
     x: f64,
     z: f64,
@@ -53,6 +54,8 @@ struct Disk {
     row: i32,
     col: u32,
     cell: u32,
+    /// Next disk in the same cell (NONE ends the list).
+    next: u32,
     sp: u8,
     resting: bool,
 }
@@ -99,7 +102,6 @@ pub struct Sim<
     d: Vec<Disk>,
     ev: Vec<Ev>,
     q: Queue,
-    next: Vec<u32>,
     prev: Vec<u32>,
     head: Vec<u32>,
     last: Vec<f64>,
@@ -227,7 +229,6 @@ impl<
                 n
             ],
             q: Queue::new(opts.queue, n + 1),
-            next: vec![NONE; n],
             prev: vec![NONE; n],
             head: vec![NONE; ncell],
             last: if TC {
@@ -297,6 +298,7 @@ impl<
                 row,
                 col: col as u32,
                 cell: 0,
+                next: NONE,
                 sp: init.species[i],
                 resting: false,
             };
@@ -381,7 +383,7 @@ impl<
     }
     fn link(&mut self, i: usize, c: u32) {
         let h = self.head[c as usize];
-        self.next[i] = h;
+        self.d[i].next = h;
         self.prev[i] = NONE;
         if h != NONE {
             self.prev[h as usize] = i as u32;
@@ -389,9 +391,9 @@ impl<
         self.head[c as usize] = i as u32;
     }
     fn unlink(&mut self, i: usize) {
-        let (p, nx) = (self.prev[i], self.next[i]);
+        let (p, nx) = (self.prev[i], self.d[i].next);
         if p != NONE {
-            self.next[p as usize] = nx;
+            self.d[p as usize].next = nx;
         } else {
             self.head[self.d[i].cell as usize] = nx;
         }
@@ -422,7 +424,10 @@ impl<
     /// State of disk i at time t without moving it.
     #[inline(always)]
     fn at(&self, i: usize, t: f64) -> (f64, f64, f64, f64) {
-        let d = &self.d[i];
+        self.state(&self.d[i], t)
+    }
+    #[inline(always)]
+    fn state(&self, d: &Disk, t: f64) -> (f64, f64, f64, f64) {
         let tau = t - d.t;
         if REST && d.resting {
             let (y, v, _) = self.floor_state(t);
@@ -482,16 +487,20 @@ impl<
     // ---- prediction ----
     /// Earliest collision of disk i (already at `now`) with disks in cell c; updates best.
     #[inline(always)]
-    fn scan_cell(&self, i: usize, c: u32, best: &mut (f64, u32)) {
-        let di = self.d[i];
-        let mut j = self.head[c as usize];
+    fn scan_cell(&self, i: usize, di: &Disk, c: u32, best: &mut (f64, u32)) {
+        debug_assert!((c as usize) < self.head.len());
+        // SAFETY: cells come from `stencil`, always < nx·nz = head.len().
+        let mut j = unsafe { *self.head.get_unchecked(c as usize) };
         while j != NONE {
             let ju = j as usize;
+            debug_assert!(ju < self.n);
+            // SAFETY: cell lists only ever hold disk indices < n.
+            let dj = unsafe { self.d.get_unchecked(ju) };
             if ju != i {
-                let (xj, zj, vxj, vzj) = self.at(ju, self.now);
+                let (xj, zj, vxj, vzj) = self.state(dj, self.now);
                 let (dx, dz) = self.min_image(xj - di.x, zj - di.z);
-                let s2 = self.sig2_of(di.sp, self.d[ju].sp);
-                let t = if REST && (di.resting || self.d[ju].resting) {
+                let s2 = self.sig2_of(di.sp, dj.sp);
+                let t = if REST && (di.resting || dj.resting) {
                     let q = 0.5 * (self.acc_of(ju) - self.acc_of(i));
                     let horizon = if W == W_BIPARABOLIC {
                         self.next_phase - self.now
@@ -506,7 +515,7 @@ impl<
                     *best = (t, j);
                 }
             }
-            j = self.next[ju];
+            j = dj.next;
         }
     }
 
@@ -534,10 +543,11 @@ impl<
 
     fn predict_pairs_all(&self, i: usize) -> (f64, u32) {
         let (rows, cols) = self.stencil(i);
+        let di = self.d[i];
         let mut best = (NEVER, NONE);
         for r in rows {
             for c in cols {
-                self.scan_cell(i, r + c, &mut best);
+                self.scan_cell(i, &di, r + c, &mut best);
             }
         }
         best
@@ -867,13 +877,14 @@ impl<
         };
         if valid || e.partner == NONE {
             let (rows, cols) = self.stencil(i);
+            let di = self.d[i];
             for s in 0..3 {
                 let nc = if dc != 0 {
                     rows[s] + cols[(dc + 1) as usize]
                 } else {
                     rows[(dr + 1) as usize] + cols[s]
                 };
-                self.scan_cell(i, nc, &mut best);
+                self.scan_cell(i, &di, nc, &mut best);
             }
         } else {
             best = self.predict_pairs_all(i);
@@ -932,7 +943,7 @@ impl<
             let mut j = self.head[c as usize];
             while j != NONE {
                 let i = j as usize;
-                j = self.next[i];
+                j = self.d[i].next;
                 if self.d[i].row != 0 {
                     continue;
                 }
@@ -1029,7 +1040,7 @@ impl<
                                 );
                             }
                         }
-                        j = self.next[ju];
+                        j = self.d[ju].next;
                     }
                 }
             }
@@ -1193,7 +1204,7 @@ impl<
         self.d.capacity() * std::mem::size_of::<Disk>()
             + self.ev.capacity() * std::mem::size_of::<Ev>()
             + self.q.bytes()
-            + (self.next.capacity() + self.prev.capacity() + self.head.capacity()) * 4
+            + (self.prev.capacity() + self.head.capacity()) * 4
             + self.last.capacity() * 8
     }
     fn variant(&self) -> String {
