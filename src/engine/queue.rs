@@ -25,39 +25,59 @@ impl std::str::FromStr for QueueKind {
     }
 }
 
+/// A 4-ary tournament tree of keys: half the levels of a binary one, and the four keys
+/// of a sibling group are adjacent, so a level costs one cache line and three `min`s.
 pub struct Tree {
-    m: usize,
-    /// Node k (1 = root, leaves at m..2m) holds the smallest key below it. Only keys are
-    /// stored: an update is then one load and one `min` per level, and the winning leaf
-    /// is found at pop time by walking down towards the child that holds the root key.
+    /// Position of the first leaf; leaf l sits at `first + l`.
+    first: usize,
+    /// Each node holds the smallest key below it. The root is at position 3; the children
+    /// of position p are 4(p − 2) … 4(p − 2) + 3, so every sibling group starts at a
+    /// multiple of 4. Only keys are stored: the winning leaf is found at pop time by
+    /// walking down towards the child that holds the root key.
     key: Vec<f64>,
+}
+
+const ROOT: usize = 3;
+
+#[inline(always)]
+fn min2(a: f64, b: f64) -> f64 {
+    if b < a {
+        b
+    } else {
+        a
+    }
 }
 
 impl Tree {
     fn new(n: usize) -> Self {
-        let m = n.next_power_of_two().max(2);
+        let mut m = 4;
+        while m < n {
+            m *= 4;
+        }
+        // (m − 1)/3 internal nodes after the three unused slots.
+        let first = ROOT + (m - 1) / 3;
         Tree {
-            m,
-            key: vec![f64::INFINITY; 2 * m],
+            first,
+            key: vec![f64::INFINITY; first + m],
         }
     }
     #[inline]
     fn set(&mut self, leaf: usize, key: f64) {
-        let mut k = self.m + leaf;
-        assert!(k < self.key.len());
-        let mut w = key;
-        // SAFETY: k < 2m = key.len() (checked above) and only decreases; k ^ 1 < 2m too.
+        let mut q = self.first + leaf;
+        assert!(q < self.key.len());
+        // SAFETY: q < key.len() (checked above); a sibling group lies within the level of
+        // q, and parents have smaller positions, down to ROOT.
         unsafe {
-            *self.key.get_unchecked_mut(k) = w;
-            while k > 1 {
-                let s = *self.key.get_unchecked(k ^ 1);
-                if s < w {
-                    w = s;
-                }
-                k >>= 1;
-                let p = self.key.get_unchecked_mut(k);
-                // Same minimum here: nothing above can change.
-                if *p == w {
+            *self.key.get_unchecked_mut(q) = key;
+            while q > ROOT {
+                let g = q & !3;
+                let k = self.key.get_unchecked(g..g + 4);
+                let w = min2(min2(k[0], k[1]), min2(k[2], k[3]));
+                q = q / 4 + 2;
+                let p = self.key.get_unchecked_mut(q);
+                // Same minimum here: nothing above can change. Keys are compared as bits
+                // (here and in `min`), so a parent always holds the exact bits of a child.
+                if p.to_bits() == w.to_bits() {
                     break;
                 }
                 *p = w;
@@ -66,13 +86,24 @@ impl Tree {
     }
     #[inline]
     fn min(&self) -> (usize, f64) {
-        let top = self.key[1];
-        let mut k = 1;
-        // Left on ties, so among equal keys the lowest leaf wins: a deterministic order.
-        while k < self.m {
-            k = 2 * k + (self.key[2 * k] != top) as usize;
+        let top = self.key[ROOT];
+        let tb = top.to_bits();
+        let mut p = ROOT;
+        // First child holding the root key, so among equal keys the lowest leaf wins: a
+        // deterministic order.
+        while p < self.first {
+            let g = 4 * (p - 2);
+            debug_assert!(g + 4 <= self.key.len());
+            // SAFETY: p < first is an internal node, whose children lie below key.len().
+            let k = unsafe { self.key.get_unchecked(g..g + 4) };
+            let (n0, n1, n2) = (
+                k[0].to_bits() != tb,
+                k[1].to_bits() != tb,
+                k[2].to_bits() != tb,
+            );
+            p = g + n0 as usize + (n0 & n1) as usize + (n0 & n1 & n2) as usize;
         }
-        (k - self.m, top)
+        (p - self.first, top)
     }
 }
 
