@@ -6,8 +6,44 @@ pub const NEVER: f64 = f64::INFINITY;
 
 /// Time until two disks at relative position d = r_j − r_i and relative velocity
 /// v = v_j − v_i (linear relative motion) touch at distance sqrt(sig2).
+///
+/// On x86-64 (SSE2 is part of the base ISA) this is computed without branches: whether
+/// a candidate recedes, overlaps or misses is data the branch predictor cannot learn
+/// (about half of all candidates recede), so every case is computed and the answer
+/// selected with masks, keeping the order of the rules. Same bits as the portable form.
+#[cfg(target_arch = "x86_64")]
 #[inline(always)]
 pub fn pair_time(dx: f64, dz: f64, vx: f64, vz: f64, sig2: f64) -> f64 {
+    use std::arch::x86_64::*;
+    let b = dx * vx + dz * vz;
+    let c = dx * dx + dz * dz - sig2;
+    let a = vx * vx + vz * vz;
+    let disc = b * b - a * c;
+    // SAFETY: SSE2 is always available on x86-64; these are plain register operations.
+    unsafe {
+        let (b, c, disc) = (_mm_set_sd(b), _mm_set_sd(c), _mm_set_sd(disc));
+        let zero = _mm_setzero_pd();
+        let never = _mm_set_sd(NEVER);
+        // Cancellation-free smaller root; NaN where disc < 0, and then not selected.
+        let root = _mm_div_sd(c, _mm_sub_sd(_mm_sqrt_sd(disc, disc), b));
+        let miss = _mm_cmple_sd(disc, zero);
+        let t = _mm_or_pd(_mm_and_pd(miss, never), _mm_andnot_pd(miss, root));
+        let t = _mm_andnot_pd(_mm_cmple_sd(c, zero), t);
+        let away = _mm_cmpge_sd(b, zero);
+        _mm_cvtsd_f64(_mm_or_pd(_mm_and_pd(away, never), _mm_andnot_pd(away, t)))
+    }
+}
+
+/// Portable form of [`pair_time`] (the rules in order, with early returns).
+#[cfg(not(target_arch = "x86_64"))]
+#[inline(always)]
+pub fn pair_time(dx: f64, dz: f64, vx: f64, vz: f64, sig2: f64) -> f64 {
+    pair_time_branchy(dx, dz, vx, vz, sig2)
+}
+
+/// The reference form of [`pair_time`]; the x86-64 one is tested against it.
+#[inline(always)]
+pub fn pair_time_branchy(dx: f64, dz: f64, vx: f64, vz: f64, sig2: f64) -> f64 {
     let b = dx * vx + dz * vz;
     if b >= 0.0 {
         return NEVER;
@@ -298,6 +334,29 @@ mod tests {
         assert_eq!(pair_time(0.9, 0.0, 1.0, 0.0, 1.0), NEVER);
         // Miss.
         assert_eq!(pair_time(3.0, 2.0, -1.0, 0.0, 1.0), NEVER);
+    }
+
+    #[test]
+    fn pair_time_forms_agree_bitwise() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let edge = [0.0, -0.0, 1.0, -1.0, f64::INFINITY, f64::NAN];
+        for k in 0..200_000 {
+            let mut v: [f64; 4] = std::array::from_fn(|_| rng.gen_range(-2.0..2.0));
+            if k % 7 == 0 {
+                v[k % 4] = edge[(k / 7) % edge.len()];
+            }
+            let s2 = if k % 11 == 0 {
+                0.0
+            } else {
+                rng.gen_range(0.1..2.0)
+            };
+            let (t0, t1) = (
+                pair_time(v[0], v[1], v[2], v[3], s2),
+                pair_time_branchy(v[0], v[1], v[2], v[3], s2),
+            );
+            assert!(t0.to_bits() == t1.to_bits(), "{v:?} {s2}: {t0} vs {t1}");
+        }
     }
 
     #[test]
