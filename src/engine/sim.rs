@@ -511,9 +511,7 @@ impl<
                 } else {
                     roots::pair_time(dx, dz, vxj - di.vx, vzj - di.vz, s2)
                 };
-                if t < best.0 {
-                    *best = (t, j);
-                }
+                keep_earlier(best, t, j);
             }
             j = dj.next;
         }
@@ -1083,6 +1081,26 @@ impl<
             )));
         }
         Ok(mo)
+    }
+}
+
+/// `best = (t, j)` if t is earlier. Done with masks on x86-64: which candidate wins is
+/// data the branch predictor cannot learn, and the compiler would emit a branch.
+#[inline(always)]
+fn keep_earlier(best: &mut (f64, u32), t: f64, j: u32) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: SSE2 is always available on x86-64; these are plain register operations.
+    unsafe {
+        use std::arch::x86_64::*;
+        let (tv, bv) = (_mm_set_sd(t), _mm_set_sd(best.0));
+        let m = _mm_cmplt_sd(tv, bv);
+        best.0 = _mm_cvtsd_f64(_mm_or_pd(_mm_and_pd(m, tv), _mm_andnot_pd(m, bv)));
+        let mi = _mm_cvtsi128_si32(_mm_castpd_si128(m)) as u32;
+        best.1 = (j & mi) | (best.1 & !mi);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    if t < best.0 {
+        *best = (t, j);
     }
 }
 
