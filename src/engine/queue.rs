@@ -25,51 +25,85 @@ impl std::str::FromStr for QueueKind {
     }
 }
 
+/// A 4-ary tournament tree of keys: half the levels of a binary one, and the four keys
+/// of a sibling group are adjacent, so a level costs one cache line and three `min`s.
 pub struct Tree {
-    m: usize,
-    keys: Vec<f64>,
-    /// node → index of the leaf with the smallest key below it (node 1 is the root).
-    node: Vec<u32>,
+    /// Position of the first leaf; leaf l sits at `first + l`.
+    first: usize,
+    /// Each node holds the smallest key below it. The root is at position 3; the children
+    /// of position p are 4(p − 2) … 4(p − 2) + 3, so every sibling group starts at a
+    /// multiple of 4. Only keys are stored: the winning leaf is found at pop time by
+    /// walking down towards the child that holds the root key.
+    key: Vec<f64>,
+}
+
+const ROOT: usize = 3;
+
+#[inline(always)]
+fn min2(a: f64, b: f64) -> f64 {
+    if b < a {
+        b
+    } else {
+        a
+    }
 }
 
 impl Tree {
     fn new(n: usize) -> Self {
-        let m = n.next_power_of_two().max(2);
-        let keys = vec![f64::INFINITY; m];
-        let mut node = vec![0u32; 2 * m];
-        for l in 0..m {
-            node[m + l] = l as u32;
+        let mut m = 4;
+        while m < n {
+            m *= 4;
         }
-        for k in (1..m).rev() {
-            node[k] = node[2 * k];
+        // (m − 1)/3 internal nodes after the three unused slots.
+        let first = ROOT + (m - 1) / 3;
+        Tree {
+            first,
+            key: vec![f64::INFINITY; first + m],
         }
-        Tree { m, keys, node }
     }
     #[inline]
     fn set(&mut self, leaf: usize, key: f64) {
-        self.keys[leaf] = key;
-        let mut k = (self.m + leaf) >> 1;
-        while k >= 1 {
-            let (a, b) = (self.node[2 * k], self.node[2 * k + 1]);
-            // Ties go to the lower index so the order is deterministic.
-            let w = if self.keys[b as usize] < self.keys[a as usize] {
-                b
-            } else {
-                a
-            };
-            let old = self.node[k];
-            self.node[k] = w;
-            // Unchanged winner with an unchanged key: nothing above can change.
-            if old == w && w as usize != leaf {
-                break;
+        let mut q = self.first + leaf;
+        assert!(q < self.key.len());
+        // SAFETY: q < key.len() (checked above); a sibling group lies within the level of
+        // q, and parents have smaller positions, down to ROOT.
+        unsafe {
+            *self.key.get_unchecked_mut(q) = key;
+            while q > ROOT {
+                let g = q & !3;
+                let k = self.key.get_unchecked(g..g + 4);
+                let w = min2(min2(k[0], k[1]), min2(k[2], k[3]));
+                q = q / 4 + 2;
+                let p = self.key.get_unchecked_mut(q);
+                // Same minimum here: nothing above can change. Keys are compared as bits
+                // (here and in `min`), so a parent always holds the exact bits of a child.
+                if p.to_bits() == w.to_bits() {
+                    break;
+                }
+                *p = w;
             }
-            k >>= 1;
         }
     }
     #[inline]
     fn min(&self) -> (usize, f64) {
-        let l = self.node[1] as usize;
-        (l, self.keys[l])
+        let top = self.key[ROOT];
+        let tb = top.to_bits();
+        let mut p = ROOT;
+        // First child holding the root key, so among equal keys the lowest leaf wins: a
+        // deterministic order.
+        while p < self.first {
+            let g = 4 * (p - 2);
+            debug_assert!(g + 4 <= self.key.len());
+            // SAFETY: p < first is an internal node, whose children lie below key.len().
+            let k = unsafe { self.key.get_unchecked(g..g + 4) };
+            let (n0, n1, n2) = (
+                k[0].to_bits() != tb,
+                k[1].to_bits() != tb,
+                k[2].to_bits() != tb,
+            );
+            p = g + n0 as usize + (n0 & n1) as usize + (n0 & n1 & n2) as usize;
+        }
+        (p - self.first, top)
     }
 }
 
@@ -168,7 +202,7 @@ impl Queue {
     }
     pub fn bytes(&self) -> usize {
         match self {
-            Queue::Tree(q) => q.keys.capacity() * 8 + q.node.capacity() * 4,
+            Queue::Tree(q) => q.key.capacity() * 8,
             Queue::Heap(q) => q.heap.capacity() * 16 + q.gen.capacity() * 4 + q.keys.capacity() * 8,
         }
     }

@@ -38,8 +38,9 @@ const K_FLOOR: u8 = 5;
 const K_CEIL: u8 = 6;
 const K_RECHECK: u8 = 7;
 
+/// One cache line per disk: a pair scan touches only this line per candidate.
 #[derive(Clone, Copy, Debug, Default)]
-#[repr(C)]
+#[repr(C, align(64))]
 struct Disk {
     x: f64,
     z: f64,
@@ -53,6 +54,8 @@ struct Disk {
     row: i32,
     col: u32,
     cell: u32,
+    /// Next disk in the same cell (NONE ends the list).
+    next: u32,
     sp: u8,
     resting: bool,
 }
@@ -99,7 +102,6 @@ pub struct Sim<
     d: Vec<Disk>,
     ev: Vec<Ev>,
     q: Queue,
-    next: Vec<u32>,
     prev: Vec<u32>,
     head: Vec<u32>,
     last: Vec<f64>,
@@ -227,7 +229,6 @@ impl<
                 n
             ],
             q: Queue::new(opts.queue, n + 1),
-            next: vec![NONE; n],
             prev: vec![NONE; n],
             head: vec![NONE; ncell],
             last: if TC {
@@ -297,6 +298,7 @@ impl<
                 row,
                 col: col as u32,
                 cell: 0,
+                next: NONE,
                 sp: init.species[i],
                 resting: false,
             };
@@ -381,7 +383,7 @@ impl<
     }
     fn link(&mut self, i: usize, c: u32) {
         let h = self.head[c as usize];
-        self.next[i] = h;
+        self.d[i].next = h;
         self.prev[i] = NONE;
         if h != NONE {
             self.prev[h as usize] = i as u32;
@@ -389,9 +391,9 @@ impl<
         self.head[c as usize] = i as u32;
     }
     fn unlink(&mut self, i: usize) {
-        let (p, nx) = (self.prev[i], self.next[i]);
+        let (p, nx) = (self.prev[i], self.d[i].next);
         if p != NONE {
-            self.next[p as usize] = nx;
+            self.d[p as usize].next = nx;
         } else {
             self.head[self.d[i].cell as usize] = nx;
         }
@@ -422,7 +424,10 @@ impl<
     /// State of disk i at time t without moving it.
     #[inline(always)]
     fn at(&self, i: usize, t: f64) -> (f64, f64, f64, f64) {
-        let d = &self.d[i];
+        self.state(&self.d[i], t)
+    }
+    #[inline(always)]
+    fn state(&self, d: &Disk, t: f64) -> (f64, f64, f64, f64) {
         let tau = t - d.t;
         if REST && d.resting {
             let (y, v, _) = self.floor_state(t);
@@ -482,16 +487,20 @@ impl<
     // ---- prediction ----
     /// Earliest collision of disk i (already at `now`) with disks in cell c; updates best.
     #[inline(always)]
-    fn scan_cell(&self, i: usize, c: u32, best: &mut (f64, u32)) {
-        let di = self.d[i];
-        let mut j = self.head[c as usize];
+    fn scan_cell(&self, i: usize, di: &Disk, c: u32, best: &mut (f64, u32)) {
+        debug_assert!((c as usize) < self.head.len());
+        // SAFETY: cells come from `stencil`, always < nx·nz = head.len().
+        let mut j = unsafe { *self.head.get_unchecked(c as usize) };
         while j != NONE {
             let ju = j as usize;
+            debug_assert!(ju < self.n);
+            // SAFETY: cell lists only ever hold disk indices < n.
+            let dj = unsafe { self.d.get_unchecked(ju) };
             if ju != i {
-                let (xj, zj, vxj, vzj) = self.at(ju, self.now);
+                let (xj, zj, vxj, vzj) = self.state(dj, self.now);
                 let (dx, dz) = self.min_image(xj - di.x, zj - di.z);
-                let s2 = self.sig2_of(di.sp, self.d[ju].sp);
-                let t = if REST && (di.resting || self.d[ju].resting) {
+                let s2 = self.sig2_of(di.sp, dj.sp);
+                let t = if REST && (di.resting || dj.resting) {
                     let q = 0.5 * (self.acc_of(ju) - self.acc_of(i));
                     let horizon = if W == W_BIPARABOLIC {
                         self.next_phase - self.now
@@ -502,11 +511,9 @@ impl<
                 } else {
                     roots::pair_time(dx, dz, vxj - di.vx, vzj - di.vz, s2)
                 };
-                if t < best.0 {
-                    *best = (t, j);
-                }
+                keep_earlier(best, t, j);
             }
-            j = self.next[ju];
+            j = dj.next;
         }
     }
 
@@ -516,12 +523,29 @@ impl<
         self.cell_of(row + drow, c)
     }
 
+    /// Row offsets (hashed row × nx) and columns of the 3×3 block around disk i's cell,
+    /// for Δrow, Δcol = −1, 0, 1. Neighbours differ by one, so a compare replaces the
+    /// two `rem_euclid` divisions per cell (they cost ~10% of a fig1b run).
+    #[inline(always)]
+    fn stencil(&self, i: usize) -> ([u32; 3], [u32; 3]) {
+        let (cell, col) = (self.d[i].cell, self.d[i].col);
+        let nx = self.nx as u32;
+        let last_row = (self.nz as u32 - 1) * nx;
+        let base = cell - col;
+        let down = if base == 0 { last_row } else { base - nx };
+        let up = if base == last_row { 0 } else { base + nx };
+        let left = if col == 0 { nx - 1 } else { col - 1 };
+        let right = if col + 1 == nx { 0 } else { col + 1 };
+        ([down, base, up], [left, col, right])
+    }
+
     fn predict_pairs_all(&self, i: usize) -> (f64, u32) {
-        let (row, col) = (self.d[i].row, self.d[i].col);
+        let (rows, cols) = self.stencil(i);
+        let di = self.d[i];
         let mut best = (NEVER, NONE);
-        for dr in -1..=1 {
-            for dc in -1..=1 {
-                self.scan_cell(i, self.neighbor_cell(row, col, dr, dc), &mut best);
+        for r in rows {
+            for c in cols {
+                self.scan_cell(i, &di, r + c, &mut best);
             }
         }
         best
@@ -850,13 +874,15 @@ impl<
             (NEVER, NONE)
         };
         if valid || e.partner == NONE {
-            for s in -1..=1 {
+            let (rows, cols) = self.stencil(i);
+            let di = self.d[i];
+            for s in 0..3 {
                 let nc = if dc != 0 {
-                    self.neighbor_cell(row, col, s, dc)
+                    rows[s] + cols[(dc + 1) as usize]
                 } else {
-                    self.neighbor_cell(row, col, dr, s)
+                    rows[(dr + 1) as usize] + cols[s]
                 };
-                self.scan_cell(i, nc, &mut best);
+                self.scan_cell(i, &di, nc, &mut best);
             }
         } else {
             best = self.predict_pairs_all(i);
@@ -915,7 +941,7 @@ impl<
             let mut j = self.head[c as usize];
             while j != NONE {
                 let i = j as usize;
-                j = self.next[i];
+                j = self.d[i].next;
                 if self.d[i].row != 0 {
                     continue;
                 }
@@ -1012,7 +1038,7 @@ impl<
                                 );
                             }
                         }
-                        j = self.next[ju];
+                        j = self.d[ju].next;
                     }
                 }
             }
@@ -1055,6 +1081,26 @@ impl<
             )));
         }
         Ok(mo)
+    }
+}
+
+/// `best = (t, j)` if t is earlier. Done with masks on x86-64: which candidate wins is
+/// data the branch predictor cannot learn, and the compiler would emit a branch.
+#[inline(always)]
+fn keep_earlier(best: &mut (f64, u32), t: f64, j: u32) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: SSE2 is always available on x86-64; these are plain register operations.
+    unsafe {
+        use std::arch::x86_64::*;
+        let (tv, bv) = (_mm_set_sd(t), _mm_set_sd(best.0));
+        let m = _mm_cmplt_sd(tv, bv);
+        best.0 = _mm_cvtsd_f64(_mm_or_pd(_mm_and_pd(m, tv), _mm_andnot_pd(m, bv)));
+        let mi = _mm_cvtsi128_si32(_mm_castpd_si128(m)) as u32;
+        best.1 = (j & mi) | (best.1 & !mi);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    if t < best.0 {
+        *best = (t, j);
     }
 }
 
@@ -1176,7 +1222,7 @@ impl<
         self.d.capacity() * std::mem::size_of::<Disk>()
             + self.ev.capacity() * std::mem::size_of::<Ev>()
             + self.q.bytes()
-            + (self.next.capacity() + self.prev.capacity() + self.head.capacity()) * 4
+            + (self.prev.capacity() + self.head.capacity()) * 4
             + self.last.capacity() * 8
     }
     fn variant(&self) -> String {
