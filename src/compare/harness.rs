@@ -347,6 +347,7 @@ pub fn compare(
                 &data[k],
                 &tasks[r].label,
                 &tasks[k].label,
+                f64::NEG_INFINITY,
                 tol,
             ));
         }
@@ -358,12 +359,26 @@ pub fn compare(
                 &data[j],
                 &tasks[i].label,
                 &tasks[j].label,
+                f64::NEG_INFINITY,
                 tol,
             ));
         }
     }
+    // The floor's amplitude shapes the first layer of disks directly (their centres
+    // spread over ±A around σ/2), so the twin check leaves out z < 2 A_max + σ_max; on
+    // fig1b the bins below z = 1.5 differ by up to 20σ there and agree above.
     let twin_check = match (idx("edmd"), idx("edmd-twin")) {
-        (Some(a), Some(b)) => Some(compare_runs(&data[a], &data[b], "edmd", "edmd-twin", tol)),
+        (Some(a), Some(b)) => {
+            let amp = |s: &Scene| s.floor.as_ref().map_or(0.0, |f| f.amplitude);
+            let z_min = 2.0 * amp(&tasks[a].scene).max(amp(&tasks[b].scene))
+                + tasks[a].scene.max_diameter();
+            notes.push(format!(
+                "The twin check compares profiles above z = {z_min:.2} only: below, the floor amplitude (A = {} vs {}) shapes the first layer directly.",
+                amp(&tasks[a].scene),
+                amp(&tasks[b].scene)
+            ));
+            Some(compare_runs(&data[a], &data[b], "edmd", "edmd-twin", z_min, tol))
+        }
         _ => None,
     };
     let mut discrepancies = Vec::new();

@@ -138,6 +138,7 @@ pub fn compare_profile(
     pb: &[Estimate],
     db: &[Estimate],
     nu: (f64, f64),
+    z_min: f64,
     tol: f64,
 ) -> ProfileDiff {
     let peak = |d: &[Estimate]| d.iter().map(|e| e.value).fold(0.0, f64::max);
@@ -153,6 +154,9 @@ pub fn compare_profile(
         let Some(&j) = index_b.get(&key(z)) else {
             continue;
         };
+        if z < z_min {
+            continue;
+        }
         if da[i].value < MIN_DENSITY_FRACTION * ma || db[j].value < MIN_DENSITY_FRACTION * mb {
             continue;
         }
@@ -187,8 +191,16 @@ pub fn compare_profile(
     }
 }
 
-/// Compare two runs of the same species list.
-pub fn compare_runs(a: &RunData, b: &RunData, la: &str, lb: &str, tol: f64) -> PairComparison {
+/// Compare two runs of the same species list; profile bins with centres below `z_min`
+/// are left out (the floor layer, when the runs' floors differ).
+pub fn compare_runs(
+    a: &RunData,
+    b: &RunData,
+    la: &str,
+    lb: &str,
+    z_min: f64,
+    tol: f64,
+) -> PairComparison {
     let mut scalars = Vec::new();
     let nu = (block_dof(a.n_blocks), block_dof(b.n_blocks));
     let mut push = |name: String, x: Estimate, y: Estimate| {
@@ -240,6 +252,7 @@ pub fn compare_runs(a: &RunData, b: &RunData, la: &str, lb: &str, tol: f64) -> P
             &pb.density[t],
             &pb.density[t],
             nu,
+            z_min,
             tol,
         ));
         profiles.push(compare_profile(
@@ -251,6 +264,7 @@ pub fn compare_runs(a: &RunData, b: &RunData, la: &str, lb: &str, tol: f64) -> P
             &pb.temperature[t],
             &pb.density[t],
             nu,
+            z_min,
             tol,
         ));
     }
@@ -412,6 +426,7 @@ mod tests {
             &est(&noisy, 0.01 / 2f64.sqrt()),
             &est(&noisy, 0.0),
             (f64::INFINITY, f64::INFINITY),
+            f64::NEG_INFINITY,
             3.0,
         );
         assert!(p.bins > 20 && !p.beyond, "{p:?}");
@@ -429,6 +444,7 @@ mod tests {
             &est(&shifted, 0.01),
             &est(&shifted, 0.0),
             (9.0, 9.0),
+            f64::NEG_INFINITY,
             3.0,
         );
         assert!(p.beyond && p.z_chi2 > 10.0, "{p:?}");
