@@ -335,3 +335,57 @@ fn set_mistakes_are_refused_naming_the_override() {
     }
     assert!(problems.is_empty(), "\n  {}", problems.join("\n  "));
 }
+
+/// A wrong type or an unknown key written by `--set` is the override's fault: the
+/// message names the argument, not the scene file (which is fine).
+#[test]
+fn set_errors_blame_the_override_not_the_file() {
+    let cases = [
+        ("box.width=abc", "invalid type"),
+        ("species.B.mass=heavy", "species[1].mass"),
+        ("species.1.colour=1", "unknown field `colour`"),
+        ("box.foo=1", "unknown field `foo`"),
+        ("floor=3", "key `floor`"),
+        ("species.A.mass=-1", "must be a positive number"),
+        ("run.blocks=1.5", "run.blocks"),
+        // Found by the property tests: a table the override creates is its doing, and
+        // a control character in the argument does not break the message's line.
+        ("A.box=-1", "unknown field `A`"),
+        ("box\n=1", "box\\n"),
+    ];
+    let mut problems = Vec::new();
+    for (set, want) in cases {
+        match Scene::load(&fig1b(), &[set.to_string()]) {
+            Ok(_) => problems.push(format!("--set {set}: accepted")),
+            Err(e) => {
+                let m = e.to_string();
+                if m.lines().count() != 1 {
+                    problems.push(format!("--set {set:?}: several lines: `{m}`"));
+                }
+                let shown = set.replace('\n', "\\n");
+                if !m.starts_with(&format!("--set {shown}: ")) || !m.contains(want) {
+                    problems.push(format!(
+                        "--set {set}: expected `--set {set}: …{want}…`, got `{m}`"
+                    ));
+                }
+                if m.contains("fig1b.toml") {
+                    problems.push(format!("--set {set}: blames the file: `{m}`"));
+                }
+            }
+        }
+    }
+    // An error elsewhere in the file is still the file's, even with overrides present.
+    let e = Scene::from_str(
+        &std::fs::read_to_string(fig1b())
+            .unwrap()
+            .replace("width = ", "width = -"),
+        "neg.toml",
+        &["species.A.mass=2".to_string()],
+    )
+    .unwrap_err()
+    .to_string();
+    if !e.starts_with("neg.toml: key `box.width`") {
+        problems.push(format!("file error misattributed: `{e}`"));
+    }
+    assert!(problems.is_empty(), "\n  {}", problems.join("\n  "));
+}

@@ -154,22 +154,39 @@ impl Scene {
     /// Load a scene file with `--set` overrides (each `KEY=VALUE`).
     pub fn load(path: &Path, sets: &[String]) -> Result<Scene, SceneError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
-            file: file.clone(),
-            msg: e.to_string(),
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            one_line(SceneError::Io {
+                file: file.clone(),
+                msg: e.to_string(),
+            })
         })?;
         Self::from_str(&text, &file, sets)
     }
 
-    pub fn from_str(text: &str, file: &str, sets: &[String]) -> Result<Scene, SceneError> {
+    fn parse(text: &str, file: &str, sets: &[String]) -> Result<Scene, SceneError> {
         let mut value: toml::Value = toml::from_str(text).map_err(|e| SceneError::Parse {
             file: file.to_string(),
             msg: one_line_toml_error(&e.to_string()),
         })?;
+        let mut set_paths = Vec::with_capacity(sets.len());
         for s in sets {
-            apply_set(&mut value, s)?;
+            let (path, created) = apply_set_at(&mut value, s)?;
+            set_paths.push((s.as_str(), path));
+            // A table the override created is its doing too (`--set A.b=1` makes `A`).
+            if let Some(c) = created {
+                set_paths.push((s.as_str(), c));
+            }
         }
-        let raw: RawScene = serde_path_to_error::deserialize(value.clone()).map_err(|e| {
+        Self::from_value(value, file).map_err(|e| blame_set(e, &set_paths))
+    }
+
+    /// [`Scene::from_str`]; every error message is one line, whatever the input held.
+    pub fn from_str(text: &str, file: &str, sets: &[String]) -> Result<Scene, SceneError> {
+        Self::parse(text, file, sets).map_err(one_line)
+    }
+
+    fn from_value(value: toml::Value, file: &str) -> Result<Scene, SceneError> {
+        let raw: RawScene = serde_path_to_error::deserialize(value).map_err(|e| {
             let key = e.path().to_string();
             SceneError::Key {
                 file: file.to_string(),
@@ -193,10 +210,76 @@ impl Scene {
     }
 }
 
+/// Control characters (a newline in a `--set` argument or a species name) shown
+/// escaped, so that a message stays one line.
+fn printable(s: String) -> String {
+    if !s.chars().any(char::is_control) {
+        return s;
+    }
+    s.chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_default().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
+}
+
+fn one_line(e: SceneError) -> SceneError {
+    match e {
+        SceneError::Parse { file, msg } => SceneError::Parse {
+            file: printable(file),
+            msg: printable(msg),
+        },
+        SceneError::Key { file, key, msg } => SceneError::Key {
+            file: printable(file),
+            key: printable(key),
+            msg: printable(msg),
+        },
+        SceneError::Set { arg, msg } => SceneError::Set {
+            arg: printable(arg),
+            msg: printable(msg),
+        },
+        SceneError::Io { file, msg } => SceneError::Io {
+            file: printable(file),
+            msg: printable(msg),
+        },
+    }
+}
+
+/// An error at a key that a `--set` wrote is the override's fault, not the file's: name
+/// the argument (the last one wins, as it is the value that was used).
+fn blame_set(e: SceneError, set_paths: &[(&str, String)]) -> SceneError {
+    let SceneError::Key { key, msg, file } = e else {
+        return e;
+    };
+    let under = |p: &str| {
+        key == p
+            || key
+                .strip_prefix(p)
+                .is_some_and(|r| r.starts_with('.') || r.starts_with('['))
+    };
+    match set_paths.iter().rev().find(|(_, p)| under(p)) {
+        Some((arg, _)) => SceneError::Set {
+            arg: arg.to_string(),
+            msg: format!("key `{key}`: {msg}"),
+        },
+        None => SceneError::Key { file, key, msg },
+    }
+}
+
 /// Apply one `KEY=VALUE` override to a TOML tree. Keys are dotted paths; an array
 /// element is chosen by index (`species.1.mass`) or, for species, by name
 /// (`species.B.mass`). Values are TOML literals; a bare word is taken as a string.
-pub fn apply_set(root: &mut toml::Value, arg: &str) -> Result<(), SceneError> {
+/// Returns the key path in the form errors use (`species[1].mass`).
+pub fn apply_set(root: &mut toml::Value, arg: &str) -> Result<String, SceneError> {
+    apply_set_at(root, arg).map(|(path, _)| path)
+}
+
+/// [`apply_set`], also returning the path of the first table it had to create.
+fn apply_set_at(root: &mut toml::Value, arg: &str) -> Result<(String, Option<String>), SceneError> {
     let err = |msg: String| SceneError::Set {
         arg: arg.to_string(),
         msg,
@@ -214,14 +297,23 @@ pub fn apply_set(root: &mut toml::Value, arg: &str) -> Result<(), SceneError> {
         Err(_) => toml::Value::String(val.to_string()),
     };
     let parts: Vec<&str> = key.split('.').collect();
+    let mut path = String::new();
+    let mut created: Option<String> = None;
     let mut cur = root;
     for (k, part) in parts.iter().enumerate() {
         let last = k + 1 == parts.len();
         cur = match cur {
             toml::Value::Table(t) => {
+                if !path.is_empty() {
+                    path.push('.');
+                }
+                path.push_str(part);
                 if last {
                     t.insert(part.to_string(), value);
-                    return Ok(());
+                    return Ok((path, created));
+                }
+                if created.is_none() && !t.contains_key(*part) {
+                    created = Some(path.clone());
                 }
                 t.entry(part.to_string())
                     .or_insert_with(|| toml::Value::Table(toml::Table::new()))
@@ -238,9 +330,10 @@ pub fn apply_set(root: &mut toml::Value, arg: &str) -> Result<(), SceneError> {
                 let el = a
                     .get_mut(idx)
                     .ok_or_else(|| err(format!("index {idx} out of range (length {len})")))?;
+                path.push_str(&format!("[{idx}]"));
                 if last {
                     *el = value;
-                    return Ok(());
+                    return Ok((path, created));
                 }
                 el
             }
@@ -252,8 +345,11 @@ pub fn apply_set(root: &mut toml::Value, arg: &str) -> Result<(), SceneError> {
             }
         };
     }
-    Ok(())
+    Ok((path, created))
 }
+
+/// Most disks a scene may hold (about 10 GB of event-loop state).
+pub const MAX_DISKS: i64 = 100_000_000;
 
 fn fnv1a(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf29ce484222325;
@@ -445,6 +541,19 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
             return Err(bad(
                 &k("count"),
                 format!("must be a positive integer, got {}", s.count),
+            ));
+        }
+        // Beyond this the initial state alone would not fit in memory; refuse it here
+        // rather than fail an allocation later.
+        let total: i128 = species
+            .iter()
+            .map(|o: &Species| o.count as i128)
+            .sum::<i128>()
+            + s.count as i128;
+        if total > MAX_DISKS as i128 {
+            return Err(bad(
+                &k("count"),
+                format!("{total} disks in all is more than the supported {MAX_DISKS}"),
             ));
         }
         species.push(Species {
