@@ -8,11 +8,13 @@ pub mod bench;
 pub mod compare;
 pub mod engine;
 pub mod engines;
+pub mod interrupt;
 pub mod observe;
 pub mod physics;
 pub mod report;
 pub mod run;
 pub mod scene;
+pub mod soak;
 
 /// Version string written into every result's provenance.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

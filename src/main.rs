@@ -48,6 +48,9 @@ enum Cmd {
         /// No progress bar, no summary on stdout
         #[arg(long, short)]
         quiet: bool,
+        /// Kill a DEM engine that runs longer than this many seconds
+        #[arg(long, value_name = "SECONDS", default_value_t = 6.0 * 3600.0)]
+        timeout: f64,
     },
     /// Benchmark the event loop (collisions/s, bytes per disk) and write a CSV.
     Bench {
@@ -59,6 +62,20 @@ enum Cmd {
         /// Repetitions per point (the median is reported)
         #[arg(long, default_value_t = 3)]
         reps: usize,
+    },
+    /// Long strict run of the event loop (not for CI): N collisions on a collapse-prone
+    /// scene, checking all invariants every K events; reports overlaps and stalls.
+    Soak {
+        /// Scene (default: reference/scenes/stress-collapse.toml)
+        scene: Option<PathBuf>,
+        #[arg(long, default_value_t = 1_000_000_000)]
+        collisions: u64,
+        /// Strict invariant check every this many events
+        #[arg(long, value_name = "K", default_value_t = 10_000_000)]
+        check_every: u64,
+        /// Also write the report as JSON here
+        #[arg(long)]
+        json: Option<PathBuf>,
     },
     /// Write the equivalent LAMMPS or LIGGGHTS deck of a scene.
     Gen {
@@ -75,11 +92,51 @@ enum Cmd {
 }
 
 fn main() {
-    let cli = Cli::parse();
-    if let Err(e) = real_main(cli) {
-        eprintln!("nutcracker: error: {e:#}");
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => usage_error(e),
+    };
+    if let Err(e) = nutcracker::interrupt::install() {
+        eprintln!("nutcracker: error: cannot install the signal handlers: {e}");
         std::process::exit(2);
     }
+    if let Err(e) = real_main(cli) {
+        eprintln!("nutcracker: error: {e:#}");
+        // 130 (as a shell reports Ctrl-C) tells a stopped run from a failed one.
+        let interrupted = nutcracker::interrupt::requested();
+        std::process::exit(if interrupted { 130 } else { 2 });
+    }
+}
+
+/// Command-line mistakes as one line with exit code 2, like every other error; help and
+/// version requests print as usual.
+fn usage_error(e: clap::Error) -> ! {
+    use clap::error::ErrorKind;
+    match e.kind() {
+        ErrorKind::DisplayHelp | ErrorKind::DisplayVersion => e.exit(),
+        ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+            eprintln!("nutcracker: error: a subcommand is required; see `nutcracker --help`")
+        }
+        _ => {
+            let text = e.to_string();
+            let parts: Vec<&str> = text
+                .lines()
+                .map(str::trim)
+                .take_while(|l| !l.starts_with("Usage:"))
+                .filter(|l| !l.is_empty())
+                .map(|l| l.strip_prefix("error: ").unwrap_or(l))
+                .collect();
+            let mut msg = String::new();
+            for p in parts {
+                if !msg.is_empty() {
+                    msg.push_str(if msg.ends_with(':') { " " } else { "; " });
+                }
+                msg.push_str(p);
+            }
+            eprintln!("nutcracker: error: {msg}");
+        }
+    }
+    std::process::exit(2)
 }
 
 fn real_main(cli: Cli) -> Result<()> {
@@ -94,6 +151,7 @@ fn real_main(cli: Cli) -> Result<()> {
             queue,
             force,
             quiet,
+            timeout,
         } => {
             let which: Which = engine.parse().map_err(anyhow::Error::msg)?;
             let queue: QueueKind = queue.parse().map_err(anyhow::Error::msg)?;
@@ -107,7 +165,8 @@ fn real_main(cli: Cli) -> Result<()> {
                 dump_every: dump,
                 force,
                 progress: !quiet,
-                ..Default::default()
+                timeout: std::time::Duration::try_from_secs_f64(timeout)
+                    .map_err(|e| anyhow::anyhow!("--timeout {timeout}: {e}"))?,
             };
             let s = run::run_to_dir(&sc, which, &out, opts)
                 .with_context(|| format!("running {} with {engine}", scene.display()))?;
@@ -132,6 +191,43 @@ fn real_main(cli: Cli) -> Result<()> {
                     p.case, p.n, p.queue, p.collisions_per_s, p.events_per_s, p.bytes_per_disk
                 );
             }
+            Ok(())
+        }
+        Cmd::Soak {
+            scene,
+            collisions,
+            check_every,
+            json,
+        } => {
+            let path = scene.unwrap_or_else(|| {
+                let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+                    .join("reference/scenes/stress-collapse.toml");
+                if p.exists() {
+                    p
+                } else {
+                    PathBuf::from("reference/scenes/stress-collapse.toml")
+                }
+            });
+            let sc = Scene::load(&path, &[])?;
+            let opts = nutcracker::soak::SoakOptions {
+                collisions,
+                check_every,
+            };
+            let mut last = std::time::Instant::now();
+            let r = nutcracker::soak::run(&sc, &opts, &mut |r| {
+                if last.elapsed().as_secs() >= 30 {
+                    last = std::time::Instant::now();
+                    eprintln!(
+                        "soak: {:.3e} collisions, t = {:.1}, max overlap {:.2e}, {:.0} s",
+                        r.collisions as f64, r.simulated_time, r.max_overlap, r.wall_seconds
+                    );
+                }
+            })?;
+            let text = serde_json::to_string_pretty(&r)?;
+            if let Some(j) = json {
+                nutcracker::observe::atomic_write(&j, format!("{text}\n").as_bytes())?;
+            }
+            println!("{text}");
             Ok(())
         }
         Cmd::Gen {

@@ -23,6 +23,8 @@ pub enum RunError {
     Observe(String),
     #[error("{0}")]
     Io(String),
+    #[error("interrupted by a signal; nothing was written")]
+    Interrupted,
 }
 
 /// Which simulator runs the scene.
@@ -88,6 +90,10 @@ pub fn run_to_dir(
     opts: Options,
 ) -> Result<Value, RunError> {
     let (obs, info) = run(scene, which, out, &opts)?;
+    // A signal that arrived after the last poll still stops the run before any output.
+    if crate::interrupt::requested() {
+        return Err(RunError::Interrupted);
+    }
     Ok(report::write_run(out, scene, &obs, &info)?)
 }
 

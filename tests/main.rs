@@ -2,8 +2,10 @@
 //! and decks. Tests that need `lmp`/`liggghts` skip locally with a printed reason and
 //! fail when `CI` is set.
 
+mod cli;
 mod common;
 mod decks;
 mod physics;
+mod props;
 mod runs;
 mod scenes;

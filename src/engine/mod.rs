@@ -21,7 +21,7 @@ pub enum EngineError {
     Stalled(String),
     #[error("invariant violated: {0}")]
     Invariant(String),
-    #[error("interrupted")]
+    #[error("interrupted by a signal before the end of the run; nothing was written")]
     Interrupted,
 }
 
@@ -158,6 +158,9 @@ pub fn run_scene(
         let t = t_end * k as f64 / slices as f64;
         sim.run_until(t, on_sample)?;
         progress(t);
+        if crate::interrupt::requested() {
+            return Err(EngineError::Interrupted);
+        }
     }
     Ok(RunOutcome {
         stats: sim.stats(),

@@ -159,7 +159,8 @@ pub enum EngineError {
         log: LogTail,
     },
     #[error(
-        "{engine}: lost atoms: {found} in the dump at step {step}, expected {expected}; {log}"
+        "{engine}: {}: {found} in the dump at step {step}, expected {expected}; {log}",
+        if .found < .expected { "lost atoms" } else { "wrong atom count" }
     )]
     LostAtoms {
         engine: Engine,
@@ -181,6 +182,10 @@ pub enum EngineError {
         detail: String,
         log: LogTail,
     },
+    #[error(
+        "{engine}: interrupted by a signal; the engine was killed and its run directory removed"
+    )]
+    Interrupted { engine: Engine },
     #[error("{engine}: unexpected log: {detail}; {log}")]
     UnexpectedLog {
         engine: Engine,

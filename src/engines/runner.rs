@@ -197,6 +197,16 @@ pub fn run_deck(deck: &Deck, mut opts: RunOptions) -> Result<RunResult, EngineEr
         if let Some(st) = child.try_wait().map_err(io(&binary))? {
             break st;
         }
+        if crate::interrupt::requested() {
+            let _ = child.kill();
+            let _ = child.wait();
+            // Nothing of an interrupted run is worth keeping, unless the caller chose the
+            // directory.
+            if temp {
+                let _ = std::fs::remove_dir_all(&dir);
+            }
+            return Err(EngineError::Interrupted { engine });
+        }
         if start.elapsed() > opts.timeout {
             let _ = child.kill();
             let _ = child.wait();
@@ -220,6 +230,13 @@ pub fn run_deck(deck: &Deck, mut opts: RunOptions) -> Result<RunResult, EngineEr
         }
         std::thread::sleep(Duration::from_millis(50));
     };
+    // A Ctrl-C reaches the engine too (same process group) and may end it first.
+    if crate::interrupt::requested() {
+        if temp {
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+        return Err(EngineError::Interrupted { engine });
+    }
     let wall_seconds = start.elapsed().as_secs_f64();
     let log_path = dir.join(LOG);
     let log_text = std::fs::read_to_string(&log_path).unwrap_or_default();

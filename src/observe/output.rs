@@ -91,6 +91,16 @@ pub fn write_profiles_csv(
     obs: &Observables,
     scene: &Scene,
 ) -> Result<(), OutputError> {
+    write_profiles_csv_with(path, obs, scene, None)
+}
+
+/// [`write_profiles_csv`] with a first comment line, e.g. the run's provenance.
+pub fn write_profiles_csv_with(
+    path: &Path,
+    obs: &Observables,
+    scene: &Scene,
+    first_comment: Option<&str>,
+) -> Result<(), OutputError> {
     let names: Vec<&str> = scene.species.iter().map(|s| s.name.as_str()).collect();
     if names != obs.species.iter().map(|s| s.as_str()).collect::<Vec<_>>() {
         return Err(OutputError::Invalid {
@@ -127,11 +137,24 @@ pub fn write_profiles_csv(
         }
         rows.push(r);
     }
-    atomic_write(path, &csv_bytes(path, Some(PROFILE_HEADER_COMMENT), rows)?)
+    let comment = match first_comment {
+        Some(c) => format!("{c}\n{PROFILE_HEADER_COMMENT}"),
+        None => PROFILE_HEADER_COMMENT.to_string(),
+    };
+    atomic_write(path, &csv_bytes(path, Some(&comment), rows)?)
 }
 
 /// g(r): `r,g_A_A,g_A_B,g_B_B,…` with r the bin centre.
 pub fn write_gr_csv(path: &Path, gr: &Gr) -> Result<(), OutputError> {
+    write_gr_csv_with(path, gr, None)
+}
+
+/// [`write_gr_csv`] with a first comment line, e.g. the run's provenance.
+pub fn write_gr_csv_with(
+    path: &Path,
+    gr: &Gr,
+    first_comment: Option<&str>,
+) -> Result<(), OutputError> {
     let name = |i: usize| gr.species.get(i).cloned().unwrap_or_else(|| i.to_string());
     let mut header = vec!["r".to_string()];
     header.extend(
@@ -148,7 +171,7 @@ pub fn write_gr_csv(path: &Path, gr: &Gr) -> Result<(), OutputError> {
         );
         rows.push(row);
     }
-    atomic_write(path, &csv_bytes(path, None, rows)?)
+    atomic_write(path, &csv_bytes(path, first_comment, rows)?)
 }
 
 #[cfg(test)]

@@ -3,7 +3,7 @@
 //! temporary name and renamed; `summary.json` is written last, so its presence marks a
 //! complete result.
 
-use crate::observe::output::{write_gr_csv, write_json, write_profiles_csv, OutputError};
+use crate::observe::output::{write_gr_csv_with, write_json, write_profiles_csv_with, OutputError};
 use crate::observe::profiles::Observables;
 use crate::observe::stats::Estimate;
 use crate::scene::Scene;
@@ -70,6 +70,29 @@ pub fn summary(scene: &Scene, obs: &Observables, info: &EngineInfo) -> Value {
     v
 }
 
+/// One comment line naming where a CSV's numbers come from, the same fields as the
+/// summary's: version, scene name, hash and seed, engine and its version, deck
+/// parameters (DEM runs). CSV readers should skip lines starting with `#`.
+pub fn provenance(scene: &Scene, info: &EngineInfo) -> String {
+    let deck = info
+        .extra
+        .get("deck")
+        .map_or_else(|| "none".to_string(), |d| d.to_string());
+    let line = format!(
+        "# provenance: nutcracker {}; scene {} hash {} seed {}; engine {} ({}); deck {deck}",
+        crate::VERSION,
+        scene.name,
+        scene.hash,
+        scene.init.seed,
+        info.engine,
+        info.engine_version
+    );
+    // A comment must stay one line whatever a name holds.
+    line.chars()
+        .map(|c| if c.is_control() { ' ' } else { c })
+        .collect()
+}
+
 /// Write a run's outputs into `dir` (created if needed).
 pub fn write_run(
     dir: &Path,
@@ -78,8 +101,9 @@ pub fn write_run(
     info: &EngineInfo,
 ) -> Result<Value, OutputError> {
     std::fs::create_dir_all(dir).map_err(|e| OutputError::io(dir, e))?;
-    write_profiles_csv(&dir.join("profiles.csv"), obs, scene)?;
-    write_gr_csv(&dir.join("gr.csv"), obs.gr())?;
+    let prov = provenance(scene, info);
+    write_profiles_csv_with(&dir.join("profiles.csv"), obs, scene, Some(&prov))?;
+    write_gr_csv_with(&dir.join("gr.csv"), obs.gr(), Some(&prov))?;
     let s = summary(scene, obs, info);
     write_json(&dir.join("summary.json"), &s)?;
     Ok(s)

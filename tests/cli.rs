@@ -1,0 +1,535 @@
+//! The command line as a user meets it, through the built binary: every mistake exits 2
+//! with one message and no panic; engine faults (fake engines on PATH) name the engine
+//! and the log and leave no result behind; SIGTERM/SIGINT stop a run cleanly (exit 130,
+//! no outputs, no temporary files); two processes give byte-identical outputs.
+
+use std::os::unix::fs::PermissionsExt;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_nutcracker"));
+    c.env("RUST_BACKTRACE", "1")
+        .env_remove("NUTCRACKER_LMP")
+        .env_remove("NUTCRACKER_LIGGGHTS")
+        .stdin(Stdio::null());
+    c
+}
+
+struct Out {
+    code: Option<i32>,
+    stdout: String,
+    stderr: String,
+}
+
+fn output(mut c: Command) -> Out {
+    let o = c.output().expect("run nutcracker");
+    Out {
+        code: o.status.code(),
+        stdout: String::from_utf8_lossy(&o.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
+    }
+}
+
+fn nc(args: &[&str]) -> Out {
+    let mut c = bin();
+    c.args(args);
+    output(c)
+}
+
+/// What a refused or failed run must not leave in its output directory: a result, or a
+/// temporary file on its way to becoming one.
+fn leftovers(out: &Path) -> Vec<String> {
+    match std::fs::read_dir(out) {
+        Err(_) => Vec::new(),
+        Ok(rd) => rd
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect(),
+    }
+}
+
+fn shows_panic(s: &str) -> bool {
+    ["panicked", "backtrace", "RUST_BACKTRACE"]
+        .iter()
+        .any(|w| s.contains(w))
+}
+
+#[test]
+fn every_cli_mistake_exits_2_with_one_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let out = out.to_str().unwrap();
+    let good = root().join("reference/scenes/fig1b.toml");
+    let good = good.to_str().unwrap();
+    let syntax = root().join("tests/scenes/bad/syntax-error.toml");
+    let syntax = syntax.to_str().unwrap();
+    let dir = tmp.path().to_str().unwrap();
+    // Guards keep a run short should a mistake ever be accepted.
+    let run = |extra: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> = ["run", good, "--out", out, "-q"]
+            .iter()
+            .chain(["--set", "run.warmup=0", "--set", "run.sampling=0"].iter())
+            .map(|s| s.to_string())
+            .collect();
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let v = |a: &[&str]| a.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            v(&["run", "/nonexistent/scene.toml", "--out", out]),
+            "/nonexistent/scene.toml",
+        ),
+        (v(&["run", dir, "--out", out]), "cannot read"),
+        (v(&["run", syntax, "--out", out]), "syntax-error.toml"),
+        (run(&["--engine", "fluent"]), "unknown engine `fluent`"),
+        (run(&["--queue", "calendar"]), "calendar"),
+        (run(&["--set", "box.colour=red"]), "--set box.colour=red"),
+        (run(&["--set", "box.width=wide"]), "--set box.width=wide"),
+        (
+            run(&["--set", "species.A.count=1.5"]),
+            "--set species.A.count=1.5",
+        ),
+        (run(&["--set", "nonsense"]), "expected KEY=VALUE"),
+        (run(&["--timeout=-1"]), "--timeout"),
+        (run(&["--dump", "many"]), "--dump"),
+        (
+            v(&["gen", "abaqus", good, "-o", out]),
+            "unknown engine `abaqus`",
+        ),
+        (
+            v(&["gen", "lammps", good, "-o", out, "--set", "dem.kn=soft"]),
+            "--set dem.kn=soft",
+        ),
+        (
+            v(&["gen", "lammps", "/nonexistent.toml", "-o", out]),
+            "/nonexistent.toml",
+        ),
+        (v(&["frobnicate"]), "frobnicate"),
+        (v(&[]), "subcommand"),
+        (v(&["run"]), "--out"),
+        (v(&["run", good, "--out", out, "--bogus"]), "--bogus"),
+    ];
+    let mut problems = Vec::new();
+    for (args, want) in &cases {
+        let argv: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = nc(&argv);
+        let msg = o.stderr.trim_end();
+        let mut p = Vec::new();
+        if o.code != Some(2) {
+            p.push(format!("exit code {:?}, expected 2", o.code));
+        }
+        if msg.lines().count() != 1 {
+            p.push(format!("{} lines on stderr", msg.lines().count()));
+        }
+        if !msg.starts_with("nutcracker: error: ") || !msg.contains(want) {
+            p.push(format!("stderr does not name `{want}`"));
+        }
+        if shows_panic(msg) {
+            p.push("a panic".into());
+        }
+        if !o.stdout.is_empty() {
+            p.push(format!("stdout {:?}", o.stdout));
+        }
+        if !p.is_empty() {
+            problems.push(format!(
+                "nutcracker {}: {}\n    {msg:?}",
+                argv.join(" "),
+                p.join("; ")
+            ));
+        }
+    }
+    assert!(
+        leftovers(Path::new(out)).is_empty(),
+        "refused runs wrote {:?}",
+        leftovers(Path::new(out))
+    );
+    assert!(problems.is_empty(), "\n  {}", problems.join("\n  "));
+    // Help and version are not errors.
+    for a in ["--help", "--version"] {
+        let o = nc(&[a]);
+        assert_eq!(o.code, Some(0), "{a}: {}", o.stderr);
+        assert!(o.stdout.contains("nutcracker"), "{a}: {}", o.stdout);
+    }
+}
+
+/// A small DEM scene (static floor, gravity, kn = 1e5: a real LAMMPS run takes ~1 s).
+const DEM_SCENE: &str = r#"
+version = 1
+name = "tiny"
+gravity = 1.0
+[box]
+width = 8.0
+[floor]
+waveform = "static"
+restitution = 0.8
+[[species]]
+name = "A"
+count = 6
+diameter = 1.0
+mass = 1.0
+restitution = 0.9
+[init]
+seed = 2
+temperature = 0.5
+[run]
+warmup = 0.2
+sampling = 1.0
+interval = 0.05
+blocks = 4
+[dem]
+kn = 1e5
+steps_per_contact = 50
+"#;
+
+/// Write an executable `lmp` into `dir`; `body` runs with the usual PATH.
+fn fake_lmp(dir: &Path, body: &str) {
+    let p = dir.join("lmp");
+    std::fs::write(&p, format!("#!/bin/sh\nPATH=/usr/bin:/bin\n{body}\n")).unwrap();
+    std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o755)).unwrap();
+}
+
+struct Fake {
+    _tmp: tempfile::TempDir,
+    bindir: PathBuf,
+    scene: PathBuf,
+    out: PathBuf,
+    tmpdir: PathBuf,
+}
+
+fn fake_setup() -> Fake {
+    let tmp = tempfile::tempdir().unwrap();
+    let bindir = tmp.path().join("bin");
+    let tmpdir = tmp.path().join("tmp");
+    std::fs::create_dir_all(&bindir).unwrap();
+    std::fs::create_dir_all(&tmpdir).unwrap();
+    let scene = tmp.path().join("tiny.toml");
+    std::fs::write(&scene, DEM_SCENE).unwrap();
+    Fake {
+        bindir,
+        scene,
+        out: tmp.path().join("out"),
+        tmpdir,
+        _tmp: tmp,
+    }
+}
+
+/// Run the tiny scene with `--engine lammps`, PATH holding only the fake's directory.
+fn run_fake(f: &Fake, extra: &[&str]) -> Out {
+    let mut c = bin();
+    c.args([
+        "run",
+        f.scene.to_str().unwrap(),
+        "--engine",
+        "lammps",
+        "-q",
+        "--out",
+    ])
+    .arg(&f.out)
+    .args(extra)
+    .env("PATH", &f.bindir)
+    .env("TMPDIR", &f.tmpdir);
+    output(c)
+}
+
+/// The real LAMMPS, for fakes that run it and then spoil its output.
+fn real_lmp() -> Option<PathBuf> {
+    let p = ["/usr/bin/lmp", "/usr/local/bin/lmp"]
+        .iter()
+        .map(PathBuf::from)
+        .find(|p| p.exists());
+    if p.is_none() {
+        if std::env::var_os("CI").is_some() {
+            panic!("CI is set but lmp is not installed");
+        }
+        eprintln!("skipping the dump-spoiling fakes: lmp is not installed");
+    }
+    p
+}
+
+#[test]
+fn engine_faults_name_the_engine_and_the_log_and_write_nothing() {
+    let mut cases: Vec<(&str, String, &str, Vec<&str>)> = vec![
+        ("missing binary", String::new(), "not found on PATH", vec![]),
+        (
+            "non-zero exit",
+            "echo 'LAMMPS (fake)' > log.lammps; echo 'ERROR: boom' >> log.lammps; exit 3".into(),
+            "exited with",
+            vec![],
+        ),
+        (
+            "timeout",
+            "echo 'LAMMPS (fake)' > log.lammps; sleep 30".into(),
+            "timed out",
+            vec!["--timeout", "1"],
+        ),
+        (
+            "lost atoms (engine)",
+            "echo 'LAMMPS (fake)' > log.lammps; echo 'ERROR: Lost atoms: original 6 current 5' >> log.lammps; exit 1".into(),
+            "lost atoms: 5",
+            vec![],
+        ),
+        (
+            "log in an unexpected format",
+            "echo 'Welcome to FakeDEM 1.0' > log.lammps; echo 'all done' >> log.lammps".into(),
+            "unexpected log",
+            vec![],
+        ),
+        (
+            "log without thermo output",
+            "echo 'LAMMPS (fake)' > log.lammps".into(),
+            "last thermo step",
+            vec![],
+        ),
+    ];
+    if let Some(lmp) = real_lmp() {
+        let real = format!("{} \"$@\" > /dev/null || exit $?", lmp.display());
+        let n = 6;
+        // Each spoils the last frame of the real dump (9 header lines + n rows).
+        let last = |awk: &str| {
+            format!(
+                "{real}\nawk -v total=$(wc -l < dump.nutcracker) -v n={n} '{{ first = total - n - 8 }} {awk}' dump.nutcracker > d.tmp && mv d.tmp dump.nutcracker"
+            )
+        };
+        cases.push((
+            "truncated dump",
+            format!("{real}\nhead -n -2 dump.nutcracker > d.tmp && mv d.tmp dump.nutcracker"),
+            "truncated dump",
+            vec![],
+        ));
+        cases.push((
+            "NaN in the dump",
+            last("NR == total {{ $5 = \"nan\" }} {{ print }}")
+                .replace("{{", "{")
+                .replace("}}", "}"),
+            "NaN",
+            vec![],
+        ));
+        cases.push((
+            "an atom lost from the dump",
+            last("NR == first + 3 {{ $0 = n - 1 }} NR != total {{ print }}")
+                .replace("{{", "{")
+                .replace("}}", "}"),
+            "lost atoms: 5",
+            vec![],
+        ));
+        cases.push((
+            "an atom too many in the dump",
+            last("NR == first + 3 {{ $0 = n + 1 }} {{ print }} NR == total {{ print }}")
+                .replace("{{", "{")
+                .replace("}}", "}"),
+            "wrong atom count: 7",
+            vec![],
+        ));
+    }
+    let mut problems = Vec::new();
+    for (what, body, want, extra) in &cases {
+        let f = fake_setup();
+        if !body.is_empty() {
+            fake_lmp(&f.bindir, body);
+        }
+        let t0 = Instant::now();
+        let o = run_fake(&f, extra);
+        let msg = o.stderr.trim_end();
+        let first = msg.lines().next().unwrap_or("");
+        let mut p = Vec::new();
+        if o.code != Some(2) {
+            p.push(format!("exit code {:?}", o.code));
+        }
+        if !first.contains("LAMMPS") || !msg.contains(want) {
+            p.push(format!("message does not name LAMMPS and `{want}`"));
+        }
+        if !body.is_empty() && *what != "timeout" && !first.contains("log") {
+            p.push("first line names no log".into());
+        }
+        if shows_panic(msg) {
+            p.push("a panic".into());
+        }
+        let left = leftovers(&f.out);
+        if !left.is_empty() {
+            p.push(format!("output directory holds {left:?}"));
+        }
+        if t0.elapsed() > Duration::from_secs(25) {
+            p.push("the timeout did not stop the engine".into());
+        }
+        if !p.is_empty() {
+            problems.push(format!("{what}: {}\n    {msg:?}", p.join("; ")));
+        }
+    }
+    assert!(problems.is_empty(), "\n  {}", problems.join("\n  "));
+}
+
+/// Wait until `path` exists (a sign that the run got going), at most `secs`.
+fn wait_for(path: &Path, secs: f64) {
+    let t0 = Instant::now();
+    while !path.exists() && t0.elapsed().as_secs_f64() < secs {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn signal(pid: u32, sig: &str) {
+    let st = Command::new("kill")
+        .args([&format!("-{sig}"), &pid.to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+}
+
+#[test]
+fn a_signal_stops_a_run_cleanly() {
+    // EDMD: fig1b is far too long to finish; the dump's temporary file is created at once.
+    for sig in ["TERM", "INT"] {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("out");
+        let mut c = bin();
+        c.args([
+            "run",
+            root().join("reference/scenes/fig1b.toml").to_str().unwrap(),
+        ])
+        .args([
+            "--set",
+            "run.warmup=0",
+            "--set",
+            "run.sampling=4000",
+            "--dump",
+            "1",
+            "-q",
+            "--out",
+        ])
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+        let child = c.spawn().unwrap();
+        wait_for(&out, 10.0);
+        std::thread::sleep(Duration::from_millis(500));
+        signal(child.id(), sig);
+        let t0 = Instant::now();
+        let o = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(130), "SIG{sig}: {stderr}");
+        assert!(stderr.contains("interrupted"), "SIG{sig}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+        assert!(t0.elapsed() < Duration::from_secs(20), "slow to stop");
+        let left = leftovers(&out);
+        assert!(left.is_empty(), "SIG{sig}: left {left:?}");
+    }
+    // DEM: the engine is killed and its run directory removed.
+    let f = fake_setup();
+    let started = f.tmpdir.join("started");
+    fake_lmp(
+        &f.bindir,
+        &format!(
+            "echo 'LAMMPS (fake)' > log.lammps; touch {}; sleep 30",
+            started.display()
+        ),
+    );
+    let mut c = bin();
+    c.args([
+        "run",
+        f.scene.to_str().unwrap(),
+        "--engine",
+        "lammps",
+        "-q",
+        "--out",
+    ])
+    .arg(&f.out)
+    .env("PATH", &f.bindir)
+    .env("TMPDIR", &f.tmpdir)
+    .stderr(Stdio::piped());
+    let child = c.spawn().unwrap();
+    wait_for(&started, 10.0);
+    assert!(started.exists(), "the fake engine never started");
+    signal(child.id(), "TERM");
+    let t0 = Instant::now();
+    let o = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{stderr}");
+    assert!(stderr.contains("LAMMPS: interrupted"), "{stderr}");
+    assert!(
+        t0.elapsed() < Duration::from_secs(10),
+        "the engine was not killed"
+    );
+    assert!(leftovers(&f.out).is_empty());
+    let runs: Vec<String> = leftovers(&f.tmpdir)
+        .into_iter()
+        .filter(|n| n.starts_with("nutcracker-"))
+        .collect();
+    assert!(runs.is_empty(), "run directories left: {runs:?}");
+}
+
+/// Every result file names its provenance: summary.json in fields, the CSVs in a first
+/// comment line that CSV readers skip.
+#[test]
+fn results_carry_their_provenance() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("tiny.toml");
+    std::fs::write(&scene, DEM_SCENE).unwrap();
+    let mut engines = vec!["edmd"];
+    if real_lmp().is_some() {
+        engines.push("lammps");
+    }
+    for engine in engines {
+        let out = tmp.path().join(engine);
+        let o = nc(&[
+            "run",
+            scene.to_str().unwrap(),
+            "--engine",
+            engine,
+            "-q",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(o.code, Some(0), "{engine}: {}", o.stderr);
+        let s: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+        let hash = s["scene"]["hash"].as_str().unwrap().to_string();
+        assert_eq!(hash.len(), 16);
+        assert_eq!(s["scene"]["seed"], 2);
+        assert_eq!(s["nutcracker_version"], env!("CARGO_PKG_VERSION"));
+        assert_eq!(s["engine"], engine);
+        let version = s["engine_version"].as_str().unwrap();
+        assert!(!version.is_empty());
+        if engine == "lammps" {
+            assert!(s["deck"]["kn"].as_f64().unwrap() == 1e5, "{}", s["deck"]);
+            assert!(s["deck"]["dt"].as_f64().unwrap() > 0.0);
+        }
+        for f in ["profiles.csv", "gr.csv"] {
+            let text = std::fs::read_to_string(out.join(f)).unwrap();
+            let first = text.lines().next().unwrap();
+            for want in [
+                "# provenance: ".to_string(),
+                format!("nutcracker {}", env!("CARGO_PKG_VERSION")),
+                format!("hash {hash}"),
+                "seed 2".to_string(),
+                format!("engine {engine} ({version})"),
+            ] {
+                assert!(
+                    first.contains(&want),
+                    "{engine} {f}: `{first}` lacks `{want}`"
+                );
+            }
+            assert_eq!(first.contains("deck {"), engine == "lammps", "{first}");
+            // A reader that skips comments gets the header and numeric rows.
+            let mut r = csv::ReaderBuilder::new()
+                .comment(Some(b'#'))
+                .from_reader(text.as_bytes());
+            let head = r.headers().unwrap().clone();
+            assert!(
+                head.get(0) == Some("z") || head.get(0) == Some("r"),
+                "{head:?}"
+            );
+            let mut rows = 0;
+            for rec in r.records() {
+                let rec = rec.unwrap();
+                assert!(rec.iter().all(|v| v.parse::<f64>().is_ok()), "{rec:?}");
+                rows += 1;
+            }
+            assert!(rows > 0, "{engine} {f}: no rows");
+        }
+    }
+}
