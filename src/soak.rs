@@ -20,8 +20,11 @@ pub enum SoakError {
         events: u64,
         collisions: u64,
     },
-    #[error("interrupted by a signal after {collisions} collisions")]
-    Interrupted { collisions: u64 },
+    #[error(
+        "interrupted by a signal after {} collisions: simulated time {:.1}, max overlap {:.3e}, {:.0} s",
+        .0.collisions, .0.simulated_time, .0.max_overlap, .0.wall_seconds
+    )]
+    Interrupted(Box<SoakReport>),
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -108,13 +111,41 @@ pub fn run(
             }
         }
         if crate::interrupt::requested() {
-            return Err(SoakError::Interrupted {
-                collisions: sim.stats().collisions,
-            });
+            return Err(SoakError::Interrupted(Box::new(report(
+                sim.as_ref(),
+                checks,
+                &start,
+            ))));
         }
         progress(&report(sim.as_ref(), checks, &start));
     }
     // One last full check of the final state.
     sim.check()?;
     Ok(report(sim.as_ref(), checks + 1, &start))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn short_soak_reports_consistent_figures() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("reference/scenes/stress-collapse.toml");
+        let s = Scene::load(&path, &[]).unwrap();
+        let mut calls = 0;
+        let opts = SoakOptions {
+            collisions: 200_000,
+            check_every: 50_000,
+        };
+        let r = run(&s, &opts, &mut |_| calls += 1).unwrap();
+        assert!(r.collisions >= 200_000, "{r:?}");
+        assert!(r.events >= r.collisions && calls >= 1);
+        assert!(r.max_overlap <= 1e-9, "{r:?}");
+        assert!(r.checks >= r.events / 50_000, "{r:?}");
+        assert!(r.simulated_time > 0.0);
+        let rate = r.events as f64 / r.simulated_time;
+        assert!((r.events_per_time_unit - rate).abs() <= 1e-9 * rate);
+        assert_eq!(r.n_disks, 680);
+    }
 }

@@ -414,7 +414,8 @@ pub fn read_dump(text: &str) -> Result<Vec<DumpFrame>, DumpProblem> {
             .split_whitespace()
             .map(str::to_string)
             .collect();
-        let mut rows = Vec::with_capacity(n);
+        // The count comes from the file: a corrupt one must not size the allocation.
+        let mut rows = Vec::with_capacity(n.min(1 << 20));
         for k in 0..n {
             let row = lines
                 .next()

@@ -490,7 +490,10 @@ pub fn parse_dump_reader<R: BufRead>(
         let cols = columns(&names, &lines)?;
         let names: Vec<String> = names.iter().map(|s| s.to_string()).collect();
 
-        let mut atoms: Vec<(i64, u8, f64, f64, f64, f64, usize)> = Vec::with_capacity(n);
+        // The count comes from the file: reserve for it only up to a sane bound, so that a
+        // corrupt count fails as a short frame instead of aborting the allocation.
+        let mut atoms: Vec<(i64, u8, f64, f64, f64, f64, usize)> =
+            Vec::with_capacity(n.min(1 << 20));
         for got in 0..n {
             if !lines.advance()? {
                 return Err(DumpError::Truncated {
