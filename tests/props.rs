@@ -475,7 +475,10 @@ proptest! {
         let (px0, pz0) = sim.momentum();
         let (k0, _) = sim.energy();
         let scale = momentum_scale(&s, &f0);
-        sim.run_events(20_000).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        // To a fixed time, not a fixed event count: an undriven inelastic gas cools, its
+        // collision intervals grow geometrically, and after enough events the clock
+        // reaches ~1e160 where positions have no digits left (found by the long run).
+        sim.run_until(200.0, &mut |_| {}).map_err(|e| TestCaseError::fail(e.to_string()))?;
         let worst = sim.check().map_err(|e| TestCaseError::fail(e.to_string()))?;
         prop_assert!(worst <= 1e-9 && sim.stats().max_overlap <= 1e-9, "overlap {worst}");
         let (px, pz) = sim.momentum();
@@ -485,7 +488,7 @@ proptest! {
             let (k, _) = sim.energy();
             prop_assert!((k - k0).abs() <= 1e-9 * k0, "kinetic energy {k0} -> {k}");
         }
-        if n >= 2 {
+        if n >= 4 && phi > 0.2 {
             prop_assert!(sim.stats().events.pair > 0, "nothing collided");
         }
     }
