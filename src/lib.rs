@@ -10,12 +10,14 @@ pub mod compare;
 pub mod cost;
 pub mod engine;
 pub mod engines;
+pub mod interrupt;
 pub mod observe;
 pub mod physics;
 pub mod report;
 pub mod reproduce;
 pub mod run;
 pub mod scene;
+pub mod soak;
 pub mod sweep;
 
 /// Version string written into every result's provenance.

@@ -2,11 +2,13 @@
 //! and decks. Tests that need `lmp`/`liggghts` skip locally with a printed reason and
 //! fail when `CI` is set.
 
+mod cli;
 mod common;
 mod compare;
 mod cost;
 mod decks;
 mod physics;
+mod props;
 mod runs;
 mod scenes;
 mod sweep;

@@ -377,7 +377,14 @@ pub fn compare(
                 amp(&tasks[a].scene),
                 amp(&tasks[b].scene)
             ));
-            Some(compare_runs(&data[a], &data[b], "edmd", "edmd-twin", z_min, tol))
+            Some(compare_runs(
+                &data[a],
+                &data[b],
+                "edmd",
+                "edmd-twin",
+                z_min,
+                tol,
+            ))
         }
         _ => None,
     };
