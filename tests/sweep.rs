@@ -161,7 +161,8 @@ fn sigterm_stops_new_points_and_the_rerun_finishes_the_rest() {
     assert!(k.success());
     let o = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{err}");
+    // 130, as a shell reports Ctrl-C: a stopped sweep, not a failed one.
+    assert_eq!(o.status.code(), Some(130), "{err}");
     assert!(err.contains("sweep interrupted"), "{err}");
     let first = done(&out);
     assert!(

@@ -199,7 +199,8 @@ pub fn run_sweep(
         .map_err(|e| SweepError::Failed(format!("thread pool: {e}")))?;
     pool.install(|| {
         pending.par_iter().with_max_len(1).for_each(|p| {
-            let signalled = opts.stop.as_ref().is_some_and(|f| f.load(Ordering::SeqCst));
+            let signalled = opts.stop.as_ref().is_some_and(|f| f.load(Ordering::SeqCst))
+                || crate::interrupt::requested();
             let over_budget = opts
                 .max_points
                 .is_some_and(|m| started.fetch_add(1, Ordering::SeqCst) >= m);
@@ -210,6 +211,9 @@ pub fn run_sweep(
             pb.set_message(p.label());
             match run_point(out, p) {
                 Ok(_) => ran.lock().expect("lock").push(p.id.clone()),
+                // A point cut short by the signal is not a failure: it wrote nothing and
+                // runs again on resume.
+                Err(_) if crate::interrupt::requested() => stopped.store(true, Ordering::SeqCst),
                 Err(e) => errors.lock().expect("lock").push(e.to_string()),
             }
             pb.inc(1);
