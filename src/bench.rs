@@ -70,18 +70,8 @@ fn measure(scene: &Scene, queue: QueueKind, warm: u64, events: u64, reps: usize)
 }
 
 pub fn machine() -> String {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown cpu".into());
-    let cores = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1);
-    format!("{cpu}; {cores} cores; single-threaded event loop")
+    let m = crate::cost::machine::machine();
+    format!("{}; {} cores; single-threaded event loop", m.cpu, m.nproc)
 }
 
 /// Run the benchmark. `fig1b` is the reference scene; `max_n` caps the periodic sizes.

@@ -48,3 +48,15 @@ pub fn mini(
 pub fn species1(count: usize, alpha: f64) -> String {
     format!("[[species]]\nname = \"A\"\ncount = {count}\ndiameter = 1.0\nmass = 1.0\nrestitution = {alpha}\n")
 }
+
+/// Whether `bin` is on PATH; skips with a printed reason locally, panics when `CI` is set.
+pub fn need(bin: &str, what: &str) -> bool {
+    if which::which(bin).is_ok() {
+        return true;
+    }
+    if std::env::var_os("CI").is_some() {
+        panic!("CI is set but `{bin}` ({what}) is missing");
+    }
+    eprintln!("skipping: `{bin}` ({what}) is not on PATH");
+    false
+}

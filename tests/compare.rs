@@ -2,6 +2,7 @@
 //! code says so; a deliberately wrong DEM deck is caught (exit 1); earlier runs are reused;
 //! the HTML report renders in a real browser.
 
+use crate::common::need;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -11,18 +12,6 @@ fn root() -> PathBuf {
 
 fn small() -> PathBuf {
     root().join("tests/scenes/good/compare-small.toml")
-}
-
-/// Whether `bin` is on PATH; skips with a printed reason locally, panics when `CI` is set.
-fn need(bin: &str, what: &str) -> bool {
-    if which::which(bin).is_ok() {
-        return true;
-    }
-    if std::env::var_os("CI").is_some() {
-        panic!("CI is set but `{bin}` ({what}) is missing");
-    }
-    eprintln!("skipping: `{bin}` ({what}) is not on PATH");
-    false
 }
 
 fn compare(args: &[&str], out: &Path) -> (i32, serde_json::Value, String) {

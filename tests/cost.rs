@@ -2,23 +2,13 @@
 //! sampling time, EDMD prefixes are exactly the shorter runs, runs beyond the budget are
 //! planned with an estimate and not run, and the DEM distance from the EDMD falls with kn.
 
+use crate::common::need;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn small() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/scenes/good/compare-small.toml")
-}
-
-fn need(bin: &str, what: &str) -> bool {
-    if which::which(bin).is_ok() {
-        return true;
-    }
-    if std::env::var_os("CI").is_some() {
-        panic!("CI is set but `{bin}` ({what}) is missing");
-    }
-    eprintln!("skipping: `{bin}` ({what}) is not on PATH");
-    false
 }
 
 fn nutcracker(args: &[&str]) -> (bool, String) {

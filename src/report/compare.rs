@@ -107,7 +107,16 @@ fn cost_to_match(c: &Comparison, data: &[RunData]) -> Vec<String> {
             continue;
         }
         let factor = (b.stderr / a.stderr).powi(2);
-        let per_unit = e.wall_seconds / data[k].sampling_time.max(1e-9);
+        // Wall time covers the warm-up too: divide by all the simulated time.
+        let simulated = e
+            .deck
+            .as_ref()
+            .and_then(|d| {
+                let steps = d.get("warmup_steps")?.as_f64()? + d.get("sampling_steps")?.as_f64()?;
+                Some(steps * d.get("dt")?.as_f64()?)
+            })
+            .unwrap_or(data[k].sampling_time);
+        let per_unit = e.wall_seconds / simulated.max(1e-9);
         out.push(format!(
             "{}: {:.2} s of wall time per simulated time unit; reaching the EDMD's error on Z_B/Z_A ({:.4}) would take ≈ {:.0} time units ≈ {:.1} h, against {:.0} s for the EDMD ({:.0}× faster).",
             e.label,
@@ -549,7 +558,13 @@ fn md_table_to_html(md: &str) -> String {
 /// results table.
 pub fn html(c: &Comparison, data: &[RunData], scene_text: &str) -> String {
     let md = markdown(c, data);
-    let body = md_table_to_html(&md);
+    let mut body = md_table_to_html(&md);
+    // The banner says it already.
+    if let Some(i) = body.find("<p><b>") {
+        if let Some(j) = body[i..].find("</p>\n") {
+            body.replace_range(i..i + j + 5, "");
+        }
+    }
     let plots = profile_plots(c, data);
     let mut figs = String::new();
     figs.push_str("<h2>Profiles</h2><p>Bands: ±1 standard error.");
@@ -606,7 +621,7 @@ pre {{ background: #f7f7f7; padding: 0.6em; overflow-x: auto; font-size: 0.85em;
 code {{ background: #f3f3f3; padding: 0 3px; }}
 </style></head><body>
 <h1>nutcracker compare: {name}</h1>
-<p>Scene <code>{file}</code> · hash {hash} · nutcracker {ver} · {n} runs · {wall:.0} s</p>
+<p>Scene <code>{file}</code> · hash {hash} · nutcracker {ver} · {n} runs, {engine_wall:.0} s of engine wall time ({reused} reused) · this comparison {wall:.0} s</p>
 <div class="banner {cls}">{banner}</div>
 {body}
 <h2>Scene</h2><pre>{scene}</pre>
@@ -618,6 +633,8 @@ code {{ background: #f3f3f3; padding: 0 3px; }}
         ver = c.nutcracker_version,
         n = c.runs.len(),
         wall = c.wall_seconds,
+        engine_wall = c.runs.iter().map(|r| r.wall_seconds).sum::<f64>(),
+        reused = c.runs.iter().filter(|r| r.reused).count(),
         scene = esc(scene_text),
     )
 }

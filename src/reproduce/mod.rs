@@ -217,31 +217,6 @@ fn git(dir: &Path, args: &[&str]) -> Option<String> {
         .then(|| String::from_utf8_lossy(&o.stdout).trim().to_string())
 }
 
-/// UTC date and time from the system clock (days-from-civil inverse, Howard Hinnant's
-/// published algorithm), so the report needs no date crate.
-fn utc_now() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs() as i64)
-        .unwrap_or(0);
-    let (days, rem) = (secs.div_euclid(86400), secs.rem_euclid(86400));
-    let z = days + 719468;
-    let era = z.div_euclid(146097);
-    let doe = z - era * 146097;
-    let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}-{m:02}-{d:02} {:02}:{:02}:{:02} UTC",
-        rem / 3600,
-        rem % 3600 / 60,
-        rem % 60
-    )
-}
-
 fn md_escape(s: &str) -> String {
     s.replace('|', "\\|")
 }
@@ -532,7 +507,7 @@ fn write_report(
             c
         ));
     }
-    let date = utc_now();
+    let date = crate::cost::machine::now_utc();
     let count = |o: Outcome| rows.iter().filter(|r| r.eval.outcome == o).count();
     let mut md = String::new();
     md.push_str("# Brito & Soto (2009): claims checked by nutcracker\n\n");
