@@ -406,26 +406,38 @@ fn momentum_scale(s: &Scene, f: &Frame) -> f64 {
         .max(1e-300)
 }
 
-/// Found by the long property run, not fixed (src/engine/sim.rs belongs to the speed
-/// work): a periodic box of 4 cells per side (2 disks of σ = 0.5 in a 2 × 2 box) lets
-/// the disks overlap by 0.3σ after ~60 events; 5 cells and more are fine. Run with
-/// `cargo test --release --test integration tiny_periodic -- --ignored`.
+/// Found by the long property run: with 4 cells per side (2 disks of σ = 0.5 in a 2 × 2
+/// periodic box) partners in neighbouring cells can be half a box apart, the minimum
+/// image picks the wrong copy and the disks overlapped by 0.3σ after ~60 events. Such
+/// boxes are now refused with a message; 5 cells per side and more run clean.
 #[test]
-#[ignore]
-fn tiny_periodic_box_misses_collisions() {
-    let mut failing = Vec::new();
+fn tiny_periodic_boxes_are_refused_and_five_cells_run_clean() {
+    let scene = |side: f64, seed: u64| {
+        let text = format!(
+            "version = 1\nname = \"p\"\n[box]\nwidth = {side}\nheight = {side}\ntop = \"periodic\"\n[[species]]\nname = \"A\"\ncount = 2\ndiameter = 0.5\nmass = 0.2\nrestitution = 1.0\n[init]\nseed = {seed}\n[run]\nwarmup = 0.0\nsampling = 1.0\ninterval = 0.1\nblocks = 2\n"
+        );
+        Scene::from_str(&text, "tiny", &[]).unwrap()
+    };
+    let opts = || SimOptions {
+        check_every: 1,
+        strict: true,
+        ..SimOptions::default()
+    };
     for side in [1.6, 2.0, 2.4] {
+        let s = scene(side, 1);
+        let e = engine::build(&s, &engine::init::initial_state(&s), opts())
+            .err()
+            .unwrap_or_else(|| panic!("a {side} box (< 5 cells) was accepted"));
+        assert!(
+            e.to_string().contains("at least 5 largest diameters"),
+            "{e}"
+        );
+    }
+    let mut failing = Vec::new();
+    for side in [2.5, 2.8, 3.2] {
         for seed in 1..=10 {
-            let text = format!(
-                "version = 1\nname = \"p\"\n[box]\nwidth = {side}\nheight = {side}\ntop = \"periodic\"\n[[species]]\nname = \"A\"\ncount = 2\ndiameter = 0.5\nmass = 0.2\nrestitution = 1.0\n[init]\nseed = {seed}\n[run]\nwarmup = 0.0\nsampling = 1.0\ninterval = 0.1\nblocks = 2\n"
-            );
-            let s = Scene::from_str(&text, "tiny", &[]).unwrap();
-            let opts = SimOptions {
-                check_every: 1,
-                strict: true,
-                ..SimOptions::default()
-            };
-            let mut sim = engine::build(&s, &engine::init::initial_state(&s), opts).unwrap();
+            let s = scene(side, seed);
+            let mut sim = engine::build(&s, &engine::init::initial_state(&s), opts()).unwrap();
             if let Err(e) = sim.run_events(20_000) {
                 failing.push(format!("side {side} seed {seed}: {e}"));
             }
@@ -459,8 +471,8 @@ proptest! {
         let area: f64 = sp.iter().map(|s| s.count as f64 * std::f64::consts::FRAC_PI_4 * s.diameter.powi(2)).sum();
         let dmax = sp.iter().map(|s| s.diameter).fold(0.0, f64::max);
         // At least the lattice the initial state needs (spacing 1.05 σ_max).
-        // The engine refuses fewer than 3 cells per side, and misses collisions with 3 or
-        // 4 (tiny_periodic_box_misses_collisions): stay at 5 or more.
+        // The engine refuses fewer than 5 cells per side
+        // (tiny_periodic_boxes_are_refused_and_five_cells_run_clean).
         let side = (area / phi)
             .sqrt()
             .max(((n as f64).sqrt().ceil() + 1.0) * 1.05 * dmax)

@@ -21,6 +21,10 @@ use crate::physics::roots::{self, NEVER};
 use crate::physics::{pair_impulse, FloorMotion};
 use crate::scene::{Scene, Top};
 
+/// Fewest cells along a periodic direction for which the minimum image of every
+/// neighbouring-cell partner is the partner itself.
+pub const MIN_PERIODIC_CELLS: usize = 5;
+
 pub const W_PERIODIC: u8 = 0;
 pub const W_STATIC: u8 = 1;
 pub const W_SINE: u8 = 2;
@@ -177,18 +181,21 @@ impl<
         };
         let lx = scene.width;
         let nx = ((lx / smax).floor() as usize).max(1);
-        if nx < 3 {
+        // Partners in neighbouring cells are up to two cells apart; the minimum image is
+        // that partner only while two cells are under half the box, i.e. 5 cells or more
+        // (with 4, two disks in a 2σ box overlapped by 0.3σ; tests/props.rs).
+        if nx < MIN_PERIODIC_CELLS {
             return Err(EngineError::Setup(format!(
-                "box.width {lx} must be at least 3 largest diameters ({smax}) for the cell grid"
+                "box.width {lx} must be at least {MIN_PERIODIC_CELLS} largest diameters ({smax}) for the periodic cell grid"
             )));
         }
         let hx = lx / nx as f64;
         let (lz, nz, hz, z0, ceiling) = match scene.top {
             Top::Periodic { height } => {
                 let nz = (height / smax).floor() as usize;
-                if nz < 3 {
+                if nz < MIN_PERIODIC_CELLS {
                     return Err(EngineError::Setup(format!(
-                        "box.height {height} must be at least 3 largest diameters for a periodic box"
+                        "box.height {height} must be at least {MIN_PERIODIC_CELLS} largest diameters ({smax}) for a periodic box"
                     )));
                 }
                 (height, nz, height / nz as f64, 0.0, f64::INFINITY)
