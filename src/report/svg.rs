@@ -54,6 +54,107 @@ fn esc(s: &str) -> String {
         .replace('>', "&gt;")
 }
 
+/// Plot geometry: canvas size and margins (left, right, top, bottom).
+#[derive(Clone, Copy)]
+struct Frame {
+    w: f64,
+    h: f64,
+    ml: f64,
+    mr: f64,
+    mt: f64,
+    mb: f64,
+}
+
+impl Frame {
+    /// The SVG up to the opened, clipped plotting group: canvas, title, box, grid lines
+    /// with tick labels at the given pixel positions, axis labels. Close with
+    /// [`Frame::close`] after the legend.
+    fn open(
+        &self,
+        title: &str,
+        labels: (&str, &str),
+        xticks: &[(f64, String)],
+        yticks: &[(f64, String)],
+        clip: &str,
+    ) -> String {
+        let Frame {
+            w,
+            h,
+            ml,
+            mr,
+            mt,
+            mb,
+        } = *self;
+        let mut s = String::new();
+        let _ = write!(
+            s,
+            r#"<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {w} {h}" width="{w}" height="{h}" font-family="sans-serif" font-size="12">"#
+        );
+        let _ = write!(
+            s,
+            r#"<text x="{}" y="18" text-anchor="middle" font-size="14" font-weight="bold">{}</text>"#,
+            (ml + w - mr) / 2.0,
+            esc(title)
+        );
+        let _ = write!(
+            s,
+            r##"<rect x="{ml}" y="{mt}" width="{}" height="{}" fill="none" stroke="#444"/>"##,
+            w - ml - mr,
+            h - mt - mb
+        );
+        for (x, label) in xticks {
+            let _ = write!(
+                s,
+                r##"<line x1="{x:.1}" y1="{mt}" x2="{x:.1}" y2="{}" stroke="#ddd"/><text x="{x:.1}" y="{}" text-anchor="middle">{label}</text>"##,
+                h - mb,
+                h - mb + 15.0,
+            );
+        }
+        for (y, label) in yticks {
+            let _ = write!(
+                s,
+                r##"<line x1="{ml}" y1="{y:.1}" x2="{}" y2="{y:.1}" stroke="#ddd"/><text x="{}" y="{:.1}" text-anchor="end">{label}</text>"##,
+                w - mr,
+                ml - 5.0,
+                y + 4.0,
+            );
+        }
+        let mid = (mt + h - mb) / 2.0;
+        let _ = write!(
+            s,
+            r#"<text x="{}" y="{}" text-anchor="middle">{}</text><text x="14" y="{mid}" text-anchor="middle" transform="rotate(-90 14 {mid})">{}</text>"#,
+            (ml + w - mr) / 2.0,
+            h - 8.0,
+            esc(labels.0),
+            esc(labels.1)
+        );
+        let _ = write!(
+            s,
+            r#"<clipPath id="{clip}"><rect x="{ml}" y="{mt}" width="{}" height="{}"/></clipPath><g clip-path="url(#{clip})">"#,
+            w - ml - mr,
+            h - mt - mb
+        );
+        s
+    }
+}
+
+/// One polyline through the pixel points `pts`.
+fn polyline(s: &mut String, pts: impl Iterator<Item = (f64, f64)>, color: &str, dashed: bool) {
+    let mut line = String::new();
+    for (x, y) in pts {
+        let _ = write!(line, "{x:.1},{y:.1} ");
+    }
+    let dash = if dashed {
+        r#" stroke-dasharray="6 3""#
+    } else {
+        ""
+    };
+    let _ = write!(
+        s,
+        r#"<polyline points="{line}" fill="none" stroke="{color}" stroke-width="1.6"{dash}/>"#
+    );
+}
+
 /// A line plot of `series` (bands of ±1 standard error), `x_range` optional.
 pub fn line_plot(
     title: &str,
@@ -100,66 +201,24 @@ pub fn line_plot(
     let (y0, y1) = (y0 - if y0 == 0.0 { 0.0 } else { pad }, y1 + pad);
     let sx = |x: f64| ml + (x - x0) / (x1 - x0) * (w - ml - mr);
     let sy = |y: f64| h - mb - (y - y0) / (y1 - y0) * (h - mt - mb);
-    let mut s = String::new();
-    let _ = write!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {w} {h}" width="{w}" height="{h}" font-family="sans-serif" font-size="12">"#
-    );
-    let _ = write!(
-        s,
-        r#"<text x="{}" y="18" text-anchor="middle" font-size="14" font-weight="bold">{}</text>"#,
-        w / 2.0,
-        esc(title)
-    );
-    let _ = write!(
-        s,
-        r##"<rect x="{ml}" y="{mt}" width="{}" height="{}" fill="none" stroke="#444"/>"##,
-        w - ml - mr,
-        h - mt - mb
-    );
-    for t in ticks(x0, x1, 8) {
-        let x = sx(t);
-        let _ = write!(
-            s,
-            r##"<line x1="{x:.1}" y1="{}" x2="{x:.1}" y2="{}" stroke="#ddd"/><text x="{x:.1}" y="{}" text-anchor="middle">{}</text>"##,
-            mt,
-            h - mb,
-            h - mb + 15.0,
-            fmt_tick(t)
-        );
-    }
-    for t in ticks(y0, y1, 6) {
-        let y = sy(t);
-        let _ = write!(
-            s,
-            r##"<line x1="{ml}" y1="{y:.1}" x2="{}" y2="{y:.1}" stroke="#ddd"/><text x="{}" y="{:.1}" text-anchor="end">{}</text>"##,
-            w - mr,
-            ml - 5.0,
-            y + 4.0,
-            fmt_tick(t)
-        );
-    }
-    let _ = write!(
-        s,
-        r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
-        (ml + w - mr) / 2.0,
-        h - 8.0,
-        esc(xlabel)
-    );
-    let _ = write!(
-        s,
-        r#"<text x="14" y="{}" text-anchor="middle" transform="rotate(-90 14 {})">{}</text>"#,
-        (mt + h - mb) / 2.0,
-        (mt + h - mb) / 2.0,
-        esc(ylabel)
-    );
+    let frame = Frame {
+        w,
+        h,
+        ml,
+        mr,
+        mt,
+        mb,
+    };
+    let xt: Vec<(f64, String)> = ticks(x0, x1, 8)
+        .into_iter()
+        .map(|t| (sx(t), fmt_tick(t)))
+        .collect();
+    let yt: Vec<(f64, String)> = ticks(y0, y1, 6)
+        .into_iter()
+        .map(|t| (sy(t), fmt_tick(t)))
+        .collect();
     let clip = format!("c{:x}", crate::scene::fnv1a(title.as_bytes()));
-    let _ = write!(
-        s,
-        r#"<clipPath id="{clip}"><rect x="{ml}" y="{mt}" width="{}" height="{}"/></clipPath><g clip-path="url(#{clip})">"#,
-        w - ml - mr,
-        h - mt - mb
-    );
+    let mut s = frame.open(title, (xlabel, ylabel), &xt, &yt, &clip);
     for se in series {
         let idx: Vec<usize> = (0..se.x.len())
             .filter(|&i| se.x[i].is_finite() && se.y[i].is_finite())
@@ -178,19 +237,11 @@ pub fn line_plot(
                 se.color
             );
         }
-        let mut line = String::new();
-        for &i in &idx {
-            let _ = write!(line, "{:.1},{:.1} ", sx(se.x[i]), sy(se.y[i]));
-        }
-        let dash = if se.dashed {
-            r#" stroke-dasharray="6 3""#
-        } else {
-            ""
-        };
-        let _ = write!(
-            s,
-            r#"<polyline points="{line}" fill="none" stroke="{}" stroke-width="1.6"{dash}/>"#,
-            se.color
+        polyline(
+            &mut s,
+            idx.iter().map(|&i| (sx(se.x[i]), sy(se.y[i]))),
+            se.color,
+            se.dashed,
         );
     }
     s.push_str("</g>");
@@ -300,61 +351,24 @@ pub fn loglog_plot(title: &str, xlabel: &str, ylabel: &str, series: &[LogSeries]
     let (lx0, lx1, ly0, ly1) = (x0.log10(), x1.log10(), y0.log10(), y1.log10());
     let sx = |x: f64| ml + (x.log10() - lx0) / (lx1 - lx0) * (w - ml - mr);
     let sy = |y: f64| h - mb - (y.max(y0).log10() - ly0) / (ly1 - ly0) * (h - mt - mb);
-    let mut s = String::new();
-    let _ = write!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {w} {h}" width="{w}" height="{h}" font-family="sans-serif" font-size="12">"#
-    );
-    let _ = write!(
-        s,
-        r#"<text x="{}" y="18" text-anchor="middle" font-size="14" font-weight="bold">{}</text>"#,
-        (ml + w - mr) / 2.0,
-        esc(title)
-    );
-    let _ = write!(
-        s,
-        r##"<rect x="{ml}" y="{mt}" width="{}" height="{}" fill="none" stroke="#444"/>"##,
-        w - ml - mr,
-        h - mt - mb
-    );
-    for t in log_ticks(x0, x1) {
-        let x = sx(t);
-        let _ = write!(
-            s,
-            r##"<line x1="{x:.1}" y1="{mt}" x2="{x:.1}" y2="{}" stroke="#ddd"/><text x="{x:.1}" y="{}" text-anchor="middle">{}</text>"##,
-            h - mb,
-            h - mb + 15.0,
-            fmt_log_tick(t)
-        );
-    }
-    for t in log_ticks(y0, y1) {
-        let y = sy(t);
-        let _ = write!(
-            s,
-            r##"<line x1="{ml}" y1="{y:.1}" x2="{}" y2="{y:.1}" stroke="#ddd"/><text x="{}" y="{:.1}" text-anchor="end">{}</text>"##,
-            w - mr,
-            ml - 5.0,
-            y + 4.0,
-            fmt_log_tick(t)
-        );
-    }
-    let _ = write!(
-        s,
-        r#"<text x="{}" y="{}" text-anchor="middle">{}</text><text x="14" y="{}" text-anchor="middle" transform="rotate(-90 14 {})">{}</text>"#,
-        (ml + w - mr) / 2.0,
-        h - 8.0,
-        esc(xlabel),
-        (mt + h - mb) / 2.0,
-        (mt + h - mb) / 2.0,
-        esc(ylabel)
-    );
+    let frame = Frame {
+        w,
+        h,
+        ml,
+        mr,
+        mt,
+        mb,
+    };
+    let xt: Vec<(f64, String)> = log_ticks(x0, x1)
+        .into_iter()
+        .map(|t| (sx(t), fmt_log_tick(t)))
+        .collect();
+    let yt: Vec<(f64, String)> = log_ticks(y0, y1)
+        .into_iter()
+        .map(|t| (sy(t), fmt_log_tick(t)))
+        .collect();
     let clip = format!("l{:x}", crate::scene::fnv1a(title.as_bytes()));
-    let _ = write!(
-        s,
-        r#"<clipPath id="{clip}"><rect x="{ml}" y="{mt}" width="{}" height="{}"/></clipPath><g clip-path="url(#{clip})">"#,
-        w - ml - mr,
-        h - mt - mb
-    );
+    let mut s = frame.open(title, (xlabel, ylabel), &xt, &yt, &clip);
     for se in series {
         let idx: Vec<usize> = (0..se.x.len())
             .filter(|&i| good(se.x[i], se.y[i]))
@@ -380,19 +394,11 @@ pub fn loglog_plot(title: &str, xlabel: &str, ylabel: &str, series: &[LogSeries]
                 }
             }
             Style::Line | Style::Dashed => {
-                let mut line = String::new();
-                for &i in &idx {
-                    let _ = write!(line, "{:.1},{:.1} ", sx(se.x[i]), sy(se.y[i]));
-                }
-                let dash = if se.style == Style::Dashed {
-                    r#" stroke-dasharray="6 3""#
-                } else {
-                    ""
-                };
-                let _ = write!(
-                    s,
-                    r#"<polyline points="{line}" fill="none" stroke="{}" stroke-width="1.6"{dash}/>"#,
-                    se.color
+                polyline(
+                    &mut s,
+                    idx.iter().map(|&i| (sx(se.x[i]), sy(se.y[i]))),
+                    se.color,
+                    se.style == Style::Dashed,
                 );
             }
         }
