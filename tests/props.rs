@@ -518,6 +518,10 @@ proptest! {
         seed in 0..1000u64,
     ) {
         let wf = ["static", "sine", "biparabolic"][waveform];
+        // The periodic x direction needs 5 cells of the largest diameter
+        // (tiny_periodic_boxes_are_refused_and_five_cells_run_clean).
+        let dmax = sp.iter().map(|s| s.diameter).fold(0.0, f64::max);
+        let width = width.max(5.5 * dmax);
         let motion = if wf == "static" { String::new() } else { format!("amplitude = {amp}\nomega = {omega}\n") };
         let text = format!(
             "version = 1\nname = \"f\"\ngravity = 1.0\n[box]\nwidth = {width}\n[floor]\nwaveform = \"{wf}\"\n{motion}restitution = {floor_e}\n{}[collapse]\ntc = 1e-4\n[init]\nseed = {seed}\ntemperature = 1.0\n[run]\nwarmup = 0.0\nsampling = 1.0\ninterval = 0.1\nblocks = 2\n",
