@@ -25,28 +25,30 @@ impl std::str::FromStr for QueueKind {
     }
 }
 
-/// A 4-ary tournament tree of keys: half the levels of a binary one, and the four keys
-/// of a sibling group are adjacent, so a level costs one cache line and three `min`s.
+/// A 4-ary tournament tree: half the levels of a binary one. Every node holds the
+/// smallest key below it and the leaf that holds it, so the minimum is read at the root
+/// in O(1); a sibling group (four keys, four leaves) fills one 64-byte cache line, so a
+/// level of an update costs one line and three compares.
+///
+/// (Keeping keys only and finding the winner by walking down at pop saved 7% of the
+/// instructions at N = 10³ but cost 30–45% at N = 10⁶, where the walk is ten dependent
+/// cache misses per event: measured side by side, reference/benchmarks.md.)
 pub struct Tree {
     /// Position of the first leaf; leaf l sits at `first + l`.
     first: usize,
-    /// Each node holds the smallest key below it. The root is at position 3; the children
-    /// of position p are 4(p − 2) … 4(p − 2) + 3, so every sibling group starts at a
-    /// multiple of 4. Only keys are stored: the winning leaf is found at pop time by
-    /// walking down towards the child that holds the root key.
-    key: Vec<f64>,
+    /// Node p is lane p % 4 of group p / 4. The root is at position 3; the children of
+    /// position p are 4(p − 2) … 4(p − 2) + 3, so every sibling group is one `Group`.
+    groups: Vec<Group>,
+}
+
+#[derive(Clone, Copy)]
+#[repr(C, align(64))]
+struct Group {
+    key: [f64; 4],
+    leaf: [u32; 4],
 }
 
 const ROOT: usize = 3;
-
-#[inline(always)]
-fn min2(a: f64, b: f64) -> f64 {
-    if b < a {
-        b
-    } else {
-        a
-    }
-}
 
 impl Tree {
     fn new(n: usize) -> Self {
@@ -54,56 +56,66 @@ impl Tree {
         while m < n {
             m *= 4;
         }
+        assert!(m <= u32::MAX as usize, "queue of {n} leaves");
         // (m − 1)/3 internal nodes after the three unused slots.
         let first = ROOT + (m - 1) / 3;
-        Tree {
-            first,
-            key: vec![f64::INFINITY; first + m],
+        let len = first + m;
+        let mut groups = vec![
+            Group {
+                key: [f64::INFINITY; 4],
+                leaf: [0; 4],
+            };
+            len / 4
+        ];
+        for q in first..len {
+            groups[q / 4].leaf[q % 4] = (q - first) as u32;
         }
+        // All keys equal: every node's winner is the first leaf below it.
+        for p in (ROOT..first).rev() {
+            groups[p / 4].leaf[p % 4] = groups[p - 2].leaf[0];
+        }
+        Tree { first, groups }
     }
     #[inline]
     fn set(&mut self, leaf: usize, key: f64) {
         let mut q = self.first + leaf;
-        assert!(q < self.key.len());
-        // SAFETY: q < key.len() (checked above); a sibling group lies within the level of
-        // q, and parents have smaller positions, down to ROOT.
+        assert!(q / 4 < self.groups.len());
+        // SAFETY: q / 4 < groups.len() (checked above), and parents have smaller
+        // positions, down to ROOT.
         unsafe {
-            *self.key.get_unchecked_mut(q) = key;
+            self.groups.get_unchecked_mut(q / 4).key[q % 4] = key;
             while q > ROOT {
-                let g = q & !3;
-                let k = self.key.get_unchecked(g..g + 4);
-                let w = min2(min2(k[0], k[1]), min2(k[2], k[3]));
+                let g = self.groups.get_unchecked(q / 4);
+                let (k, l) = (&g.key, &g.leaf);
+                // The first of equal keys wins (`<`, not `<=`), so among equal keys the
+                // lowest leaf wins: a deterministic order.
+                let (a, al) = if k[1] < k[0] {
+                    (k[1], l[1])
+                } else {
+                    (k[0], l[0])
+                };
+                let (b, bl) = if k[3] < k[2] {
+                    (k[3], l[3])
+                } else {
+                    (k[2], l[2])
+                };
+                let (w, wl) = if b < a { (b, bl) } else { (a, al) };
                 q = q / 4 + 2;
-                let p = self.key.get_unchecked_mut(q);
-                // Same minimum here: nothing above can change. Keys are compared as bits
-                // (here and in `min`), so a parent always holds the exact bits of a child.
-                if p.to_bits() == w.to_bits() {
+                let p = self.groups.get_unchecked_mut(q / 4);
+                let lane = q % 4;
+                // Same winner with the same key bits: nothing above can change.
+                if p.key[lane].to_bits() == w.to_bits() && p.leaf[lane] == wl {
                     break;
                 }
-                *p = w;
+                p.key[lane] = w;
+                p.leaf[lane] = wl;
             }
         }
     }
     #[inline]
     fn min(&self) -> (usize, f64) {
-        let top = self.key[ROOT];
-        let tb = top.to_bits();
-        let mut p = ROOT;
-        // First child holding the root key, so among equal keys the lowest leaf wins: a
-        // deterministic order.
-        while p < self.first {
-            let g = 4 * (p - 2);
-            debug_assert!(g + 4 <= self.key.len());
-            // SAFETY: p < first is an internal node, whose children lie below key.len().
-            let k = unsafe { self.key.get_unchecked(g..g + 4) };
-            let (n0, n1, n2) = (
-                k[0].to_bits() != tb,
-                k[1].to_bits() != tb,
-                k[2].to_bits() != tb,
-            );
-            p = g + n0 as usize + (n0 & n1) as usize + (n0 & n1 & n2) as usize;
-        }
-        (p - self.first, top)
+        let g = &self.groups[ROOT / 4];
+        (g.leaf[ROOT % 4] as usize, g.key[ROOT % 4])
     }
 }
 
@@ -202,7 +214,7 @@ impl Queue {
     }
     pub fn bytes(&self) -> usize {
         match self {
-            Queue::Tree(q) => q.key.capacity() * 8,
+            Queue::Tree(q) => q.groups.capacity() * std::mem::size_of::<Group>(),
             Queue::Heap(q) => q.heap.capacity() * 16 + q.gen.capacity() * 4 + q.keys.capacity() * 8,
         }
     }
@@ -215,23 +227,34 @@ mod tests {
 
     #[test]
     fn queues_agree_with_a_scan() {
-        let n = 37;
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for n in [1, 4, 5, 37, 300] {
+            agree_with_a_scan(n);
+        }
+    }
+
+    fn agree_with_a_scan(n: usize) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3 + n as u64);
         let mut keys = vec![f64::INFINITY; n];
         let mut t = Queue::new(QueueKind::Tree, n);
         let mut h = Queue::new(QueueKind::Heap, n);
         for _ in 0..20000 {
             let l = rng.gen_range(0..n);
+            // Coarse keys, so that ties are common: the lowest leaf must win them.
             let k = if rng.gen_bool(0.05) {
                 f64::INFINITY
             } else {
-                rng.gen::<f64>()
+                rng.gen_range(0..50) as f64
             };
             keys[l] = k;
             t.set(l, k);
             h.set(l, k);
             let best = keys.iter().cloned().fold(f64::INFINITY, f64::min);
-            assert_eq!(t.min().1, best);
+            let first = keys.iter().position(|&x| x == best).unwrap();
+            let (tl, tk) = t.min();
+            assert_eq!(tk, best);
+            if best.is_finite() {
+                assert_eq!(tl, first, "tree: lowest leaf of the smallest key");
+            }
             assert_eq!(h.min().1, best);
         }
     }
