@@ -524,12 +524,6 @@ impl<
         }
     }
 
-    #[inline(always)]
-    fn neighbor_cell(&self, row: i32, col: u32, drow: i32, dcol: i32) -> u32 {
-        let c = (col as i32 + dcol).rem_euclid(self.nx as i32) as u32;
-        self.cell_of(row + drow, c)
-    }
-
     /// Row offsets (hashed row × nx) and columns of the 3×3 block around disk i's cell,
     /// for Δrow, Δcol = −1, 0, 1. Neighbours differ by one, so a compare replaces the
     /// two `rem_euclid` divisions per cell (they cost ~10% of a fig1b run).
@@ -1009,40 +1003,45 @@ impl<
         self.worst_overlap().0
     }
 
-    /// Worst overlap and a description of where it is.
+    /// Worst overlap and a description of where it is. Runs at every sample, so it is
+    /// kept cheap (it was a fifth of a fig1b run): positions computed once per disk, the
+    /// 3×3 stencil and minimum image by compare, and a square root only for pairs closer
+    /// than contact.
     fn worst_overlap(&self) -> (f64, String) {
+        let pos: Vec<(f64, f64)> = (0..self.n)
+            .map(|i| {
+                let (x, z, _, _) = self.at(i, self.now);
+                (x, z)
+            })
+            .collect();
+        let floor_y = if W != W_PERIODIC {
+            self.floor_state(self.now).0
+        } else {
+            0.0
+        };
         let mut worst: f64 = 0.0;
-        let mut what = String::new();
-        for i in 0..self.n {
-            let (xi, zi, _, _) = self.at(i, self.now);
-            let (row, col) = (self.d[i].row, self.d[i].col);
-            for dr in -1..=1 {
-                for dc in -1..=1 {
-                    let c = self.neighbor_cell(row, col, dr, dc);
-                    let mut j = self.head[c as usize];
+        // (i, j) of the worst pair, or (i, i) for disk i below the floor.
+        let mut where_: Option<(usize, usize)> = None;
+        for (i, &(xi, zi)) in pos.iter().enumerate() {
+            let (rows, cols) = self.stencil(i);
+            let si = self.d[i].sp;
+            for r in rows {
+                for c in cols {
+                    let mut j = self.head[(r + c) as usize];
                     while j != NONE {
                         let ju = j as usize;
                         if ju > i {
-                            let (xj, zj, _, _) = self.at(ju, self.now);
-                            let mut dx = (xj - xi).rem_euclid(self.lx);
-                            if dx > 0.5 * self.lx {
-                                dx -= self.lx;
-                            }
-                            let mut dz = zj - zi;
-                            if W == W_PERIODIC {
-                                dz = dz.rem_euclid(self.lz);
-                                if dz > 0.5 * self.lz {
-                                    dz -= self.lz;
+                            let (xj, zj) = pos[ju];
+                            let (dx, dz) = self.min_image(xj - xi, zj - zi);
+                            let d2 = dx * dx + dz * dz;
+                            let sj = self.d[ju].sp;
+                            if d2 < self.sig2_of(si, sj) {
+                                let s = self.sig_of(si, sj);
+                                let ov = (s - d2.sqrt()) / s;
+                                if ov > worst {
+                                    worst = ov;
+                                    where_ = Some((i, ju));
                                 }
-                            }
-                            let s = self.sig_of(self.d[i].sp, self.d[ju].sp);
-                            let ov = (s - (dx * dx + dz * dz).sqrt()) / s;
-                            if ov > worst {
-                                worst = ov;
-                                what = format!(
-                                    "disks {i} and {ju} (resting {} {}, z {zi:.6} {zj:.6})",
-                                    self.d[i].resting, self.d[ju].resting
-                                );
                             }
                         }
                         j = self.d[ju].next;
@@ -1050,15 +1049,22 @@ impl<
                 }
             }
             if W != W_PERIODIC {
-                let (y, _, _) = self.floor_state(self.now);
-                let r = self.rad_of(self.d[i].sp);
-                let ov = (y + r - zi) / (2.0 * r);
+                let r = self.rad_of(si);
+                let ov = (floor_y + r - zi) / (2.0 * r);
                 if ov > worst {
                     worst = ov;
-                    what = format!("disk {i} below the floor (z {zi})");
+                    where_ = Some((i, i));
                 }
             }
         }
+        let what = match where_ {
+            None => String::new(),
+            Some((i, j)) if i == j => format!("disk {i} below the floor (z {})", pos[i].1),
+            Some((i, j)) => format!(
+                "disks {i} and {j} (resting {} {}, z {:.6} {:.6})",
+                self.d[i].resting, self.d[j].resting, pos[i].1, pos[j].1
+            ),
+        };
         (worst, what)
     }
 

@@ -18,6 +18,26 @@ use super::Frame;
 use crate::scene::{Scene, Top};
 use serde::{Deserialize, Serialize};
 
+/// Minimum image of a separation along a periodic length `l`. Frames hold wrapped
+/// coordinates, so one compare usually suffices; `round` (a libm call, 2% of a fig1b
+/// run when used for every candidate pair) only for coordinates far outside the box.
+#[inline(always)]
+fn min_image(d: f64, l: f64) -> f64 {
+    let h = 0.5 * l;
+    let d = if d > h {
+        d - l
+    } else if d < -h {
+        d + l
+    } else {
+        d
+    };
+    if d.abs() <= h {
+        d
+    } else {
+        d - l * (d / l).round()
+    }
+}
+
 /// g(r) of every species pair.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct Gr {
@@ -189,11 +209,10 @@ impl GrAccumulator {
                         if b <= a {
                             continue;
                         }
-                        let mut dx = f.x[b] - f.x[a];
-                        dx -= lx * (dx / lx).round();
+                        let dx = min_image(f.x[b] - f.x[a], lx);
                         let mut dz = f.z[b] - f.z[a];
                         if let Some(h) = self.period_z {
-                            dz -= h * (dz / h).round();
+                            dz = min_image(dz, h);
                         }
                         let r2 = dx * dx + dz * dz;
                         if r2 < rmax2 {
