@@ -62,36 +62,92 @@ pub fn floor_energy_deficit(
             let vd = -v - g * sc;
             let v_out = u - e * (vd - u);
             sum_hard += 0.5 * v_out * v_out + g * yw;
-            // Soft wall: velocity Verlet, as the engines integrate.
-            let (mut t, mut y, mut vy) = (t0, y0, -v);
-            let acc = |t: f64, y: f64, vy: f64| {
-                let (yw, u) = fm.state(t);
-                let d = yw - y;
-                if d > 0.0 {
-                    -g + (kn * d + eta * (u - vy)) / mass
-                } else {
-                    -g
-                }
-            };
-            let mut a = acc(t, y, vy);
-            let mut touched = false;
-            for _ in 0..10_000_000 {
-                let vh = vy + 0.5 * dt * a;
-                y += dt * vh;
-                t += dt;
-                a = acc(t, y, vh);
-                vy = vh + 0.5 * dt * a;
-                let inside = fm.state(t).0 > y;
-                if inside {
-                    touched = true;
-                } else if touched {
-                    break;
-                }
-            }
+            let (_, y, vy) = soft_rebound(&fm, g, mass, kn, eta, dt, t0, y0, -v);
             sum_soft += 0.5 * vy * vy + g * y;
         }
     }
     1.0 - sum_soft / sum_hard
+}
+
+/// One soft floor contact of a disk's lowest point, from (t, y, v_y) in free flight
+/// above the floor to the moment it leaves the floor again: velocity Verlet with force
+/// kn δ + η (u − v) while the overlap δ = y_w − y is positive, as the engines integrate.
+/// Returns (t, y, v_y) at the first step after separation.
+#[allow(clippy::too_many_arguments)]
+pub fn soft_rebound(
+    fm: &FloorMotion,
+    g: f64,
+    mass: f64,
+    kn: f64,
+    eta: f64,
+    dt: f64,
+    t0: f64,
+    y0: f64,
+    v0: f64,
+) -> (f64, f64, f64) {
+    let (mut t, mut y, mut vy) = (t0, y0, v0);
+    let acc = |t: f64, y: f64, vy: f64| {
+        let (yw, u) = fm.state(t);
+        let d = yw - y;
+        if d > 0.0 {
+            -g + (kn * d + eta * (u - vy)) / mass
+        } else {
+            -g
+        }
+    };
+    let mut a = acc(t, y, vy);
+    let mut touched = false;
+    for _ in 0..100_000_000 {
+        let vh = vy + 0.5 * dt * a;
+        y += dt * vh;
+        t += dt;
+        a = acc(t, y, vh);
+        vy = vh + 0.5 * dt * a;
+        let inside = fm.state(t).0 > y;
+        if inside {
+            touched = true;
+        } else if touched {
+            break;
+        }
+    }
+    (t, y, vy)
+}
+
+/// A disk's lowest point under gravity and the same soft floor force as
+/// [`soft_rebound`], integrated for `steps` steps of `dt` from (t0, y0, v0), contacts and
+/// flights alike: what a DEM engine computes for a lone disk. Returns (y, v_y).
+#[allow(clippy::too_many_arguments)]
+pub fn soft_trajectory(
+    fm: &FloorMotion,
+    g: f64,
+    mass: f64,
+    kn: f64,
+    eta: f64,
+    dt: f64,
+    t0: f64,
+    y0: f64,
+    v0: f64,
+    steps: u64,
+) -> (f64, f64) {
+    let acc = |t: f64, y: f64, vy: f64| {
+        let (yw, u) = fm.state(t);
+        let d = yw - y;
+        if d > 0.0 {
+            -g + (kn * d + eta * (u - vy)) / mass
+        } else {
+            -g
+        }
+    };
+    let (mut y, mut vy) = (y0, v0);
+    let mut a = acc(t0, y, vy);
+    for k in 1..=steps {
+        let t = t0 + k as f64 * dt;
+        let vh = vy + 0.5 * dt * a;
+        y += dt * vh;
+        a = acc(t, y, vh);
+        vy = vh + 0.5 * dt * a;
+    }
+    (y, vy)
 }
 
 #[cfg(test)]

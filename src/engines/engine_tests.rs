@@ -365,27 +365,41 @@ fn ceiling_reflects_elastically() {
 }
 
 /// Issue 3: "a single disk on the moving floor: its bounce statistics agree with the
-/// EDMD's". Disks bounce on a bi-parabolic floor (A = 0.05, ω = 10, restitution 0.7,
-/// g = 1: Γ = Aω²/g = 5, a chaotic regime), each in its own column: they start at rest in
-/// x and smooth disks on a flat floor never gain x velocity, so they never meet — many
-/// independent single-disk runs in one. kn = 1e5 gives t_c/T ≈ 0.016, where the notes
-/// measured the soft-contact energy deficit at −0.05 % (kn = 1e7 at the paper's floor,
-/// the same t_c/T) and the restitution error at +0.06 % (0.7004 for 0.7, dt = t_c/50).
+/// EDMD's". 64 disks, each in its own column (smooth disks on a flat floor never gain x
+/// velocity, so they never meet), fall from rest from heights spread over 0.8σ onto a
+/// bi-parabolic floor (A = 0.08, ω = 10, restitution 0.7, g = 1: Γ = 32A/(T²g) ≈ 6.5)
+/// and meet it at phases spread over 1.5 periods. Compared disk by disk: the energy of
+/// the first rebound, E = z + v_z²/(2g) − σ/2 (the apex height of the lowest point).
 ///
-/// The EDMD runs 4× the disks for 4× the time, so its error is small beside the DEM's.
-/// Tolerance: 4 combined block standard errors plus 3 % of the quantity. Of that 3 %,
-/// the known soft-contact bias accounts for ≤ 0.3 % (the two figures above times the
-/// sensitivity of the stationary height to the restitution, d ln h/dα ≈ 5); the rest
-/// covers an offset seen in every DEM run so far and not yet explained: heights 3–5 %
-/// below the EDMD's (2.6–4 errors), with kn = 1e5 and 1e6 alike, so it is not the
-/// contact stiffness (reference/robustness.md). A real fault — a wrong waveform, phase
-/// or floor restitution — moves these means by 20 % or more, far outside.
+/// Three models of the same rebound: the EDMD's hard wall (exact: v' = u − e (v − u) at
+/// the impact), each engine, and [`crate::compare::bias::soft_trajectory`], the deck's
+/// own contact law (kn δ + η (u − v), velocity Verlet, the deck's dt) integrated for one
+/// disk. The engine must match the soft model to 1e-4 for 9 disks in 10 and to 1 % for
+/// all (measured: 37 of 40 to the dump's digits, the worst 0.68 %): that checks the deck
+/// sharply (waveform, phase, restitution mapping, the floor's velocity in the damping). The soft and hard rebounds differ by the soft-contact bias, large here per
+/// phase because the floor accelerates at 6.5 g: during t_c ≈ 0.01 its velocity changes
+/// by 0.065, so a rebound in the decelerating half comes out up to 13 % lower and one in
+/// the accelerating half up to 6 % higher than the hard wall's. The mean over phases
+/// must then agree with the EDMD within the model's mean bias plus 0.5 %.
+///
+/// Why not long-time averages of one bouncing disk. The first version compared the mean
+/// height over 500–2000 time units at A = 0.05 and found the DEM 3–5 % low. The disk
+/// often chatters to rest on the floor, and the EDMD's exact rest treatment puts it back
+/// into one identical state (on the floor, launched at the phase switch), so every disk
+/// falls onto one periodic cycle (e.g. a rest every 23.87 time units at e = 0.5, A =
+/// 0.08) whose average is not the chaotic attractor's. At A = 0.05 the EDMD's mean
+/// height was 0.724 with rest and 0.686 with the chattering followed bounce by bounce
+/// (rest_time below the round-off speed: 2.7·10⁹ floor events), against DEM values of
+/// 0.672 and 0.685, whose soft rest is no exact reset. Rests occur at every amplitude
+/// from 0.015 to 0.12 and restitution from 0.5 to 0.8 (scanned), so no regime gives a
+/// reset-free long-time average; the rebound map is what the models define alike.
 #[test]
 fn single_disk_bounce_statistics_match_edmd() {
-    use crate::observe::profiles::Observer;
-    let text = |n: usize, sampling: f64| {
-        format!(
-            r#"
+    use crate::compare::bias::soft_trajectory;
+    use crate::physics::FloorMotion;
+    let n = 64;
+    let text = format!(
+        r#"
 version = 1
 name = "bouncer"
 gravity = 1.0
@@ -393,7 +407,7 @@ gravity = 1.0
 width = {w}
 [floor]
 waveform = "biparabolic"
-amplitude = 0.05
+amplitude = 0.08
 omega = 10.0
 restitution = 0.7
 [[species]]
@@ -403,122 +417,144 @@ diameter = 1.0
 mass = 1.0
 restitution = 1.0
 [run]
-warmup = 20.0
-sampling = {sampling}
+warmup = 0.0
+sampling = 3.0
 interval = 0.05
-blocks = 20
+blocks = 2
 [dem]
 kn = 1e5
 steps_per_contact = 50
 "#,
-            w = 2 * n
-        )
-    };
-    let state = |n: usize| {
-        let mut st = Frame::default();
-        for i in 0..n {
-            st.species.push(0);
-            // Mid-triangle of the LIGGGHTS floor strips (2σ wide), away from mesh edges.
-            st.x.push(2.0 * i as f64 + 0.5);
-            // Distinct heights so that the chaotic bounces decorrelate the disks.
-            st.z.push(0.6 + 0.05 + 0.013 * i as f64);
-            st.vx.push(0.0);
-            st.vz.push(0.0);
-        }
-        st
-    };
-    let samples = |s: &Scene| (s.run.sampling / s.run.interval).round() as usize;
-    // Height of the centre above the floor's mean position, and temperature.
-    let stats = |obs: Observer| {
-        let o = obs.finish();
-        let z = o.com(0);
-        (
-            crate::observe::stats::Estimate::new(z.value - 0.5, z.stderr),
-            o.mean_temperature(0),
-        )
+        w = 2 * n
+    );
+    let s = scene(&text);
+    let mut st = Frame::default();
+    for i in 0..n {
+        st.species.push(0);
+        // Mid-triangle of the LIGGGHTS floor strips (2σ wide), away from mesh edges.
+        st.x.push(2.0 * i as f64 + 0.5);
+        st.z.push(0.5 + 0.1 + 0.0125 * i as f64);
+        st.vx.push(0.0);
+        st.vz.push(0.0);
+    }
+    let count = (s.run.sampling / s.run.interval).round() as usize;
+    let (g, amp) = (1.0, 0.08);
+    let energy = |z: f64, vz: f64| z - 0.5 + vz * vz / (2.0 * g);
+    // Frame index of each disk's first rebound: one interval after the first frame with
+    // v_z > 0 (so a soft contact, t_c ≈ 0.01, is over), if the next frame has the same
+    // energy (free flight between them) and the disk is above the floor's reach; None
+    // for a rebound too short to be seen in flight on two frames.
+    let rebound = |frames: &[Frame], who: &str| -> Vec<Option<(usize, f64)>> {
+        (0..n)
+            .map(|k| {
+                let first = frames
+                    .iter()
+                    .position(|f| f.vz[k] > 0.0)
+                    .unwrap_or_else(|| panic!("{who}: disk {k} never bounced"));
+                let (a, b) = (frames.get(first + 1)?, frames.get(first + 2)?);
+                let (ea, eb) = (energy(a.z[k], a.vz[k]), energy(b.z[k], b.vz[k]));
+                ((ea - eb).abs() < 1e-5 && a.z[k] - 0.5 > amp).then_some((first + 1, ea))
+            })
+            .collect()
     };
 
-    let s = scene(&text(128, 2000.0));
-    let st = state(128);
-    let count = samples(&s);
-    let mut obs = Observer::new(&s, count);
-    let opts = crate::engine::SimOptions {
-        check_every: 100_000,
+    let sim_opts = crate::engine::SimOptions {
+        check_every: 1000,
         strict: true,
         ..Default::default()
     };
-    let mut sim = crate::engine::build(&s, &st, opts).unwrap();
-    let r = &s.run;
-    sim.schedule_samples(r.warmup + r.interval, r.interval, count as u64);
-    let mut bad = None;
-    let mut vx_seen = false;
-    sim.run_until(r.warmup + count as f64 * r.interval, &mut |f: &Frame| {
-        if let Err(e) = obs.add_frame(f) {
-            bad.get_or_insert(e.to_string());
-        }
-        vx_seen |= f.vx.iter().any(|&v| v != 0.0);
+    let mut sim = crate::engine::build(&s, &st, sim_opts).unwrap();
+    sim.schedule_samples(s.run.interval, s.run.interval, count as u64);
+    let mut frames = vec![st.clone()];
+    sim.run_until(count as f64 * s.run.interval, &mut |f: &Frame| {
+        frames.push(f.clone())
     })
     .unwrap();
-    assert_eq!(bad, None);
-    assert!(!vx_seen, "EDMD disks gained x velocity");
-    assert_eq!(sim.stats().collisions, 0, "EDMD: disks met");
-    let (h_e, t_e) = stats(obs);
+    assert_eq!(frames.len(), count + 1);
+    let hard = rebound(&frames, "EDMD");
+    let seen: Vec<f64> = hard.iter().flatten().map(|h| h.1).collect();
+    let (lo, hi) = seen
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), &e| (a.min(e), b.max(e)));
     eprintln!(
-        "EDMD: height {:.4} ± {:.4}, T {:.4} ± {:.4}",
-        h_e.value, h_e.stderr, t_e.value, t_e.stderr
+        "EDMD: first rebounds {lo:.4} … {hi:.4} over the phases ({} of {n} disks seen in flight)",
+        seen.len()
     );
-    for e in [h_e, t_e] {
-        assert!(e.stderr < 0.01 * e.value, "EDMD estimate too noisy: {e:?}");
-    }
+    assert!(seen.len() >= n / 2, "too few rebounds seen in flight");
+    // The phases must matter, or the test would not see a wrong waveform.
+    assert!(hi > 1.5 * lo, "rebounds too alike: {lo} … {hi}");
 
-    let s = scene(&text(32, 500.0));
-    let st = state(32);
-    let count = samples(&s);
+    let floor = s.floor.as_ref().unwrap();
+    let fm = FloorMotion::new(floor);
     for engine in Engine::ALL {
         if !available(engine) {
             continue;
         }
-        let o = RunOptions {
-            timeout: Duration::from_secs(600),
-            ..RunOptions::default()
-        };
-        let res = run_with_state(engine, &s, &st, o).unwrap();
+        let deck = generate_with_state(engine, &s, &st, &GenOptions::default()).unwrap();
+        let (dt, eta) = (deck.params.dt, deck.params.walls[0].eta);
+        let res = run_deck(&deck, opts()).unwrap();
         assert_eq!(res.frames.len(), count + 1);
-        let mut obs = Observer::new(&s, count);
-        for f in res.frames.iter().skip(1) {
-            obs.add_frame(f).unwrap();
-            assert!(
-                f.vx.iter().all(|&v| v.abs() < 1e-9),
-                "{engine}: vx appeared"
+        let dem = rebound(&res.frames, &engine.to_string());
+        let (mut worst_model, mut worst_bias, mut both, mut exact) = (0.0f64, 0.0f64, 0, 0);
+        let (mut sum_hard, mut sum_soft, mut sum_dem) = (0.0, 0.0, 0.0);
+        for k in 0..n {
+            let (Some((fi, e_dem)), Some((_, e_hard))) = (dem[k], hard[k]) else {
+                continue;
+            };
+            let steps = (res.frames[fi].t / dt).round() as u64;
+            let (y, v) = soft_trajectory(
+                &fm,
+                g,
+                1.0,
+                s.dem.kn,
+                eta,
+                dt,
+                0.0,
+                st.z[k] - 0.5,
+                0.0,
+                steps,
             );
+            let e_soft = energy(y + 0.5, v);
+            let rel = (e_dem - e_soft) / e_soft;
+            worst_model = worst_model.max(rel.abs());
+            worst_bias = worst_bias.max(((e_soft - e_hard) / e_hard).abs());
+            if rel.abs() < 1e-4 {
+                exact += 1;
+            }
+            assert!(
+                rel.abs() < 0.01,
+                "{engine}: disk {k} rebounds to {e_dem:.5}, its own contact law to {e_soft:.5} \
+                 ({:+.3} %; hard wall {e_hard:.5})",
+                100.0 * rel
+            );
+            both += 1;
+            sum_hard += e_hard;
+            sum_soft += e_soft;
+            sum_dem += e_dem;
         }
-        let (h_d, t_d) = stats(obs);
-        eprintln!(
-            "{engine}: height {:.4} ± {:.4}, T {:.4} ± {:.4} ({:.1} s wall)",
-            h_d.value, h_d.stderr, t_d.value, t_d.stderr, res.meta.wall_seconds
+        assert!(both >= n / 2, "{engine}: only {both} rebounds comparable");
+        // Most rebounds match the contact law to the dump's 8 digits; a few near a kink
+        // of the waveform (the phase switch) differ by up to 0.7 %, where the engine's
+        // floor velocity (a finite difference in LAMMPS, an integrated mesh velocity in
+        // LIGGGHTS) and the exact one differ for one step.
+        assert!(
+            exact * 10 >= both * 9,
+            "{engine}: only {exact} of {both} rebounds within 1e-4 of the contact law"
         );
-        for (what, a, b) in [("height", h_e, h_d), ("temperature", t_e, t_d)] {
-            let se = a.stderr.hypot(b.stderr);
-            let tol = 4.0 * se + 0.03 * a.value.abs();
-            let diff = (b.value - a.value).abs();
-            eprintln!(
-                "{engine} {what}: |diff| = {diff:.4} ({:.2} combined errors), tolerance {tol:.4}",
-                diff / se
-            );
-            // The comparison must be able to fail: a tolerance that is a sizeable part
-            // of the quantity tests nothing.
-            assert!(
-                tol < 0.1 * a.value,
-                "{engine} {what}: tolerance {tol} too loose"
-            );
-            assert!(
-                diff <= tol,
-                "{engine}: mean {what} {:.4} ± {:.4}, EDMD {:.4} ± {:.4}: differ by {diff:.4} > {tol:.4}",
-                b.value,
-                b.stderr,
-                a.value,
-                a.stderr
-            );
-        }
+        let bias = sum_soft / sum_hard - 1.0;
+        let off = sum_dem / sum_hard - 1.0;
+        eprintln!(
+            "{engine}: {both} rebounds, {exact} within 1e-4 of its contact law, worst {:.3} %; \
+             contact law vs hard wall: worst {:.1} %, mean {:+.2} %; engine vs EDMD mean {:+.2} % ({:.1} s wall)",
+            100.0 * worst_model,
+            100.0 * worst_bias,
+            100.0 * bias,
+            100.0 * off,
+            res.meta.wall_seconds
+        );
+        assert!(
+            (off - bias).abs() < 0.005,
+            "{engine}: mean rebound {off:+.4} from the EDMD, soft-contact bias {bias:+.4}"
+        );
     }
 }
