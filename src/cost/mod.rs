@@ -680,6 +680,9 @@ pub fn study(
 ) -> Result<CostStudy, CostError> {
     let start = Instant::now();
     let date = machine::now_utc();
+    // The commit the runs start from (read again at the end it would name whatever was
+    // checked out meanwhile, not the code that ran).
+    let git_commit = machine::git_commit(file.parent().unwrap_or(Path::new(".")));
     let mach = machine::machine();
     let base = Scene::load(file, sets)?;
     let spec = base.compare.clone();
@@ -1277,7 +1280,7 @@ pub fn study(
     }
     Ok(CostStudy {
         nutcracker_version: crate::VERSION.into(),
-        git_commit: machine::git_commit(file.parent().unwrap_or(Path::new("."))),
+        git_commit,
         date,
         machine: mach,
         load_average_end: machine::load_average(),
