@@ -17,9 +17,16 @@ fn cases(default: u32) -> Config {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(default);
+    // A fixed seed, so CI runs the same cases every time (same code → same verdict);
+    // PROPTEST_RNG_SEED=<u64> explores other cases, as the long fuzzing runs did.
+    let seed = std::env::var("PROPTEST_RNG_SEED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(20_261_212);
     Config {
         cases: n,
         failure_persistence: None,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(seed),
         ..Config::default()
     }
 }
@@ -410,6 +417,26 @@ fn momentum_scale(s: &Scene, f: &Frame) -> f64 {
 /// periodic box) partners in neighbouring cells can be half a box apart, the minimum
 /// image picks the wrong copy and the disks overlapped by 0.3σ after ~60 events. Such
 /// boxes are now refused with a message; 5 cells per side and more run clean.
+/// Robustness finding (3): two inelastic disks alone in a periodic box cool for ever,
+/// their collision intervals grow geometrically, and an event-count-limited run drives
+/// the clock to ~1e160 where positions have no digits left. The checker must name that,
+/// not report the overlap it causes; and to a finite time the same gas runs clean.
+#[test]
+fn a_cooled_undriven_gas_is_refused_by_the_clock_guard() {
+    let text = "version = 1\nname = \"cool\"\n[box]\nwidth = 6.0\nheight = 6.0\ntop = \"periodic\"\n[[species]]\nname = \"A\"\ncount = 2\ndiameter = 1.0\nmass = 1.0\nrestitution = 0.5\n[init]\nseed = 3\ntemperature = 1.0\n[run]\nwarmup = 0.0\nsampling = 1.0\ninterval = 0.1\nblocks = 2\n";
+    let s = Scene::from_str(text, "cool", &[]).unwrap();
+    let f0 = engine::init::initial_state(&s);
+    let mut sim = engine::build(&s, &f0, strict()).unwrap();
+    let e = sim
+        .run_events(50_000)
+        .expect_err("50 000 events of a cooling pair should exhaust the clock");
+    let msg = e.to_string();
+    assert!(msg.contains("lost its precision"), "{msg}");
+    let mut sim = engine::build(&s, &f0, strict()).unwrap();
+    sim.run_until(1e4, &mut |_| {}).unwrap();
+    assert!(sim.check().unwrap() <= 1e-9);
+}
+
 #[test]
 fn tiny_periodic_boxes_are_refused_and_five_cells_run_clean() {
     let scene = |side: f64, seed: u64| {

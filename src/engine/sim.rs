@@ -1070,6 +1070,7 @@ impl<
 
     /// Full invariant check: finite values, no overlap beyond 1e-9 σ, none below the floor.
     pub fn check(&mut self) -> Result<f64, EngineError> {
+        let mut vmax: f64 = 0.0;
         for i in 0..self.n {
             let (x, z, vx, vz) = self.at(i, self.now);
             if !(x.is_finite() && z.is_finite() && vx.is_finite() && vz.is_finite()) {
@@ -1078,6 +1079,28 @@ impl<
                     self.now
                 )));
             }
+            vmax = vmax.max(vx.hypot(vz));
+        }
+        // Positions are x + v τ with τ a difference of clock values, so they move in steps
+        // of v · ulp(t). An undriven inelastic system cools for ever: its collision
+        // intervals grow geometrically, and an event-count-limited run reaches t ~ 1e160,
+        // where those steps are a sizeable part of a diameter and the squared speeds in
+        // the pair roots approach the underflow (found by the long property run as a
+        // 0.87σ "overlap"). Say so, rather than report a confusing overlap.
+        let quantum = vmax * self.now.abs() * f64::EPSILON;
+        let smin = (0..self.ns)
+            .map(|a| self.sig_of(a as u8, a as u8))
+            .fold(f64::INFINITY, f64::min);
+        // Speeds that small also square to within ~1e-100 of the underflow in the pair
+        // roots (exactly zero is fine: a disk at rest is exact).
+        if quantum > 1e-10 * smin || (vmax > 0.0 && vmax < 1e-100) {
+            return Err(EngineError::Stalled(format!(
+                "the clock has lost its precision: at t = {:.3e} positions move in steps of \
+                 {:.1e} σ (fastest disk {vmax:.1e}); the system has cooled to rest without \
+                 energy input — run it to a finite time, or drive it",
+                self.now,
+                quantum / smin
+            )));
         }
         let (mo, what) = self.worst_overlap();
         self.stats.max_overlap = self.stats.max_overlap.max(mo);
