@@ -51,6 +51,9 @@ enum Cmd {
         /// Kill a DEM engine that runs longer than this many seconds
         #[arg(long, value_name = "SECONDS", default_value_t = 6.0 * 3600.0)]
         timeout: f64,
+        /// Run LAMMPS on N MPI ranks (`mpirun -np N lmp`)
+        #[arg(long, value_name = "N", default_value_t = 1)]
+        mpi: u32,
     },
     /// Benchmark the event loop (collisions/s, bytes per disk) and write a CSV.
     Bench {
@@ -370,8 +373,12 @@ fn real_main(cli: Cli) -> Result<()> {
             force,
             quiet,
             timeout,
+            mpi,
         } => {
             let which: Which = engine.parse().map_err(anyhow::Error::msg)?;
+            if mpi > 1 && which != Which::Dem(nutcracker::engines::Engine::Lammps) {
+                anyhow::bail!("--mpi {mpi}: MPI ranks are for --engine lammps only");
+            }
             let queue: QueueKind = queue.parse().map_err(anyhow::Error::msg)?;
             let sc = Scene::load(&scene, &sets)?;
             let opts = run::Options {
@@ -385,6 +392,7 @@ fn real_main(cli: Cli) -> Result<()> {
                 progress: !quiet,
                 timeout: std::time::Duration::try_from_secs_f64(timeout)
                     .map_err(|e| anyhow::anyhow!("--timeout {timeout}: {e}"))?,
+                mpi_ranks: mpi.max(1),
                 ..Default::default()
             };
             let s = run::run_to_dir(&sc, which, &out, opts)

@@ -34,6 +34,16 @@ pub enum Which {
     Dem(Engine),
 }
 
+impl Which {
+    /// The name written as `engine` in summary.json.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Which::Edmd => "edmd",
+            Which::Dem(e) => e.name(),
+        }
+    }
+}
+
 impl std::str::FromStr for Which {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
@@ -58,6 +68,8 @@ pub struct Options {
     /// Name on the progress bar (default: the engine's).
     pub label: Option<String>,
     pub timeout: std::time::Duration,
+    /// MPI ranks for an engine run (`mpirun -np N`); 1 = serial.
+    pub mpi_ranks: u32,
 }
 
 impl Default for Options {
@@ -70,6 +82,7 @@ impl Default for Options {
             multi: None,
             label: None,
             timeout: std::time::Duration::from_secs(6 * 3600),
+            mpi_ranks: 1,
         }
     }
 }
@@ -212,6 +225,7 @@ pub fn run(
                 timeout: opts.timeout,
                 gen: engines::GenOptions { force: opts.force },
                 progress: Some(&mut prog),
+                mpi_ranks: opts.mpi_ranks,
                 ..Default::default()
             };
             let res = runner::run(e, scene, ro)?;
@@ -240,6 +254,7 @@ pub fn run(
             extra.insert("deck".into(), json!(res.meta.params));
             extra.insert("steps".into(), json!(res.meta.steps));
             extra.insert("binary".into(), json!(res.meta.binary));
+            extra.insert("mpi_ranks".into(), json!(res.meta.mpi_ranks));
             (
                 EngineInfo {
                     engine: e.name().into(),

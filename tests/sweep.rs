@@ -399,3 +399,57 @@ check = { kind = "all_above", quantity = "delta", value = 2.0 }
     let csv = std::fs::read_to_string(out.join("sweeps/tiny--baseline/points.csv")).unwrap();
     assert_eq!(csv.lines().count(), 5);
 }
+
+/// Issue 6: "LAMMPS points can run as `mpirun -np N lmp` when asked". A two-point sweep
+/// of the small comparison scene with `engine = "lammps"`, `mpi_ranks = 2`: every point
+/// ran through LAMMPS on two ranks (its summary says so), a rerun reuses them, and the
+/// SLURM script asks for two tasks per array task.
+#[test]
+fn lammps_sweep_points_run_on_mpi_ranks() {
+    if !crate::common::need("lmp", "LAMMPS") || !crate::common::need("mpirun", "Open MPI") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenes/good/compare-small.toml");
+    std::fs::copy(&scene, dir.path().join("base.toml")).unwrap();
+    let sweep = dir.path().join("s.toml");
+    std::fs::write(
+        &sweep,
+        "version = 1\nname = \"mpi\"\nscene = \"base.toml\"\nengine = \"lammps\"\nmpi_ranks = 2\n\
+         [set]\n\"run.warmup\" = 5.0\n\"run.sampling\" = 10.0\n\"run.blocks\" = 2\n[grid]\n\
+         \"species.B.restitution\" = [0.5, 0.9]\n",
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let (code, _, err) = cli(&["sweep", s(&sweep), "--out", s(&out), "--jobs", "1", "-q"]);
+    assert_eq!(code, Some(0), "{err}");
+    let sw = Sweep::load(&sweep, &[]).unwrap();
+    assert_eq!(sw.points.len(), 2);
+    let mut stamps = Vec::new();
+    for p in &sw.points {
+        let path = summary(&out, &p.id);
+        let sm: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        assert_eq!(sm["engine"], "lammps", "{}", p.id);
+        assert_eq!(sm["mpi_ranks"], 2, "{}", p.id);
+        assert!(sm["engine_version"].as_str().unwrap().starts_with("LAMMPS"));
+        stamps.push(stamp(&path));
+    }
+    let csv = std::fs::read_to_string(out.join("points.csv")).unwrap();
+    assert_eq!(
+        csv.lines().filter(|l| l.contains(",done,")).count(),
+        2,
+        "{csv}"
+    );
+    // Resumed: nothing recomputed.
+    let (code, _, err) = cli(&["sweep", s(&sweep), "--out", s(&out), "--jobs", "1", "-q"]);
+    assert_eq!(code, Some(0), "{err}");
+    for (p, st) in sw.points.iter().zip(&stamps) {
+        assert_eq!(&stamp(&summary(&out, &p.id)), st, "{} was recomputed", p.id);
+    }
+    let slurm = dir.path().join("slurm");
+    let (code, _, err) = cli(&["sweep", s(&sweep), "--out", s(&slurm), "--slurm"]);
+    assert_eq!(code, Some(0), "{err}");
+    let script = std::fs::read_to_string(slurm.join("sweep.slurm")).unwrap();
+    assert!(script.contains("#SBATCH --ntasks=2"), "{script}");
+}

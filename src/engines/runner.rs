@@ -40,6 +40,9 @@ pub struct RunOptions<'a> {
     pub gen: GenOptions,
     /// Called with each thermo line's step.
     pub progress: Option<&'a mut dyn FnMut(Progress)>,
+    /// Run the engine as `mpirun -np N` (LAMMPS decomposes the box over the ranks); 1 =
+    /// one serial process.
+    pub mpi_ranks: u32,
 }
 
 impl Default for RunOptions<'_> {
@@ -51,6 +54,7 @@ impl Default for RunOptions<'_> {
             keep: false,
             gen: GenOptions::default(),
             progress: None,
+            mpi_ranks: 1,
         }
     }
 }
@@ -64,6 +68,8 @@ pub struct RunMeta {
     pub wall_seconds: f64,
     pub steps: u64,
     pub params: DeckParams,
+    /// MPI ranks the engine ran on (1 = serial).
+    pub mpi_ranks: u32,
     /// The run directory, when it was kept.
     pub dir: Option<PathBuf>,
 }
@@ -174,15 +180,40 @@ pub fn run_deck(deck: &Deck, mut opts: RunOptions) -> Result<RunResult, EngineEr
     let screen_path = dir.join(SCREEN);
     let screen = std::fs::File::create(&screen_path).map_err(io(&screen_path))?;
     let screen2 = screen.try_clone().map_err(io(&screen_path))?;
-    // Unbuffered screen output, so that an abort still shows its message.
-    let mut cmd = match which::which("stdbuf") {
-        Ok(sb) => {
-            let mut c = Command::new(sb);
-            c.arg("-o0").arg("-e0").arg(&binary);
-            c
-        }
-        Err(_) => Command::new(&binary),
+    let mpirun = if opts.mpi_ranks > 1 {
+        Some(
+            which::which("mpirun").map_err(|_| EngineError::MissingBinary {
+                engine,
+                binary: "mpirun".into(),
+                env_var: "PATH",
+            })?,
+        )
+    } else {
+        None
     };
+    // Unbuffered screen output, so that an abort still shows its message; then mpirun
+    // when asked; then the engine.
+    let mut argv: Vec<std::ffi::OsString> = Vec::new();
+    if let Ok(sb) = which::which("stdbuf") {
+        argv.extend([sb.into_os_string(), "-o0".into(), "-e0".into()]);
+    }
+    if let Some(m) = &mpirun {
+        argv.extend([
+            m.clone().into_os_string(),
+            "-np".into(),
+            opts.mpi_ranks.to_string().into(),
+        ]);
+    }
+    argv.push(binary.clone().into_os_string());
+    let mut cmd = Command::new(&argv[0]);
+    cmd.args(&argv[1..]);
+    if mpirun.is_some() {
+        // Open MPI refuses root and more ranks than cores unless told; these variables
+        // are Open MPI's own and ignored by other MPIs.
+        cmd.env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+            .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+            .env("OMPI_MCA_rmaps_base_oversubscribe", "1");
+    }
     cmd.args(["-in", INPUT, "-log", LOG])
         .current_dir(&dir)
         .env("OMP_NUM_THREADS", "1")
@@ -354,6 +385,7 @@ pub fn run_deck(deck: &Deck, mut opts: RunOptions) -> Result<RunResult, EngineEr
             wall_seconds,
             steps: total,
             params: deck.params.clone(),
+            mpi_ranks: opts.mpi_ranks.max(1),
             dir: kept,
         },
     })

@@ -7,7 +7,7 @@ use super::spec::{Point, Sweep, SweepError};
 use super::{verdict, Verdict};
 use crate::observe::output::{atomic_write, write_json};
 use crate::observe::stats::Estimate;
-use crate::run::{self, Which};
+use crate::run;
 use rayon::prelude::*;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
@@ -85,11 +85,14 @@ fn point_dir(out: &Path, id: &str) -> PathBuf {
     out.join("points").join(id)
 }
 
-/// The stored summary of a point if it is complete and was made from the same scene.
-pub fn finished(out: &Path, p: &Point) -> Option<Value> {
+/// The stored summary of a point if it is complete and was made from the same scene by
+/// the same engine.
+pub fn finished(sweep: &Sweep, out: &Path, p: &Point) -> Option<Value> {
     let text = std::fs::read_to_string(point_dir(out, &p.id).join("summary.json")).ok()?;
     let v: Value = serde_json::from_str(&text).ok()?;
-    (v["scene"]["hash"].as_str() == Some(p.scene.hash.as_str())).then_some(v)
+    let engine = v["engine"].as_str().unwrap_or("edmd");
+    (v["scene"]["hash"].as_str() == Some(p.scene.hash.as_str()) && engine == sweep.engine.name())
+        .then_some(v)
 }
 
 fn manifest(sweep: &Sweep) -> Value {
@@ -100,6 +103,8 @@ fn manifest(sweep: &Sweep) -> Value {
         "sweep_file": sweep.file.display().to_string(),
         "scene_file": sweep.scene_file.display().to_string(),
         "extra_sets": sweep.extra_sets,
+        "engine": sweep.engine.name(),
+        "mpi_ranks": sweep.mpi_ranks,
         "keys": sweep.keys,
         "species": sweep.species,
         "points": sweep.points.iter().map(|p| json!({
@@ -119,7 +124,7 @@ fn io_err(path: &Path, e: impl std::fmt::Display) -> SweepError {
     }
 }
 
-fn run_point(out: &Path, p: &Point) -> Result<f64, SweepError> {
+fn run_point(sweep: &Sweep, out: &Path, p: &Point) -> Result<f64, SweepError> {
     let dir = point_dir(out, &p.id);
     std::fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
     // A stale result (other scene hash) must not pass for complete if this run dies.
@@ -135,7 +140,11 @@ fn run_point(out: &Path, p: &Point) -> Result<f64, SweepError> {
             "seed": p.seed, "sets": p.sets, "hash": p.scene.hash,
         }),
     )?;
-    let s = run::run_to_dir(&p.scene, Which::Edmd, &dir, run::Options::default())
+    let opts = run::Options {
+        mpi_ranks: sweep.mpi_ranks,
+        ..Default::default()
+    };
+    let s = run::run_to_dir(&p.scene, sweep.engine, &dir, opts)
         .map_err(|e| SweepError::Failed(format!("point {} ({}): {e}", p.id, p.label())))?;
     Ok(s["wall_seconds"].as_f64().unwrap_or(0.0))
 }
@@ -177,7 +186,7 @@ pub fn run_sweep(
     let pending: Vec<&Point> = chosen
         .iter()
         .copied()
-        .filter(|p| finished(out, p).is_none())
+        .filter(|p| finished(sweep, out, p).is_none())
         .collect();
     let skipped = chosen.len() - pending.len();
     let pb = progress_bar(chosen.len() as u64, opts.progress, &sweep.name);
@@ -209,7 +218,7 @@ pub fn run_sweep(
                 return;
             }
             pb.set_message(p.label());
-            match run_point(out, p) {
+            match run_point(sweep, out, p) {
                 Ok(_) => ran.lock().expect("lock").push(p.id.clone()),
                 // A point cut short by the signal is not a failure: it wrote nothing and
                 // runs again on resume.
@@ -225,7 +234,7 @@ pub fn run_sweep(
     ran.sort();
     let missing: Vec<String> = chosen
         .iter()
-        .filter(|p| finished(out, p).is_none())
+        .filter(|p| finished(sweep, out, p).is_none())
         .map(|p| p.id.clone())
         .collect();
     if opts.point.is_none() {
@@ -260,7 +269,7 @@ pub fn collect(sweep: &Sweep, out: &Path) -> (Vec<PointResult>, Vec<String>) {
     let mut done = Vec::new();
     let mut missing = Vec::new();
     for p in &sweep.points {
-        match finished(out, p) {
+        match finished(sweep, out, p) {
             None => missing.push(p.id.clone()),
             Some(s) => {
                 let z: Vec<Estimate> = sweep
@@ -371,7 +380,7 @@ pub fn slurm_script(sweep: &Sweep, sweep_file: &Path, out: &Path, exe: &Path) ->
          # Submit with `sbatch {script}`, then merge with `nutcracker gather {dir}`.\n\
          #SBATCH --job-name=nutcracker-{name}\n\
          #SBATCH --array=0-{last}\n\
-         #SBATCH --ntasks=1\n\
+         #SBATCH --ntasks={ntasks}\n\
          #SBATCH --cpus-per-task=1\n\
          #SBATCH --output={dir}/slurm-%A_%a.out\n\
          set -euo pipefail\n\
@@ -380,6 +389,7 @@ pub fn slurm_script(sweep: &Sweep, sweep_file: &Path, out: &Path, exe: &Path) ->
         script = out.join(SLURM).display(),
         dir = out.display(),
         last = n.saturating_sub(1),
+        ntasks = sweep.mpi_ranks.max(1),
     )
 }
 

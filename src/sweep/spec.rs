@@ -93,13 +93,19 @@ pub struct Sweep {
     /// Overrides given from outside the file (`--set`, readings of `reproduce`).
     pub extra_sets: Vec<String>,
     pub points: Vec<Point>,
+    /// What runs every point: `engine = "edmd"` (default), `"lammps"` or `"liggghts"`.
+    pub engine: crate::run::Which,
+    /// `mpi_ranks = N`: LAMMPS points run as `mpirun -np N lmp` (default 1, serial).
+    pub mpi_ranks: u32,
 }
 
-const TOP_KEYS: [&str; 8] = [
+const TOP_KEYS: [&str; 10] = [
     "version",
     "name",
     "description",
     "scene",
+    "engine",
+    "mpi_ranks",
     "replicas",
     "set",
     "grid",
@@ -174,6 +180,26 @@ impl Sweep {
             .unwrap_or_else(|| "sweep".into());
         let name = string("name")?.unwrap_or(stem);
         let description = string("description")?.unwrap_or_default();
+        let engine: crate::run::Which = match string("engine")? {
+            None => crate::run::Which::Edmd,
+            Some(e) => e.parse().map_err(|m: String| key_err("engine", m))?,
+        };
+        let mpi_ranks = match root.get("mpi_ranks") {
+            None => 1,
+            Some(toml::Value::Integer(n)) if (1..=4096).contains(n) => *n as u32,
+            Some(v) => {
+                return Err(key_err(
+                    "mpi_ranks",
+                    format!("must be a whole number from 1 to 4096, got {v}"),
+                ))
+            }
+        };
+        if mpi_ranks > 1 && engine != crate::run::Which::Dem(crate::engines::Engine::Lammps) {
+            return Err(key_err(
+                "mpi_ranks",
+                format!("{mpi_ranks} MPI ranks need engine = \"lammps\""),
+            ));
+        }
         let scene_rel = string("scene")?
             .ok_or_else(|| key_err("scene", "missing: the base scene file".into()))?;
         let dir = path.parent().unwrap_or(Path::new("."));
@@ -343,6 +369,8 @@ impl Sweep {
             species,
             extra_sets: extra_sets.to_vec(),
             points,
+            engine,
+            mpi_ranks,
         })
     }
 }
