@@ -763,7 +763,7 @@ pub fn evaluate(claim: &Claim, all: &[PointResult]) -> Result<Evaluation, String
                     }
                 }
             }
-            notes.push("linear interpolation of Z_B − Z_A between the bracketing points".into());
+            notes.push("linear interpolation of Z_B − Z_A between the bracketing points; ± adds to their errors the grid error (the shift a parabola through a third neighbouring point gives)".into());
             Evaluation {
                 outcome: combine(&ones),
                 ours: if ms.is_empty() {

@@ -87,14 +87,58 @@ pub fn z_gap(p: &PointResult) -> Option<Estimate> {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Crossing {
     pub x: f64,
+    /// Total error: the statistical one and the interpolation one in quadrature.
     pub stderr: f64,
     /// Index of the lower bracketing point.
     pub lo: usize,
+    /// Part of the error from the points' standard errors.
+    pub stat: f64,
+    /// Part of the error from the grid: how far a parabola through a neighbouring third
+    /// point puts the crossing (0 with only two points, or where the curve is straight).
+    pub interp: f64,
+}
+
+/// Root of the parabola through three points that lies in [lo, hi] (the closest to
+/// `near` if both do), or None.
+fn parabola_root(p: [(f64, f64); 3], lo: f64, hi: f64, near: f64) -> Option<f64> {
+    let [(x0, y0), (x1, y1), (x2, y2)] = p;
+    // Newton's divided differences: y = y0 + d1 (x − x0) + d2 (x − x0)(x − x1).
+    let d1 = (y1 - y0) / (x1 - x0);
+    let d2 = ((y2 - y1) / (x2 - x1) - d1) / (x2 - x0);
+    // a x² + b x + c with u = x − x0.
+    let (a, b, c) = (d2, d1 - d2 * (x1 - x0), y0);
+    let roots: Vec<f64> = if a.abs() < 1e-12 * (b.abs() + c.abs()) {
+        if b == 0.0 {
+            vec![]
+        } else {
+            vec![-c / b]
+        }
+    } else {
+        let disc = b * b - 4.0 * a * c;
+        if disc < 0.0 {
+            vec![]
+        } else {
+            let q = -0.5 * (b + b.signum() * disc.sqrt());
+            let mut r = vec![q / a];
+            if q != 0.0 {
+                r.push(c / q);
+            }
+            r
+        }
+    };
+    roots
+        .into_iter()
+        .map(|u| u + x0)
+        .filter(|x| *x >= lo && *x <= hi)
+        .min_by(|a, b| (a - near).abs().total_cmp(&(b - near).abs()))
 }
 
 /// Every sign change of y between neighbouring x (sorted ascending), located by linear
-/// interpolation x* = x₁ + (x₂ − x₁)·y₁/(y₁ − y₂), with
-/// σ² = (x₂ − x₁)²·(y₂²σ₁² + y₁²σ₂²)/(y₁ − y₂)⁴ from the two points' errors.
+/// interpolation x* = x₁ + (x₂ − x₁)·y₁/(y₁ − y₂), with the statistical error
+/// σ² = (x₂ − x₁)²·(y₂²σ₁² + y₁²σ₂²)/(y₁ − y₂)⁴ from the two points' errors, and an
+/// interpolation error: the largest shift of the crossing when a parabola through one
+/// more neighbouring point (below or above the bracket) replaces the straight line —
+/// where Z_B jumps between grid points the straight line is no better than that.
 /// A point exactly at zero counts as a crossing there.
 pub fn crossings(x: &[f64], y: &[Estimate]) -> Vec<Crossing> {
     let mut out = Vec::new();
@@ -105,6 +149,8 @@ pub fn crossings(x: &[f64], y: &[Estimate]) -> Vec<Crossing> {
                 x: x[i],
                 stderr: 0.0,
                 lo: i,
+                stat: 0.0,
+                interp: 0.0,
             });
             continue;
         }
@@ -121,10 +167,28 @@ pub fn crossings(x: &[f64], y: &[Estimate]) -> Vec<Crossing> {
         let var = (x2 - x1).powi(2)
             * (y2.value.powi(2) * y1.stderr.powi(2) + y1.value.powi(2) * y2.stderr.powi(2))
             / d.powi(4);
+        let n = x.len().min(y.len());
+        let mut interp: f64 = 0.0;
+        for k in [i.checked_sub(1), (i + 2 < n).then_some(i + 2)]
+            .into_iter()
+            .flatten()
+        {
+            let mut p = [(x[k], y[k].value), (x1, y1.value), (x2, y2.value)];
+            p.sort_by(|a, b| a.0.total_cmp(&b.0));
+            match parabola_root(p, x1, x2, xs) {
+                Some(r) => interp = interp.max((r - xs).abs()),
+                // The parabola leaves the bracket without crossing: the grid cannot
+                // place the crossing better than the bracket's half width.
+                None => interp = interp.max(0.5 * (x2 - x1).abs()),
+            }
+        }
+        let stat = var.sqrt();
         out.push(Crossing {
             x: xs,
-            stderr: var.sqrt(),
+            stderr: stat.hypot(interp),
             lo: i,
+            stat,
+            interp,
         });
     }
     out
@@ -191,6 +255,14 @@ mod tests {
         assert!(crossings(&x, &[e(1.0, 0.1), e(2.0, 0.1)]).is_empty());
         let c = crossings(&[0.0, 1.0, 2.0], &[e(1.0, 0.0), e(-1.0, 0.0), e(1.0, 0.0)]);
         assert_eq!(c.iter().map(|c| c.x).collect::<Vec<_>>(), [0.5, 1.5]);
+        // Curved: the parabola through (0, 1), (1, −1), (2, 1) is 2(x − 1)² − 1, whose
+        // root in [0, 1] is 1 − 1/√2: the grid error is |0.5 − 0.2929|.
+        let want = 0.5 - (1.0 - 0.5f64.sqrt());
+        assert!((c[0].interp - want).abs() < 1e-12, "{}", c[0].interp);
+        assert!((c[0].stderr - want).abs() < 1e-12);
+        // Straight, with errors: no grid error, the statistical one alone.
+        let c = crossings(&[0.0, 0.5, 1.0], &[e(-1.0, 0.1), e(1.0, 0.1), e(3.0, 0.1)]);
+        assert!(c[0].interp < 1e-12 && c[0].stderr == c[0].stat && c[0].stat > 0.0);
     }
 
     #[test]
