@@ -69,6 +69,29 @@ pub fn floor_energy_deficit(
     1.0 - sum_soft / sum_hard
 }
 
+/// Acceleration of a disk's lowest point at height y and speed vy: gravity, plus the
+/// linear spring–dashpot force kn δ + η (u − v) while it overlaps the floor (δ > 0).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn soft_acc(
+    fm: &FloorMotion,
+    g: f64,
+    mass: f64,
+    kn: f64,
+    eta: f64,
+    t: f64,
+    y: f64,
+    vy: f64,
+) -> f64 {
+    let (yw, u) = fm.state(t);
+    let d = yw - y;
+    if d > 0.0 {
+        -g + (kn * d + eta * (u - vy)) / mass
+    } else {
+        -g
+    }
+}
+
 /// One soft floor contact of a disk's lowest point, from (t, y, v_y) in free flight
 /// above the floor to the moment it leaves the floor again: velocity Verlet with force
 /// kn δ + η (u − v) while the overlap δ = y_w − y is positive, as the engines integrate.
@@ -86,15 +109,7 @@ pub fn soft_rebound(
     v0: f64,
 ) -> (f64, f64, f64) {
     let (mut t, mut y, mut vy) = (t0, y0, v0);
-    let acc = |t: f64, y: f64, vy: f64| {
-        let (yw, u) = fm.state(t);
-        let d = yw - y;
-        if d > 0.0 {
-            -g + (kn * d + eta * (u - vy)) / mass
-        } else {
-            -g
-        }
-    };
+    let acc = |t: f64, y: f64, vy: f64| soft_acc(fm, g, mass, kn, eta, t, y, vy);
     let mut a = acc(t, y, vy);
     let mut touched = false;
     for _ in 0..100_000_000 {
@@ -129,15 +144,7 @@ pub fn soft_trajectory(
     v0: f64,
     steps: u64,
 ) -> (f64, f64) {
-    let acc = |t: f64, y: f64, vy: f64| {
-        let (yw, u) = fm.state(t);
-        let d = yw - y;
-        if d > 0.0 {
-            -g + (kn * d + eta * (u - vy)) / mass
-        } else {
-            -g
-        }
-    };
+    let acc = |t: f64, y: f64, vy: f64| soft_acc(fm, g, mass, kn, eta, t, y, vy);
     let (mut y, mut vy) = (y0, v0);
     let mut a = acc(t0, y, vy);
     for k in 1..=steps {
