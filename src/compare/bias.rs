@@ -62,99 +62,83 @@ pub fn floor_energy_deficit(
             let vd = -v - g * sc;
             let v_out = u - e * (vd - u);
             sum_hard += 0.5 * v_out * v_out + g * yw;
-            let (_, y, vy) = soft_rebound(&fm, g, mass, kn, eta, dt, t0, y0, -v);
+            let soft = SoftFloor {
+                floor: &fm,
+                g,
+                mass,
+                kn,
+                eta,
+                dt,
+            };
+            let (_, y, vy) = soft.rebound(t0, y0, -v);
             sum_soft += 0.5 * vy * vy + g * y;
         }
     }
     1.0 - sum_soft / sum_hard
 }
 
-/// Acceleration of a disk's lowest point at height y and speed vy: gravity, plus the
-/// linear spring–dashpot force kn δ + η (u − v) while it overlaps the floor (δ > 0).
-#[allow(clippy::too_many_arguments)]
-#[inline]
-fn soft_acc(
-    fm: &FloorMotion,
-    g: f64,
-    mass: f64,
-    kn: f64,
-    eta: f64,
-    t: f64,
-    y: f64,
-    vy: f64,
-) -> f64 {
-    let (yw, u) = fm.state(t);
-    let d = yw - y;
-    if d > 0.0 {
-        -g + (kn * d + eta * (u - vy)) / mass
-    } else {
-        -g
-    }
+/// A disk on a soft moving floor, as the decks model it: gravity g, mass m, and while
+/// its lowest point overlaps the floor (δ = y_w − y > 0) the linear spring–dashpot force
+/// kn δ + η (u − v); integrated by velocity Verlet with step dt, as the engines do.
+pub struct SoftFloor<'a> {
+    pub floor: &'a FloorMotion,
+    pub g: f64,
+    pub mass: f64,
+    pub kn: f64,
+    pub eta: f64,
+    pub dt: f64,
 }
 
-/// One soft floor contact of a disk's lowest point, from (t, y, v_y) in free flight
-/// above the floor to the moment it leaves the floor again: velocity Verlet with force
-/// kn δ + η (u − v) while the overlap δ = y_w − y is positive, as the engines integrate.
-/// Returns (t, y, v_y) at the first step after separation.
-#[allow(clippy::too_many_arguments)]
-pub fn soft_rebound(
-    fm: &FloorMotion,
-    g: f64,
-    mass: f64,
-    kn: f64,
-    eta: f64,
-    dt: f64,
-    t0: f64,
-    y0: f64,
-    v0: f64,
-) -> (f64, f64, f64) {
-    let (mut t, mut y, mut vy) = (t0, y0, v0);
-    let acc = |t: f64, y: f64, vy: f64| soft_acc(fm, g, mass, kn, eta, t, y, vy);
-    let mut a = acc(t, y, vy);
-    let mut touched = false;
-    for _ in 0..100_000_000 {
-        let vh = vy + 0.5 * dt * a;
-        y += dt * vh;
-        t += dt;
-        a = acc(t, y, vh);
-        vy = vh + 0.5 * dt * a;
-        let inside = fm.state(t).0 > y;
-        if inside {
-            touched = true;
-        } else if touched {
-            break;
+impl SoftFloor<'_> {
+    #[inline]
+    fn acc(&self, t: f64, y: f64, vy: f64) -> f64 {
+        let (yw, u) = self.floor.state(t);
+        let d = yw - y;
+        if d > 0.0 {
+            -self.g + (self.kn * d + self.eta * (u - vy)) / self.mass
+        } else {
+            -self.g
         }
     }
-    (t, y, vy)
-}
 
-/// A disk's lowest point under gravity and the same soft floor force as
-/// [`soft_rebound`], integrated for `steps` steps of `dt` from (t0, y0, v0), contacts and
-/// flights alike: what a DEM engine computes for a lone disk. Returns (y, v_y).
-#[allow(clippy::too_many_arguments)]
-pub fn soft_trajectory(
-    fm: &FloorMotion,
-    g: f64,
-    mass: f64,
-    kn: f64,
-    eta: f64,
-    dt: f64,
-    t0: f64,
-    y0: f64,
-    v0: f64,
-    steps: u64,
-) -> (f64, f64) {
-    let acc = |t: f64, y: f64, vy: f64| soft_acc(fm, g, mass, kn, eta, t, y, vy);
-    let (mut y, mut vy) = (y0, v0);
-    let mut a = acc(t0, y, vy);
-    for k in 1..=steps {
-        let t = t0 + k as f64 * dt;
-        let vh = vy + 0.5 * dt * a;
-        y += dt * vh;
-        a = acc(t, y, vh);
-        vy = vh + 0.5 * dt * a;
+    /// One velocity-Verlet step from (t, y, v) with acceleration a at its start; returns
+    /// the new (y, v, a) at t + dt.
+    #[inline]
+    fn step(&self, t: f64, y: f64, vy: f64, a: f64) -> (f64, f64, f64) {
+        let vh = vy + 0.5 * self.dt * a;
+        let y = y + self.dt * vh;
+        let a = self.acc(t + self.dt, y, vh);
+        (y, vh + 0.5 * self.dt * a, a)
     }
-    (y, vy)
+
+    /// One contact, from (t0, y0, v0) in free flight above the floor to the first step
+    /// after the disk leaves it again. Returns (t, y, v_y) there.
+    pub fn rebound(&self, t0: f64, y0: f64, v0: f64) -> (f64, f64, f64) {
+        let (mut t, mut y, mut vy) = (t0, y0, v0);
+        let mut a = self.acc(t, y, vy);
+        let mut touched = false;
+        for _ in 0..100_000_000 {
+            (y, vy, a) = self.step(t, y, vy, a);
+            t += self.dt;
+            if self.floor.state(t).0 > y {
+                touched = true;
+            } else if touched {
+                break;
+            }
+        }
+        (t, y, vy)
+    }
+
+    /// `steps` steps from (t0, y0, v0), contacts and flights alike: what a DEM engine
+    /// computes for a lone disk. Returns (y, v_y).
+    pub fn trajectory(&self, t0: f64, y0: f64, v0: f64, steps: u64) -> (f64, f64) {
+        let (mut y, mut vy) = (y0, v0);
+        let mut a = self.acc(t0, y, vy);
+        for k in 0..steps {
+            (y, vy, a) = self.step(t0 + k as f64 * self.dt, y, vy, a);
+        }
+        (y, vy)
+    }
 }
 
 #[cfg(test)]

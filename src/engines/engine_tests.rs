@@ -372,7 +372,7 @@ fn ceiling_reflects_elastically() {
 /// the first rebound, E = z + v_z²/(2g) − σ/2 (the apex height of the lowest point).
 ///
 /// Three models of the same rebound: the EDMD's hard wall (exact: v' = u − e (v − u) at
-/// the impact), each engine, and [`crate::compare::bias::soft_trajectory`], the deck's
+/// the impact), each engine, and [`crate::compare::bias::SoftFloor`], the deck's
 /// own contact law (kn δ + η (u − v), velocity Verlet, the deck's dt) integrated for one
 /// disk. The engine must match the soft model to 1e-4 for 9 disks in 10 and to 1 % for
 /// all (measured: 37 of 40 to the dump's digits, the worst 0.68 %): that checks the deck
@@ -395,7 +395,7 @@ fn ceiling_reflects_elastically() {
 /// reset-free long-time average; the rebound map is what the models define alike.
 #[test]
 fn single_disk_bounce_statistics_match_edmd() {
-    use crate::compare::bias::soft_trajectory;
+    use crate::compare::bias::SoftFloor;
     use crate::physics::FloorMotion;
     let n = 64;
     let text = format!(
@@ -502,18 +502,15 @@ steps_per_contact = 50
                 continue;
             };
             let steps = (res.frames[fi].t / dt).round() as u64;
-            let (y, v) = soft_trajectory(
-                &fm,
+            let soft = SoftFloor {
+                floor: &fm,
                 g,
-                1.0,
-                s.dem.kn,
+                mass: 1.0,
+                kn: s.dem.kn,
                 eta,
                 dt,
-                0.0,
-                st.z[k] - 0.5,
-                0.0,
-                steps,
-            );
+            };
+            let (y, v) = soft.trajectory(0.0, st.z[k] - 0.5, 0.0, steps);
             let e_soft = energy(y + 0.5, v);
             let rel = (e_dem - e_soft) / e_soft;
             worst_model = worst_model.max(rel.abs());
