@@ -376,9 +376,9 @@ fn real_main(cli: Cli) -> Result<()> {
             mpi,
         } => {
             let which: Which = engine.parse().map_err(anyhow::Error::msg)?;
-            if mpi > 1 && which != Which::Dem(nutcracker::engines::Engine::Lammps) {
-                anyhow::bail!("--mpi {mpi}: MPI ranks are for --engine lammps only");
-            }
+            which
+                .check_mpi_ranks(mpi)
+                .map_err(|m| anyhow::anyhow!("--mpi {mpi}: {m}"))?;
             let queue: QueueKind = queue.parse().map_err(anyhow::Error::msg)?;
             let sc = Scene::load(&scene, &sets)?;
             let opts = run::Options {

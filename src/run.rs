@@ -35,6 +35,15 @@ pub enum Which {
 }
 
 impl Which {
+    /// Refuse MPI ranks for anything but LAMMPS (the only engine the runner starts under
+    /// `mpirun`).
+    pub fn check_mpi_ranks(&self, ranks: u32) -> Result<(), String> {
+        if ranks > 1 && *self != Which::Dem(Engine::Lammps) {
+            return Err(format!("{ranks} MPI ranks need engine = \"lammps\""));
+        }
+        Ok(())
+    }
+
     /// The name written as `engine` in summary.json.
     pub fn name(&self) -> &'static str {
         match self {

@@ -49,12 +49,15 @@ fn load_with(sets: &[&str]) -> Scene {
     Scene::load(&fig1b(), &sets).unwrap_or_else(|e| panic!("{sets:?}: {e}"))
 }
 
-#[test]
-fn bad_scenes_are_refused_with_their_message() {
-    let files = tomls("tests/scenes/bad");
-    assert!(files.len() >= 20, "only {} bad scenes", files.len());
+/// Load every file with `load`; a file must fail, and `judge(name, want, message)`
+/// says what is wrong with its message (None: right). Returns the problems.
+fn refusal_problems(
+    files: &[PathBuf],
+    load: impl Fn(&Path) -> Result<(), String>,
+    judge: impl Fn(&str, &str, &str) -> Option<String>,
+) -> Vec<String> {
     let mut problems = Vec::new();
-    for f in &files {
+    for f in files {
         let want = match expected(f) {
             Ok(w) => w,
             Err(e) => {
@@ -62,24 +65,36 @@ fn bad_scenes_are_refused_with_their_message() {
                 continue;
             }
         };
-        match Scene::load(f, &[]) {
-            Ok(_) => problems.push(format!(
+        match load(f) {
+            Ok(()) => problems.push(format!(
                 "{}: loaded, but should fail with `{want}`",
                 name(f)
             )),
-            Err(e) => {
-                let msg = e.to_string();
-                if !msg.contains(&want) {
-                    problems.push(format!("{}: expected `{want}`\n    got `{msg}`", name(f)));
-                } else if !msg.contains(&name(f)) {
-                    problems.push(format!(
-                        "{}: the message does not name the file: `{msg}`",
-                        name(f)
-                    ));
-                }
-            }
+            Err(msg) => problems.extend(judge(&name(f), &want, &msg)),
         }
     }
+    problems
+}
+
+#[test]
+fn bad_scenes_are_refused_with_their_message() {
+    let files = tomls("tests/scenes/bad");
+    assert!(files.len() >= 20, "only {} bad scenes", files.len());
+    let problems = refusal_problems(
+        &files,
+        |f| Scene::load(f, &[]).map(|_| ()).map_err(|e| e.to_string()),
+        |file, want, msg| {
+            if !msg.contains(want) {
+                Some(format!("{file}: expected `{want}`\n    got `{msg}`"))
+            } else if !msg.contains(file) {
+                Some(format!(
+                    "{file}: the message does not name the file: `{msg}`"
+                ))
+            } else {
+                None
+            }
+        },
+    );
     assert!(
         problems.is_empty(),
         "{} of {} bad scenes misbehave:\n  {}",
@@ -95,31 +110,19 @@ fn bad_scenes_are_refused_with_their_message() {
 fn bad_sweeps_are_refused_with_their_message() {
     let files = tomls("tests/scenes/bad/sweeps");
     assert!(files.len() >= 15, "only {} bad sweeps", files.len());
-    let mut problems = Vec::new();
-    for f in &files {
-        let want = match expected(f) {
-            Ok(w) => w,
-            Err(e) => {
-                problems.push(format!("{}: {e}", name(f)));
-                continue;
-            }
-        };
-        match nutcracker::sweep::Sweep::load(f, &[]) {
-            Ok(_) => problems.push(format!(
-                "{}: loaded, but should fail with `{want}`",
-                name(f)
-            )),
-            Err(e) => {
-                let msg = e.to_string();
-                if !msg.contains(&want) || !msg.contains(&name(f)) || msg.contains('\n') {
-                    problems.push(format!(
-                        "{}: expected one line naming the file and `{want}`\n    got `{msg}`",
-                        name(f)
-                    ));
-                }
-            }
-        }
-    }
+    let problems = refusal_problems(
+        &files,
+        |f| {
+            nutcracker::sweep::Sweep::load(f, &[])
+                .map(|_| ())
+                .map_err(|e| e.to_string())
+        },
+        |file, want, msg| {
+            (!msg.contains(want) || !msg.contains(file) || msg.contains('\n')).then(|| {
+                format!("{file}: expected one line naming the file and `{want}`\n    got `{msg}`")
+            })
+        },
+    );
     let tmp = tempfile::tempdir().unwrap();
     let f = root().join("tests/scenes/bad/sweeps/zip-length-mismatch.toml");
     let (code, _, err) = cli(&[

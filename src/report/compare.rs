@@ -182,17 +182,8 @@ pub fn markdown(c: &Comparison, data: &[RunData]) -> String {
             c.pairs.len() + usize::from(c.twin_check.is_some())
         );
     } else {
-        let _ = writeln!(
-            s,
-            "**{} discrepanc{}** beyond {} standard errors.\n",
-            c.discrepancies.len(),
-            if c.discrepancies.len() == 1 {
-                "y"
-            } else {
-                "ies"
-            },
-            c.tolerance
-        );
+        let (count, rest) = discrepancy_phrase(c);
+        let _ = writeln!(s, "**{count}** {rest}.\n");
     }
     let _ = writeln!(s, "## Discrepancies\n");
     if c.discrepancies.is_empty() {
@@ -590,19 +581,10 @@ pub fn html(c: &Comparison, data: &[RunData], scene_text: &str) -> String {
             format!("All engines agree within {} standard errors", c.tolerance),
         )
     } else {
-        (
-            "bad",
-            format!(
-                "{} discrepanc{} beyond {} standard errors",
-                c.discrepancies.len(),
-                if c.discrepancies.len() == 1 {
-                    "y"
-                } else {
-                    "ies"
-                },
-                c.tolerance
-            ),
-        )
+        ("bad", {
+            let (count, rest) = discrepancy_phrase(c);
+            format!("{count} {rest}")
+        })
     };
     format!(
         r#"<!DOCTYPE html>
@@ -695,4 +677,13 @@ pub fn write(
         html(c, data, scene_text).as_bytes(),
     )?;
     write_json(&out.join("comparison.json"), c)
+}
+
+/// ("N discrepancies", "beyond T standard errors"), for the Markdown and HTML headlines.
+fn discrepancy_phrase(c: &Comparison) -> (String, String) {
+    let n = c.discrepancies.len();
+    (
+        format!("{n} discrepanc{}", if n == 1 { "y" } else { "ies" }),
+        format!("beyond {} standard errors", c.tolerance),
+    )
 }

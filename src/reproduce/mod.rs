@@ -228,31 +228,10 @@ struct Figure {
 }
 
 fn z_curves(pts: &[PointResult], x: &str, group: &[&str]) -> Vec<svg::Curve> {
-    let mut out = Vec::new();
-    for (k, name) in [(0usize, "Z_A"), (1, "Z_B")] {
-        for s in derive::series(pts, x, group, |p| p.z.get(k).copied()) {
-            out.push(svg::Curve {
-                label: format!(
-                    "{name} {}",
-                    group
-                        .iter()
-                        .zip(&s.group)
-                        .map(|(g, v)| format!("{}={v}", short_key(g)))
-                        .collect::<Vec<_>>()
-                        .join(",")
-                ),
-                pts: s
-                    .x
-                    .iter()
-                    .zip(&s.y)
-                    .map(|(x, y)| (*x, y.value, y.stderr))
-                    .collect(),
-                dashed: false,
-                markers: true,
-            });
-        }
-    }
-    out
+    [(0usize, "Z_A"), (1, "Z_B")]
+        .into_iter()
+        .flat_map(|(k, name)| quantity_curves(pts, x, group, name, |p| p.z.get(k).copied()))
+        .collect()
 }
 
 fn quantity_curves(

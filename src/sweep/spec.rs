@@ -194,12 +194,9 @@ impl Sweep {
                 ))
             }
         };
-        if mpi_ranks > 1 && engine != crate::run::Which::Dem(crate::engines::Engine::Lammps) {
-            return Err(key_err(
-                "mpi_ranks",
-                format!("{mpi_ranks} MPI ranks need engine = \"lammps\""),
-            ));
-        }
+        engine
+            .check_mpi_ranks(mpi_ranks)
+            .map_err(|m| key_err("mpi_ranks", m))?;
         let scene_rel = string("scene")?
             .ok_or_else(|| key_err("scene", "missing: the base scene file".into()))?;
         let dir = path.parent().unwrap_or(Path::new("."));
