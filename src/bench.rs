@@ -74,13 +74,31 @@ pub fn machine() -> String {
     format!("{}; {} cores; single-threaded event loop", m.cpu, m.nproc)
 }
 
-/// Run the benchmark. `fig1b` is the reference scene; `max_n` caps the periodic sizes.
-pub fn run(fig1b: &Scene, max_n: usize, reps: usize, out: &Path) -> std::io::Result<Vec<Point>> {
+/// Label of a case as `--only` matches it: `case/n/queue`.
+fn label(case: &str, n: usize, q: QueueKind) -> String {
+    format!(
+        "{case}/{n}/{}",
+        if q == QueueKind::Tree { "tree" } else { "heap" }
+    )
+}
+
+/// Run the benchmark. `fig1b` is the reference scene; `max_n` caps the periodic sizes;
+/// `only` keeps the cases whose [`label`] contains it.
+pub fn run(
+    fig1b: &Scene,
+    max_n: usize,
+    reps: usize,
+    only: Option<&str>,
+    out: &Path,
+) -> std::io::Result<Vec<Point>> {
     let mut pts = Vec::new();
     let mut f = fig1b.clone();
     f.name = "fig1b".into();
+    let wanted = |case: &str, n: usize, q| only.is_none_or(|o| label(case, n, q).contains(o));
     for q in [QueueKind::Tree, QueueKind::Heap] {
-        pts.push(measure(&f, q, 2_000_000, 3_000_000, reps));
+        if wanted("fig1b", f.n_total(), q) {
+            pts.push(measure(&f, q, 2_000_000, 3_000_000, reps));
+        }
     }
     for &eta in &[0.3, 0.7] {
         let mut n = 1000;
@@ -92,7 +110,7 @@ pub fn run(fig1b: &Scene, max_n: usize, reps: usize, out: &Path) -> std::io::Res
             } else {
                 &[QueueKind::Tree]
             };
-            for &q in queues {
+            for &q in queues.iter().filter(|&&q| wanted(&s.name, n, q)) {
                 let warm = (2 * n as u64).max(500_000);
                 pts.push(measure(&s, q, warm, 3_000_000.max(n as u64 * 3), reps));
             }

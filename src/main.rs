@@ -65,6 +65,10 @@ enum Cmd {
         /// Repetitions per point (the median is reported)
         #[arg(long, default_value_t = 3)]
         reps: usize,
+        /// Only the cases whose label (`fig1b`, `elastic-periodic-0.7/1000000`, `…/heap`)
+        /// contains this text; the CSV then holds only them
+        #[arg(long, value_name = "TEXT")]
+        only: Option<String>,
     },
     /// Run the EDMD, LAMMPS and LIGGGHTS on one scene, compare them and write a report.
     /// Exit code 0: all agree; 1: a discrepancy; 2: an error.
@@ -402,7 +406,12 @@ fn real_main(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Cmd::Bench { out, max_n, reps } => {
+        Cmd::Bench {
+            out,
+            max_n,
+            reps,
+            only,
+        } => {
             let fig = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("reference/scenes/fig1b.toml");
             let fig = if fig.exists() {
                 fig
@@ -410,7 +419,7 @@ fn real_main(cli: Cli) -> Result<()> {
                 PathBuf::from("reference/scenes/fig1b.toml")
             };
             let sc = Scene::load(&fig, &[])?;
-            let pts = nutcracker::bench::run(&sc, max_n, reps, &out)?;
+            let pts = nutcracker::bench::run(&sc, max_n, reps, only.as_deref(), &out)?;
             println!("{}", nutcracker::bench::machine());
             for p in pts {
                 println!(

@@ -17,7 +17,7 @@
 use super::queue::{Queue, QueueKind};
 use super::{EngineError, RunStats};
 use crate::observe::Frame;
-use crate::physics::roots::{self, NEVER};
+use crate::physics::roots::{self, Earliest, NEVER};
 use crate::physics::{pair_impulse, FloorMotion};
 use crate::scene::{Scene, Top};
 
@@ -492,36 +492,49 @@ impl<
     }
 
     // ---- prediction ----
-    /// Earliest collision of disk i (already at `now`) with disks in cell c; updates best.
+    /// Offer the collision of disk i (already at `now`) with disk j to `best`.
     #[inline(always)]
-    fn scan_cell(&self, i: usize, di: &Disk, c: u32, best: &mut (f64, u32)) {
-        debug_assert!((c as usize) < self.head.len());
-        // SAFETY: cells come from `stencil`, always < nx·nz = head.len().
-        let mut j = unsafe { *self.head.get_unchecked(c as usize) };
-        while j != NONE {
-            let ju = j as usize;
-            debug_assert!(ju < self.n);
-            // SAFETY: cell lists only ever hold disk indices < n.
-            let dj = unsafe { self.d.get_unchecked(ju) };
-            if ju != i {
-                let (xj, zj, vxj, vzj) = self.state(dj, self.now);
-                let (dx, dz) = self.min_image(xj - di.x, zj - di.z);
-                let s2 = self.sig2_of(di.sp, dj.sp);
-                let t = if REST && (di.resting || dj.resting) {
-                    let q = 0.5 * (self.acc_of(ju) - self.acc_of(i));
-                    let horizon = if W == W_BIPARABOLIC {
-                        self.next_phase - self.now
-                    } else {
-                        NEVER
-                    };
-                    roots::pair_time_accel(dx, dz, vxj - di.vx, vzj - di.vz, q, s2, horizon)
-                } else {
-                    roots::pair_time(dx, dz, vxj - di.vx, vzj - di.vz, s2)
-                };
-                keep_earlier(best, t, j);
-            }
-            j = dj.next;
+    fn offer(&self, i: usize, di: &Disk, j: u32, best: &mut Earliest) {
+        let ju = j as usize;
+        debug_assert!(ju < self.n);
+        // SAFETY: cell lists only ever hold disk indices < n.
+        let dj = unsafe { self.d.get_unchecked(ju) };
+        let (xj, zj, vxj, vzj) = self.state(dj, self.now);
+        let (dx, dz) = self.min_image(xj - di.x, zj - di.z);
+        let s2 = self.sig2_of(di.sp, dj.sp);
+        if REST && (di.resting || dj.resting) {
+            let q = 0.5 * (self.acc_of(ju) - self.acc_of(i));
+            let horizon = if W == W_BIPARABOLIC {
+                self.next_phase - self.now
+            } else {
+                NEVER
+            };
+            let t = roots::pair_time_accel(dx, dz, vxj - di.vx, vzj - di.vz, q, s2, horizon);
+            best.offer_time(t, j);
+        } else {
+            best.offer_pair(dx, dz, vxj - di.vx, vzj - di.vz, s2, j);
         }
+    }
+
+    /// Earliest collision of disk i (already at `now`) with the disks in `cells`, or
+    /// `seed` if that is earlier.
+    #[inline(always)]
+    fn scan_cells(&self, i: usize, cells: &[u32], seed: Earliest) -> Earliest {
+        let di = self.d[i];
+        let mut best = seed;
+        for &c in cells {
+            debug_assert!((c as usize) < self.head.len());
+            // SAFETY: cells come from `stencil`, always < nx·nz = head.len().
+            let mut j = unsafe { *self.head.get_unchecked(c as usize) };
+            while j != NONE {
+                if j as usize != i {
+                    self.offer(i, &di, j, &mut best);
+                }
+                // SAFETY: cell lists only ever hold disk indices < n.
+                j = unsafe { self.d.get_unchecked(j as usize) }.next;
+            }
+        }
+        best
     }
 
     /// Row offsets (hashed row × nx) and columns of the 3×3 block around disk i's cell,
@@ -540,16 +553,15 @@ impl<
         ([down, base, up], [left, col, right])
     }
 
-    fn predict_pairs_all(&self, i: usize) -> (f64, u32) {
+    fn predict_pairs_all(&self, i: usize) -> Earliest {
         let (rows, cols) = self.stencil(i);
-        let di = self.d[i];
-        let mut best = (NEVER, NONE);
-        for r in rows {
-            for c in cols {
-                self.scan_cell(i, &di, r + c, &mut best);
+        let mut cells = [0u32; 9];
+        for (k, r) in rows.iter().enumerate() {
+            for (l, c) in cols.iter().enumerate() {
+                cells[3 * k + l] = r + c;
             }
         }
-        best
+        self.scan_cells(i, &cells, Earliest::never())
     }
 
     /// Earliest non-pair event of disk i (at `now`): cell crossing, floor, ceiling.
@@ -660,7 +672,8 @@ impl<
     }
 
     fn predict_full(&mut self, i: usize) {
-        let (tp, j) = self.predict_pairs_all(i);
+        let best = self.predict_pairs_all(i);
+        let (tp, j) = (best.time(), best.who);
         let (to, k) = self.predict_other(i);
         let now = self.now;
         self.ev[i] = Ev {
@@ -869,32 +882,32 @@ impl<
         let e = self.ev[i];
         let valid = e.partner != NONE && self.d[e.partner as usize].ctr == e.pctr;
         let (to, k) = self.predict_other(i);
-        let mut best = if valid {
-            (e.tp - self.now, e.partner)
-        } else {
-            (NEVER, NONE)
-        };
-        if valid || e.partner == NONE {
+        let best = if valid || e.partner == NONE {
+            let seed = if valid {
+                Earliest::at(e.tp - self.now, e.partner)
+            } else {
+                Earliest::never()
+            };
             let (rows, cols) = self.stencil(i);
-            let di = self.d[i];
-            for s in 0..3 {
-                let nc = if dc != 0 {
+            let mut cells = [0u32; 3];
+            for (s, c) in cells.iter_mut().enumerate() {
+                *c = if dc != 0 {
                     rows[s] + cols[(dc + 1) as usize]
                 } else {
                     rows[(dr + 1) as usize] + cols[s]
                 };
-                self.scan_cell(i, &di, nc, &mut best);
             }
+            self.scan_cells(i, &cells, seed)
         } else {
-            best = self.predict_pairs_all(i);
-        }
+            self.predict_pairs_all(i)
+        };
         let now = self.now;
         self.ev[i] = Ev {
-            tp: now + best.0,
+            tp: now + best.time(),
             to: now + to,
-            partner: best.1,
-            pctr: if best.1 != NONE {
-                self.d[best.1 as usize].ctr
+            partner: best.who,
+            pctr: if best.who != NONE {
+                self.d[best.who as usize].ctr
             } else {
                 0
             },
@@ -1117,26 +1130,6 @@ impl<
             )));
         }
         Ok(mo)
-    }
-}
-
-/// `best = (t, j)` if t is earlier. Done with masks on x86-64: which candidate wins is
-/// data the branch predictor cannot learn, and the compiler would emit a branch.
-#[inline(always)]
-fn keep_earlier(best: &mut (f64, u32), t: f64, j: u32) {
-    #[cfg(target_arch = "x86_64")]
-    // SAFETY: SSE2 is always available on x86-64; these are plain register operations.
-    unsafe {
-        use std::arch::x86_64::*;
-        let (tv, bv) = (_mm_set_sd(t), _mm_set_sd(best.0));
-        let m = _mm_cmplt_sd(tv, bv);
-        best.0 = _mm_cvtsd_f64(_mm_or_pd(_mm_and_pd(m, tv), _mm_andnot_pd(m, bv)));
-        let mi = _mm_cvtsi128_si32(_mm_castpd_si128(m)) as u32;
-        best.1 = (j & mi) | (best.1 & !mi);
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    if t < best.0 {
-        *best = (t, j);
     }
 }
 

@@ -41,6 +41,97 @@ pub fn pair_time(dx: f64, dz: f64, vx: f64, vz: f64, sig2: f64) -> f64 {
     pair_time_branchy(dx, dz, vx, vz, sig2)
 }
 
+/// The earliest pair event found so far in a neighbour scan, held as the fraction
+/// `num / den` (den ≥ 0; "never" is 1/0): a candidate is compared by cross-multiplying,
+/// so a scan divides once, for the winner, instead of once per candidate (the divider
+/// was the bottleneck of the scan). The winner's time is `c / (sqrt(b² − ac) − b)` as in
+/// [`pair_time`], bit for bit; only near-ties may pick the other of two partners.
+#[derive(Clone, Copy, Debug)]
+pub struct Earliest {
+    pub num: f64,
+    pub den: f64,
+    pub who: u32,
+}
+
+impl Earliest {
+    /// Nothing found yet (`who` = u32::MAX).
+    #[inline(always)]
+    pub fn never() -> Self {
+        Earliest {
+            num: 1.0,
+            den: 0.0,
+            who: u32::MAX,
+        }
+    }
+    /// A known event at time t from now (NEVER allowed).
+    #[inline(always)]
+    pub fn at(t: f64, who: u32) -> Self {
+        if t < NEVER {
+            Earliest {
+                num: t,
+                den: 1.0,
+                who,
+            }
+        } else {
+            Earliest {
+                who,
+                ..Self::never()
+            }
+        }
+    }
+    /// Time from now (NEVER if none).
+    #[inline(always)]
+    pub fn time(&self) -> f64 {
+        self.num / self.den
+    }
+    /// Offer an event at time t (any solver); kept if strictly earlier.
+    #[inline(always)]
+    pub fn offer_time(&mut self, t: f64, who: u32) {
+        let c = Self::at(t, who);
+        if c.num * self.den < self.num * c.den {
+            *self = c;
+        }
+    }
+    /// Offer the pair of [`pair_time`]'s arguments; kept if strictly earlier (so among
+    /// equal times the first offered wins).
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    pub fn offer_pair(&mut self, dx: f64, dz: f64, vx: f64, vz: f64, sig2: f64, who: u32) {
+        use std::arch::x86_64::*;
+        let b = dx * vx + dz * vz;
+        let c = dx * dx + dz * dz - sig2;
+        let a = vx * vx + vz * vz;
+        let disc = b * b - a * c;
+        // Rules of `pair_time`: receding or missing → never; overlapping (c ≤ 0, then
+        // disc ≥ b² > 0) → 0 = max(c, 0)/den; else c/den with den = sqrt(disc) − b > 0.
+        // SAFETY: SSE2 is always available on x86-64; these are plain register operations.
+        unsafe {
+            let (bv, cv, dv) = (_mm_set_sd(b), _mm_set_sd(c), _mm_set_sd(disc));
+            let zero = _mm_setzero_pd();
+            let never = _mm_or_pd(_mm_cmpge_sd(bv, zero), _mm_cmple_sd(dv, zero));
+            let den = _mm_sub_sd(_mm_sqrt_sd(dv, dv), bv);
+            let num = _mm_max_sd(cv, zero);
+            let num = _mm_or_pd(
+                _mm_and_pd(never, _mm_set_sd(1.0)),
+                _mm_andnot_pd(never, num),
+            );
+            let den = _mm_andnot_pd(never, den);
+            let (bn, bd) = (_mm_set_sd(self.num), _mm_set_sd(self.den));
+            let win = _mm_cmplt_sd(_mm_mul_sd(num, bd), _mm_mul_sd(bn, den));
+            self.num = _mm_cvtsd_f64(_mm_or_pd(_mm_and_pd(win, num), _mm_andnot_pd(win, bn)));
+            self.den = _mm_cvtsd_f64(_mm_or_pd(_mm_and_pd(win, den), _mm_andnot_pd(win, bd)));
+            let m = _mm_cvtsi128_si32(_mm_castpd_si128(win)) as u32;
+            self.who = (who & m) | (self.who & !m);
+        }
+    }
+    /// Portable form of the x86-64 `offer_pair`.
+    #[cfg(not(target_arch = "x86_64"))]
+    #[inline(always)]
+    pub fn offer_pair(&mut self, dx: f64, dz: f64, vx: f64, vz: f64, sig2: f64, who: u32) {
+        self.offer_time(pair_time_branchy(dx, dz, vx, vz, sig2), who);
+    }
+}
+
 /// The reference form of [`pair_time`]; the x86-64 one is tested against it.
 #[inline(always)]
 pub fn pair_time_branchy(dx: f64, dz: f64, vx: f64, vz: f64, sig2: f64) -> f64 {
@@ -356,6 +447,51 @@ mod tests {
                 pair_time_branchy(v[0], v[1], v[2], v[3], s2),
             );
             assert!(t0.to_bits() == t1.to_bits(), "{v:?} {s2}: {t0} vs {t1}");
+            // The division-free form gives the same time for one candidate (non-finite
+            // input: never, where the reference may give NaN).
+            let mut e = Earliest::never();
+            e.offer_pair(v[0], v[1], v[2], v[3], s2, 7);
+            if v.iter().all(|x| x.is_finite()) {
+                assert!(
+                    e.time().to_bits() == t1.to_bits(),
+                    "{v:?} {s2}: {} vs {t1}",
+                    e.time()
+                );
+                assert_eq!(e.who == 7, t1 < NEVER, "{v:?}");
+            } else {
+                assert!(
+                    e.time() == NEVER || e.time().to_bits() == t1.to_bits(),
+                    "{v:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn earliest_keeps_the_minimum_of_a_scan() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+        for _ in 0..20_000 {
+            let mut e = Earliest::at(rng.gen_range(0.0..3.0), 99);
+            let mut want = (e.time(), 99);
+            for j in 0..rng.gen_range(0..12) {
+                let v: [f64; 4] = std::array::from_fn(|_| rng.gen_range(-3.0..3.0));
+                e.offer_pair(v[0], v[1], v[2], v[3], 1.0, j);
+                let t = pair_time_branchy(v[0], v[1], v[2], v[3], 1.0);
+                if t < want.0 {
+                    want = (t, j);
+                }
+            }
+            // Cross-multiplied comparisons may order a near-tie the other way.
+            assert!(
+                (e.time() - want.0).abs() <= 1e-12 * want.0.max(1.0),
+                "{} vs {}",
+                e.time(),
+                want.0
+            );
+            if e.who != want.1 {
+                assert!((e.time() - want.0).abs() <= 1e-12 * want.0.max(1.0));
+            }
         }
     }
 
