@@ -658,15 +658,15 @@ impl<
     /// Earliest non-pair event of disk i (at `now`): cell crossing, floor, ceiling.
     fn predict_other(&self, i: usize) -> (f64, u8) {
         let d = self.d[i];
-        let mut best = (NEVER, K_NONE);
-        // x crossings (straight in x).
-        if d.vx > 0.0 {
-            let edge = (d.col + 1) as f64 * self.hx;
-            best = (((edge - d.x) / d.vx).max(0.0), K_XP);
-        } else if d.vx < 0.0 {
-            let edge = d.col as f64 * self.hx;
-            best = (((edge - d.x) / d.vx).max(0.0), K_XM);
-        }
+        // Crossing times are computed without branches: the signs of vx and vz are data
+        // the branch predictor cannot learn (vx == 0: never crosses in x).
+        let right = d.vx > 0.0;
+        let edge = (d.col + right as u32) as f64 * self.hx;
+        let tx = ((edge - d.x) / d.vx).max(0.0);
+        let mut best = (
+            if d.vx == 0.0 { NEVER } else { tx },
+            if right { K_XP } else { K_XM },
+        );
         if REST && d.resting {
             return best; // rides the floor: stays in row 0, no floor event
         }
@@ -678,26 +678,31 @@ impl<
         let zhi = zlo + self.hz;
         let bottom = W != W_PERIODIC && d.row == 0;
         if G {
-            // Up: first root of z + vz t − g t²/2 = zhi.
-            if d.vz > 0.0 {
-                let gap = zhi - d.z;
-                let disc = d.vz * d.vz - 2.0 * self.g * gap;
-                if gap <= 0.0 {
-                    best = min_ev(best, (0.0, K_ZP));
-                } else if disc >= 0.0 {
-                    best = min_ev(best, (2.0 * gap / (d.vz + disc.sqrt()), K_ZP));
-                }
-            }
-            if !bottom {
-                // Down: the later root of z + vz t − g t²/2 = zlo (always exists).
-                let disc = d.vz * d.vz + 2.0 * self.g * (d.z - zlo);
-                let t = if disc <= 0.0 {
-                    0.0
-                } else {
-                    ((d.vz + disc.sqrt()) / self.g).max(0.0)
-                };
-                best = min_ev(best, (t, K_ZM));
-            }
+            // Up: first root of z + vz t − g t²/2 = zhi, if the disk gets there (then it
+            // comes before any down crossing); else down: the later root of the same at
+            // zlo (always exists). Both are computed, one is kept.
+            let gap = zhi - d.z;
+            let disc_up = d.vz * d.vz - 2.0 * self.g * gap;
+            let t_up = if gap <= 0.0 {
+                0.0
+            } else {
+                2.0 * gap / (d.vz + disc_up.sqrt())
+            };
+            let up = d.vz > 0.0 && (gap <= 0.0 || disc_up >= 0.0);
+            let disc_dn = d.vz * d.vz + 2.0 * self.g * (d.z - zlo);
+            let t_dn = if disc_dn <= 0.0 {
+                0.0
+            } else {
+                ((d.vz + disc_dn.sqrt()) / self.g).max(0.0)
+            };
+            let tz = if up {
+                t_up
+            } else if bottom {
+                NEVER
+            } else {
+                t_dn
+            };
+            best = min_ev(best, (tz, if up { K_ZP } else { K_ZM }));
         } else if d.vz > 0.0 {
             best = min_ev(best, (((zhi - d.z) / d.vz).max(0.0), K_ZP));
         } else if d.vz < 0.0 && !bottom {
