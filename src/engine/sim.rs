@@ -688,20 +688,16 @@ impl<
             } else {
                 2.0 * gap / (d.vz + disc_up.sqrt())
             };
-            let up = d.vz > 0.0 && (gap <= 0.0 || disc_up >= 0.0);
+            // `&`/`|`, not `&&`/`||`: no short-circuit branches.
+            let up = (d.vz > 0.0) & ((gap <= 0.0) | (disc_up >= 0.0));
             let disc_dn = d.vz * d.vz + 2.0 * self.g * (d.z - zlo);
             let t_dn = if disc_dn <= 0.0 {
                 0.0
             } else {
                 ((d.vz + disc_dn.sqrt()) / self.g).max(0.0)
             };
-            let tz = if up {
-                t_up
-            } else if bottom {
-                NEVER
-            } else {
-                t_dn
-            };
+            let t_dn = if bottom { NEVER } else { t_dn };
+            let tz = if up { t_up } else { t_dn };
             best = min_ev(best, (tz, if up { K_ZP } else { K_ZM }));
         } else if d.vz > 0.0 {
             best = min_ev(best, (((zhi - d.z) / d.vz).max(0.0), K_ZP));
