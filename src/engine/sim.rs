@@ -32,35 +32,6 @@ pub const W_BIPARABOLIC: u8 = 3;
 
 const NONE: u32 = u32::MAX;
 
-/// Members of a cell kept inline; the rest go to the cell's overflow list.
-const CAP: usize = 4;
-/// `Disk::slot` of a disk on a cell's overflow list.
-const OVER: u8 = u8::MAX;
-
-/// A cell of the grid. Its first `CAP` members sit in `slot`, so a neighbour scan
-/// gathers a cell with one fixed-size copy and no loop: walking a linked list per cell
-/// mispredicted the loop's exit once per cell, 5.5 times per event in fig1b (callgrind
-/// branch simulation), the largest single cost of the event loop. Equal disks in a
-/// σ-cell number at most 4 (a fifth needs a side of √2 σ); more (a cell shared by hashed
-/// rows, small disks in a large disk's cell) are threaded through `Disk::next`/`prev`.
-#[derive(Clone, Copy, Debug)]
-#[repr(C)]
-struct Cell {
-    slot: [u32; CAP],
-    count: u32,
-    over: u32,
-}
-
-impl Default for Cell {
-    fn default() -> Self {
-        Cell {
-            slot: [0; CAP],
-            count: 0,
-            over: NONE,
-        }
-    }
-}
-
 // Non-pair event kinds.
 const K_NONE: u8 = 0;
 const K_XM: u8 = 1;
@@ -87,12 +58,10 @@ struct Disk {
     row: i32,
     col: u32,
     cell: u32,
-    /// Next disk on the cell's overflow list (NONE ends it).
+    /// Next disk in the same cell (NONE ends the list).
     next: u32,
     sp: u8,
     resting: bool,
-    /// Index in the cell's inline slots, or OVER.
-    slot: u8,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -137,9 +106,8 @@ pub struct Sim<
     d: Vec<Disk>,
     ev: Vec<Ev>,
     q: Queue,
-    /// Previous disk on the overflow list (NONE for its first).
     prev: Vec<u32>,
-    cells: Vec<Cell>,
+    head: Vec<u32>,
     last: Vec<f64>,
     // Species tables (ns × ns flattened) and constants for one species.
     ns: usize,
@@ -269,7 +237,7 @@ impl<
             ],
             q: Queue::new(opts.queue, n + 1),
             prev: vec![NONE; n],
-            cells: vec![Cell::default(); ncell],
+            head: vec![NONE; ncell],
             last: if TC {
                 vec![f64::NEG_INFINITY; n]
             } else {
@@ -340,7 +308,6 @@ impl<
                 next: NONE,
                 sp: init.species[i],
                 resting: false,
-                slot: OVER,
             };
             if !(x.is_finite() && z.is_finite() && init.vx[i].is_finite() && init.vz[i].is_finite())
             {
@@ -422,66 +389,24 @@ impl<
         (hr * self.nx + col as usize) as u32
     }
     fn link(&mut self, i: usize, c: u32) {
-        let cell = &mut self.cells[c as usize];
-        let k = cell.count as usize;
-        cell.count += 1;
-        if k < CAP {
-            cell.slot[k] = i as u32;
-            self.d[i].slot = k as u8;
-        } else {
-            let h = cell.over;
-            cell.over = i as u32;
-            self.d[i].slot = OVER;
-            self.d[i].next = h;
-            self.prev[i] = NONE;
-            if h != NONE {
-                self.prev[h as usize] = i as u32;
-            }
+        let h = self.head[c as usize];
+        self.d[i].next = h;
+        self.prev[i] = NONE;
+        if h != NONE {
+            self.prev[h as usize] = i as u32;
         }
+        self.head[c as usize] = i as u32;
     }
-    /// Take disk i off the overflow list of its cell.
-    fn unlink_over(&mut self, i: usize) {
+    fn unlink(&mut self, i: usize) {
         let (p, nx) = (self.prev[i], self.d[i].next);
         if p != NONE {
             self.d[p as usize].next = nx;
         } else {
-            self.cells[self.d[i].cell as usize].over = nx;
+            self.head[self.d[i].cell as usize] = nx;
         }
         if nx != NONE {
             self.prev[nx as usize] = p;
         }
-    }
-    fn unlink(&mut self, i: usize) {
-        let c = self.d[i].cell as usize;
-        let k = self.d[i].slot;
-        if k == OVER {
-            self.unlink_over(i);
-        } else {
-            // Fill the hole with an overflow member, else with the last inline one.
-            let m = if self.cells[c].count as usize > CAP {
-                let m = self.cells[c].over as usize;
-                self.unlink_over(m);
-                m
-            } else {
-                self.cells[c].slot[self.cells[c].count as usize - 1] as usize
-            };
-            self.cells[c].slot[k as usize] = m as u32;
-            self.d[m].slot = k;
-        }
-        self.cells[c].count -= 1;
-    }
-    /// Member `k` of cell c, for `k < count` (inline slots first, then the overflow list
-    /// from `*cursor`, which starts at NONE).
-    fn member(&self, c: usize, k: usize, cursor: &mut u32) -> usize {
-        if k < CAP {
-            return self.cells[c].slot[k] as usize;
-        }
-        *cursor = if k == CAP {
-            self.cells[c].over
-        } else {
-            self.d[*cursor as usize].next
-        };
-        *cursor as usize
     }
 
     // ---- floor ----
@@ -592,37 +517,21 @@ impl<
     }
 
     /// Earliest collision of disk i (already at `now`) with the disks in `cells`, or
-    /// `seed` if that is earlier. The inline members of all cells are gathered first
-    /// (fixed-size copies, no branches) and solved in one loop; disk i itself may be
-    /// among them and is harmless: at zero separation and relative velocity b = 0, so
-    /// the pair "recedes" and never collides.
+    /// `seed` if that is earlier.
     #[inline(always)]
-    fn scan_cells<const M: usize>(&self, i: usize, cells: &[u32; M], seed: Earliest) -> Earliest {
-        const { assert!(M <= 9) };
+    fn scan_cells(&self, i: usize, cells: &[u32], seed: Earliest) -> Earliest {
         let di = self.d[i];
         let mut best = seed;
-        let mut buf = [0u32; 9 * CAP];
-        let mut w = 0;
-        let mut over = false;
         for &c in cells {
-            debug_assert!((c as usize) < self.cells.len());
-            // SAFETY: cells come from `stencil`, always < nx·nz = cells.len().
-            let cell = unsafe { self.cells.get_unchecked(c as usize) };
-            // SAFETY: w ≤ CAP·(cells done so far) ≤ CAP·(M − 1), so the copy fits.
-            unsafe { buf.get_unchecked_mut(w..w + CAP) }.copy_from_slice(&cell.slot);
-            w += (cell.count as usize).min(CAP);
-            over |= cell.count as usize > CAP;
-        }
-        for &j in &buf[..w] {
-            self.offer(i, &di, j, &mut best);
-        }
-        if over {
-            for &c in cells {
-                let mut j = self.cells[c as usize].over;
-                while j != NONE {
+            debug_assert!((c as usize) < self.head.len());
+            // SAFETY: cells come from `stencil`, always < nx·nz = head.len().
+            let mut j = unsafe { *self.head.get_unchecked(c as usize) };
+            while j != NONE {
+                if j as usize != i {
                     self.offer(i, &di, j, &mut best);
-                    j = self.d[j as usize].next;
                 }
+                // SAFETY: cell lists only ever hold disk indices < n.
+                j = unsafe { self.d.get_unchecked(j as usize) }.next;
             }
         }
         best
@@ -1043,11 +952,11 @@ impl<
         let can_rest = self.g + a > 0.0;
         // Only disks in the bottom row can meet the floor before crossing into it.
         for col in 0..self.nx {
-            let c = self.cell_of(0, col as u32) as usize;
-            // Processing a disk changes no cell's membership.
-            let mut cursor = NONE;
-            for k in 0..self.cells[c].count as usize {
-                let i = self.member(c, k, &mut cursor);
+            let c = self.cell_of(0, col as u32);
+            let mut j = self.head[c as usize];
+            while j != NONE {
+                let i = j as usize;
+                j = self.d[i].next;
                 if self.d[i].row != 0 {
                     continue;
                 }
@@ -1132,10 +1041,9 @@ impl<
             let si = self.d[i].sp;
             for r in rows {
                 for c in cols {
-                    let cell = (r + c) as usize;
-                    let mut cursor = NONE;
-                    for k in 0..self.cells[cell].count as usize {
-                        let ju = self.member(cell, k, &mut cursor);
+                    let mut j = self.head[(r + c) as usize];
+                    while j != NONE {
+                        let ju = j as usize;
                         if ju > i {
                             let (xj, zj) = pos[ju];
                             let (dx, dz) = self.min_image(xj - xi, zj - zi);
@@ -1150,6 +1058,7 @@ impl<
                                 }
                             }
                         }
+                        j = self.d[ju].next;
                     }
                 }
             }
@@ -1343,8 +1252,7 @@ impl<
         self.d.capacity() * std::mem::size_of::<Disk>()
             + self.ev.capacity() * std::mem::size_of::<Ev>()
             + self.q.bytes()
-            + self.prev.capacity() * 4
-            + self.cells.capacity() * std::mem::size_of::<Cell>()
+            + (self.prev.capacity() + self.head.capacity()) * 4
             + self.last.capacity() * 8
     }
     fn variant(&self) -> String {
