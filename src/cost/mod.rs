@@ -468,6 +468,9 @@ impl Ctx<'_> {
         let (Some(c), Some(w)) = (e.cpu_seconds, e.wall_seconds) else {
             return;
         };
+        // The CPU clock ticks every 10 ms: a shorter run (a fast probe) reads 0 and would
+        // estimate every run free; time it by the wall clock instead.
+        let c = if c < 0.01 { w } else { c };
         if e.method == "edmd" {
             let t = e.warmup + e.sampling;
             self.rates.edmd.push((e.n, c / t, w / t));

@@ -32,6 +32,27 @@ pub const W_BIPARABOLIC: u8 = 3;
 
 const NONE: u32 = u32::MAX;
 
+/// Members of a cell indexed inline (see [`Slots`]).
+const CAP: usize = 4;
+/// `Disk::slot` of a disk not in its cell's inline slots.
+const OVER: u8 = u8::MAX;
+/// Largest grid given inline slots: 20 bytes a cell must stay in the 2 MiB L2 of a core
+/// (beyond it the extra lines a scan reads cost more than the branches they save:
+/// η = 0.3, N = 10⁶ ran at 0.84 M/s with slots against 1.15 M/s without).
+const SLOTS_MAX_CELLS: usize = 50_000;
+
+/// The first `CAP` members of a cell, beside its linked list (which stays complete and
+/// authoritative). A scan gathers a cell's slots with one fixed-size copy and no loop:
+/// walking a list per cell mispredicted the loop's exit once per cell, 5.5 times per
+/// event in fig1b (callgrind's branch simulation). Equal disks in a σ-cell number at
+/// most 4 (a fifth needs a side of √2 σ); a fuller cell is walked as a list.
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C)]
+struct Slots {
+    slot: [u32; CAP],
+    count: u32,
+}
+
 // Non-pair event kinds.
 const K_NONE: u8 = 0;
 const K_XM: u8 = 1;
@@ -62,6 +83,8 @@ struct Disk {
     next: u32,
     sp: u8,
     resting: bool,
+    /// Index in the cell's inline slots, or OVER.
+    slot: u8,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -108,6 +131,8 @@ pub struct Sim<
     q: Queue,
     prev: Vec<u32>,
     head: Vec<u32>,
+    /// Inline slots per cell, for grids of at most SLOTS_MAX_CELLS cells (else empty).
+    slots: Vec<Slots>,
     last: Vec<f64>,
     // Species tables (ns × ns flattened) and constants for one species.
     ns: usize,
@@ -238,6 +263,11 @@ impl<
             q: Queue::new(opts.queue, n + 1),
             prev: vec![NONE; n],
             head: vec![NONE; ncell],
+            slots: if ncell <= SLOTS_MAX_CELLS {
+                vec![Slots::default(); ncell]
+            } else {
+                Vec::new()
+            },
             last: if TC {
                 vec![f64::NEG_INFINITY; n]
             } else {
@@ -308,6 +338,7 @@ impl<
                 next: NONE,
                 sp: init.species[i],
                 resting: false,
+                slot: OVER,
             };
             if !(x.is_finite() && z.is_finite() && init.vx[i].is_finite() && init.vz[i].is_finite())
             {
@@ -396,8 +427,38 @@ impl<
             self.prev[h as usize] = i as u32;
         }
         self.head[c as usize] = i as u32;
+        if let Some(sl) = self.slots.get_mut(c as usize) {
+            let k = sl.count as usize;
+            sl.count += 1;
+            self.d[i].slot = if k < CAP {
+                sl.slot[k] = i as u32;
+                k as u8
+            } else {
+                OVER
+            };
+        }
     }
     fn unlink(&mut self, i: usize) {
+        let c = self.d[i].cell as usize;
+        if !self.slots.is_empty() {
+            let k = self.d[i].slot;
+            let m = self.slots[c].count as usize;
+            if k != OVER {
+                // Fill the hole with a member outside the slots, else the last slot's.
+                let o = if m > CAP {
+                    let mut o = self.head[c];
+                    while self.d[o as usize].slot != OVER {
+                        o = self.d[o as usize].next;
+                    }
+                    o
+                } else {
+                    self.slots[c].slot[m - 1]
+                };
+                self.slots[c].slot[k as usize] = o;
+                self.d[o as usize].slot = k;
+            }
+            self.slots[c].count -= 1;
+        }
         let (p, nx) = (self.prev[i], self.d[i].next);
         if p != NONE {
             self.d[p as usize].next = nx;
@@ -519,22 +580,59 @@ impl<
     /// Earliest collision of disk i (already at `now`) with the disks in `cells`, or
     /// `seed` if that is earlier.
     #[inline(always)]
-    fn scan_cells(&self, i: usize, cells: &[u32], seed: Earliest) -> Earliest {
+    fn scan_cells<const M: usize>(&self, i: usize, cells: &[u32; M], seed: Earliest) -> Earliest {
+        const { assert!(M <= 9) };
         let di = self.d[i];
         let mut best = seed;
-        for &c in cells {
-            debug_assert!((c as usize) < self.head.len());
-            // SAFETY: cells come from `stencil`, always < nx·nz = head.len().
-            let mut j = unsafe { *self.head.get_unchecked(c as usize) };
-            while j != NONE {
-                if j as usize != i {
-                    self.offer(i, &di, j, &mut best);
-                }
-                // SAFETY: cell lists only ever hold disk indices < n.
-                j = unsafe { self.d.get_unchecked(j as usize) }.next;
+        if self.slots.is_empty() {
+            for &c in cells {
+                self.scan_list(i, &di, c, &mut best);
+            }
+            return best;
+        }
+        // Gather the slots of every cell holding at most CAP disks, then solve them in
+        // one loop; fuller cells are walked as lists. Disk i itself may be among the
+        // gathered and is harmless: at zero separation and relative velocity b = 0, so
+        // the pair "recedes" and never collides.
+        let mut buf = [0u32; 9 * CAP];
+        let mut w = 0;
+        let mut full = 0u32;
+        for (k, &c) in cells.iter().enumerate() {
+            debug_assert!((c as usize) < self.slots.len());
+            // SAFETY: cells come from `stencil`, always < nx·nz = slots.len(); w ≤
+            // CAP·(cells done) ≤ CAP·(M − 1), so the copy fits.
+            unsafe {
+                let sl = self.slots.get_unchecked(c as usize);
+                buf.get_unchecked_mut(w..w + CAP).copy_from_slice(&sl.slot);
+                let small = sl.count as usize <= CAP;
+                w += if small { sl.count as usize } else { 0 };
+                full |= (!small as u32) << k;
             }
         }
+        for &j in &buf[..w] {
+            self.offer(i, &di, j, &mut best);
+        }
+        while full != 0 {
+            let k = full.trailing_zeros() as usize;
+            full &= full - 1;
+            self.scan_list(i, &di, cells[k], &mut best);
+        }
         best
+    }
+
+    /// Offer every disk of cell c's list but i.
+    #[inline(always)]
+    fn scan_list(&self, i: usize, di: &Disk, c: u32, best: &mut Earliest) {
+        debug_assert!((c as usize) < self.head.len());
+        // SAFETY: cells come from `stencil`, always < nx·nz = head.len().
+        let mut j = unsafe { *self.head.get_unchecked(c as usize) };
+        while j != NONE {
+            if j as usize != i {
+                self.offer(i, di, j, best);
+            }
+            // SAFETY: cell lists only ever hold disk indices < n.
+            j = unsafe { self.d.get_unchecked(j as usize) }.next;
+        }
     }
 
     /// Row offsets (hashed row × nx) and columns of the 3×3 block around disk i's cell,
@@ -1082,6 +1180,44 @@ impl<
         (worst, what)
     }
 
+    /// The cell index is consistent: every disk is on the list of its cell, and the
+    /// inline slots hold exactly the first min(count, CAP) members, each knowing its slot.
+    fn check_cells(&self) -> Result<(), EngineError> {
+        let bad = |m: String| Err(EngineError::Invariant(format!("cell index: {m}")));
+        let mut seen = 0;
+        for c in 0..self.head.len() {
+            let mut members = Vec::new();
+            let mut j = self.head[c];
+            while j != NONE {
+                if self.d[j as usize].cell as usize != c {
+                    return bad(format!("disk {j} on the list of cell {c}"));
+                }
+                members.push(j);
+                j = self.d[j as usize].next;
+            }
+            seen += members.len();
+            if let Some(sl) = self.slots.get(c) {
+                if sl.count as usize != members.len() {
+                    return bad(format!("cell {c} counts {} of {}", sl.count, members.len()));
+                }
+                let inline = members.iter().filter(|&&j| self.d[j as usize].slot != OVER);
+                if inline.count() != members.len().min(CAP) {
+                    return bad(format!("cell {c} has the wrong number in its slots"));
+                }
+                for &j in &members {
+                    let k = self.d[j as usize].slot;
+                    if k != OVER && sl.slot[k as usize] != j {
+                        return bad(format!("disk {j} is not in slot {k} of cell {c}"));
+                    }
+                }
+            }
+        }
+        if seen != self.n {
+            return bad(format!("{seen} disks on the lists of {}", self.n));
+        }
+        Ok(())
+    }
+
     /// Full invariant check: finite values, no overlap beyond 1e-9 σ, none below the floor.
     pub fn check(&mut self) -> Result<f64, EngineError> {
         let mut vmax: f64 = 0.0;
@@ -1115,6 +1251,9 @@ impl<
                 self.now,
                 quantum / smin
             )));
+        }
+        if self.opts.strict {
+            self.check_cells()?;
         }
         let (mo, what) = self.worst_overlap();
         self.stats.max_overlap = self.stats.max_overlap.max(mo);
@@ -1253,6 +1392,7 @@ impl<
             + self.ev.capacity() * std::mem::size_of::<Ev>()
             + self.q.bytes()
             + (self.prev.capacity() + self.head.capacity()) * 4
+            + self.slots.capacity() * std::mem::size_of::<Slots>()
             + self.last.capacity() * 8
     }
     fn variant(&self) -> String {
