@@ -36,10 +36,12 @@ const NONE: u32 = u32::MAX;
 const CAP: usize = 4;
 /// `Disk::slot` of a disk not in its cell's inline slots.
 const OVER: u8 = u8::MAX;
-/// Largest grid given inline slots: 20 bytes a cell must stay in the 2 MiB L2 of a core
-/// (beyond it the extra lines a scan reads cost more than the branches they save:
-/// η = 0.3, N = 10⁶ ran at 0.84 M/s with slots against 1.15 M/s without).
-const SLOTS_MAX_CELLS: usize = 50_000;
+/// Largest grid given inline slots (20 bytes a cell, 100 KB here). Beyond it the slots
+/// compete with the disks for the caches and the branches they save no longer pay:
+/// measured side by side, η = 0.3 with 10⁴ disks (26 000 cells) ran at 2.40–2.50 M/s
+/// with lists against 2.37–2.41 M/s with slots, and 10⁶ disks at 0.84 M/s with slots
+/// against 1.15 M/s without.
+const SLOTS_MAX_CELLS: usize = 5_000;
 
 /// The first `CAP` members of a cell, beside its linked list (which stays complete and
 /// authoritative). A scan gathers a cell's slots with one fixed-size copy and no loop:
