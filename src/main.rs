@@ -390,6 +390,7 @@ fn real_main(cli: Cli) -> Result<()> {
                     queue,
                     check_every: check,
                     strict: check > 0,
+                    cell_slots: None,
                 },
                 dump_every: dump,
                 force,

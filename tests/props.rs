@@ -576,3 +576,48 @@ proptest! {
         }
     }
 }
+
+/// The inline cell slots (small grids) and the plain cell lists (large grids) are two
+/// indexes of the same cells: both must run clean under the strict checker (which also
+/// checks that the index is consistent), here on grids small enough for either. The
+/// mixture's 2.5σ cells hold more than four small disks, so the slots' overflow path
+/// runs too; the dense box fills σ-cells with up to four.
+#[test]
+fn cell_slots_and_cell_lists_both_run_clean() {
+    let large = Scene::load(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("reference/scenes/stress-large.toml"),
+        &[],
+    )
+    .unwrap();
+    let dense = Scene::from_str(
+        "version = 1\nname = \"dense\"\n[box]\nwidth = 26.0\nheight = 26.0\ntop = \"periodic\"\n[[species]]\nname = \"A\"\ncount = 600\ndiameter = 1.0\nmass = 1.0\nrestitution = 1.0\n[init]\nseed = 4\nspacing = 1.0\n[run]\nwarmup = 0.0\nsampling = 1.0\ninterval = 0.1\nblocks = 2\n",
+        "dense",
+        &[],
+    )
+    .unwrap();
+    for s in [&large, &dense] {
+        let f0 = engine::init::initial_state(s);
+        let mut rates = Vec::new();
+        for slots in [true, false] {
+            let opts = SimOptions {
+                check_every: 1000,
+                strict: true,
+                cell_slots: Some(slots),
+                ..SimOptions::default()
+            };
+            let mut sim = engine::build(s, &f0, opts).unwrap();
+            sim.run_events(200_000)
+                .unwrap_or_else(|e| panic!("{} with slots {slots}: {e}", s.name));
+            assert!(sim.check().unwrap() <= 1e-9);
+            let st = sim.stats();
+            rates.push(st.collisions as f64 / st.events.total() as f64);
+        }
+        // The same dynamics: the same share of the events are collisions.
+        assert!(
+            (rates[0] / rates[1] - 1.0).abs() < 0.05,
+            "{}: collisions per event {rates:?}",
+            s.name
+        );
+    }
+}

@@ -107,6 +107,9 @@ pub struct SimOptions {
     pub check_every: u64,
     /// Fail on an invariant violation (otherwise only record the worst overlap).
     pub strict: bool,
+    /// Index the first members of each cell inline (`Some(true)`), walk lists only
+    /// (`Some(false)`), or choose by the size of the grid (`None`; tests force each).
+    pub cell_slots: Option<bool>,
 }
 
 impl Default for SimOptions {
@@ -115,6 +118,7 @@ impl Default for SimOptions {
             queue: QueueKind::Tree,
             check_every: 0,
             strict: false,
+            cell_slots: None,
         }
     }
 }
@@ -265,7 +269,7 @@ impl<
             q: Queue::new(opts.queue, n + 1),
             prev: vec![NONE; n],
             head: vec![NONE; ncell],
-            slots: if ncell <= SLOTS_MAX_CELLS {
+            slots: if opts.cell_slots.unwrap_or(ncell <= SLOTS_MAX_CELLS) {
                 vec![Slots::default(); ncell]
             } else {
                 Vec::new()
