@@ -113,16 +113,13 @@ pub fn build(
         },
         _ => sim::W_STATIC,
     };
+    // Sizes or masses differ: every candidate pair looks up σ_ij. (Species that differ
+    // only in restitution, as in fig1b, look α_ij up at collisions only.)
     let mix = scene.species.len() > 1
         && scene.species.iter().any(|s| {
             let s0 = &scene.species[0];
             s.diameter != s0.diameter || s.mass != s0.mass
-        })
-        || !scene
-            .pair_restitution
-            .iter()
-            .flatten()
-            .all(|&a| a == scene.pair_restitution[0][0]);
+        });
     let inel = !scene.all_elastic() || scene.floor.as_ref().is_some_and(|f| f.restitution < 1.0);
     let tc = inel && scene.tc > 0.0;
     let rest = g && scene.floor.as_ref().is_some_and(|f| f.restitution < 1.0) && w != sim::W_SINE;

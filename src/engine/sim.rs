@@ -4,7 +4,9 @@
 //!
 //! - `G`: gravity (parabolic flight) or straight flight;
 //! - `W`: z boundary — [`W_PERIODIC`], [`W_STATIC`], [`W_SINE`], [`W_BIPARABOLIC`];
-//! - `MIX`: more than one species (per-pair lookups of σ_ij, α_ij, masses);
+//! - `MIX`: species of different sizes or masses (per-pair lookups of σ_ij and masses
+//!   for every candidate pair); species that differ only in restitution (fig1b) look
+//!   α_ij up at collisions only;
 //! - `INEL`: some restitution below 1; `TC`: the TC collapse cure (Luding & McNamara);
 //! - `REST`: disks may come to rest on an inelastic floor (exact treatment).
 //!
@@ -152,6 +154,8 @@ pub struct Sim<
     s20: f64,
     s0: f64,
     a0: f64,
+    /// All pairs have restitution a0 (no α lookup at collisions).
+    alpha_uniform: bool,
     g: f64,
     tc: f64,
     rest_time: f64,
@@ -285,6 +289,7 @@ impl<
             s20: sig2[0],
             s0: sig[0],
             a0: alpha[0],
+            alpha_uniform: alpha.iter().all(|&a| a == alpha[0]),
             mass,
             rad,
             sig2,
@@ -412,10 +417,10 @@ impl<
     fn alpha_of(&self, a: u8, b: u8) -> f64 {
         if !INEL {
             1.0
-        } else if MIX {
-            self.alpha[a as usize * self.ns + b as usize]
-        } else {
+        } else if self.alpha_uniform {
             self.a0
+        } else {
+            self.alpha[a as usize * self.ns + b as usize]
         }
     }
 
@@ -1404,8 +1409,13 @@ impl<
     fn variant(&self) -> String {
         let w = ["periodic", "static", "sine", "biparabolic"][W as usize];
         format!(
-            "gravity={G} floor={w} species={} inelastic={INEL} tc={TC} rest={REST}",
-            if MIX { "many" } else { "one" }
+            "gravity={G} floor={w} species={} sizes={} inelastic={INEL} tc={TC} rest={REST}",
+            if MIX || !self.alpha_uniform {
+                "many"
+            } else {
+                "one"
+            },
+            if MIX { "mixed" } else { "equal" }
         )
     }
 }
