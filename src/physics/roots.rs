@@ -41,15 +41,16 @@ pub fn pair_time(dx: f64, dz: f64, vx: f64, vz: f64, sig2: f64) -> f64 {
     pair_time_branchy(dx, dz, vx, vz, sig2)
 }
 
-/// The earliest pair event found so far in a neighbour scan, held as the fraction
-/// `num / den` (den ≥ 0; "never" is 1/0): a candidate is compared by cross-multiplying,
-/// so a scan divides once, for the winner, instead of once per candidate (the divider
-/// was the bottleneck of the scan). The winner's time is `c / (sqrt(b² − ac) − b)` as in
-/// [`pair_time`], bit for bit; only near-ties may pick the other of two partners.
+/// The earliest pair event found so far in a neighbour scan: its time from now and the
+/// partner (u32::MAX if none).
+///
+/// (Comparing candidates as fractions, to divide once per scan instead of once per
+/// candidate, was tried: the multiply–compare chain through the running best is longer
+/// than one compare, and with the inline cell slots fig1b ran at 2.78–2.80 M collisions/s
+/// with it against 2.85–2.86 M/s with a division per candidate.)
 #[derive(Clone, Copy, Debug)]
 pub struct Earliest {
-    pub num: f64,
-    pub den: f64,
+    pub t: f64,
     pub who: u32,
 }
 
@@ -58,77 +59,44 @@ impl Earliest {
     #[inline(always)]
     pub fn never() -> Self {
         Earliest {
-            num: 1.0,
-            den: 0.0,
+            t: NEVER,
             who: u32::MAX,
         }
     }
     /// A known event at time t from now (NEVER allowed).
     #[inline(always)]
     pub fn at(t: f64, who: u32) -> Self {
-        if t < NEVER {
-            Earliest {
-                num: t,
-                den: 1.0,
-                who,
-            }
-        } else {
-            Earliest {
-                who,
-                ..Self::never()
-            }
-        }
+        Earliest { t, who }
     }
     /// Time from now (NEVER if none).
     #[inline(always)]
     pub fn time(&self) -> f64 {
-        self.num / self.den
+        self.t
     }
-    /// Offer an event at time t (any solver); kept if strictly earlier.
+    /// Offer an event at time t (any solver); kept if strictly earlier (so among equal
+    /// times the first offered wins). Selected with masks on x86-64: which candidate
+    /// wins is data the branch predictor cannot learn.
     #[inline(always)]
     pub fn offer_time(&mut self, t: f64, who: u32) {
-        let c = Self::at(t, who);
-        if c.num * self.den < self.num * c.den {
-            *self = c;
-        }
-    }
-    /// Offer the pair of [`pair_time`]'s arguments; kept if strictly earlier (so among
-    /// equal times the first offered wins).
-    #[cfg(target_arch = "x86_64")]
-    #[inline(always)]
-    pub fn offer_pair(&mut self, dx: f64, dz: f64, vx: f64, vz: f64, sig2: f64, who: u32) {
-        use std::arch::x86_64::*;
-        let b = dx * vx + dz * vz;
-        let c = dx * dx + dz * dz - sig2;
-        let a = vx * vx + vz * vz;
-        let disc = b * b - a * c;
-        // Rules of `pair_time`: receding or missing → never; overlapping (c ≤ 0, then
-        // disc ≥ b² > 0) → 0 = max(c, 0)/den; else c/den with den = sqrt(disc) − b > 0.
+        #[cfg(target_arch = "x86_64")]
         // SAFETY: SSE2 is always available on x86-64; these are plain register operations.
         unsafe {
-            let (bv, cv, dv) = (_mm_set_sd(b), _mm_set_sd(c), _mm_set_sd(disc));
-            let zero = _mm_setzero_pd();
-            let never = _mm_or_pd(_mm_cmpge_sd(bv, zero), _mm_cmple_sd(dv, zero));
-            let den = _mm_sub_sd(_mm_sqrt_sd(dv, dv), bv);
-            let num = _mm_max_sd(cv, zero);
-            let num = _mm_or_pd(
-                _mm_and_pd(never, _mm_set_sd(1.0)),
-                _mm_andnot_pd(never, num),
-            );
-            let den = _mm_andnot_pd(never, den);
-            let (bn, bd) = (_mm_set_sd(self.num), _mm_set_sd(self.den));
-            let win = _mm_cmplt_sd(_mm_mul_sd(num, bd), _mm_mul_sd(bn, den));
-            self.num = _mm_cvtsd_f64(_mm_or_pd(_mm_and_pd(win, num), _mm_andnot_pd(win, bn)));
-            self.den = _mm_cvtsd_f64(_mm_or_pd(_mm_and_pd(win, den), _mm_andnot_pd(win, bd)));
-            let m = _mm_cvtsi128_si32(_mm_castpd_si128(win)) as u32;
-            self.who = (who & m) | (self.who & !m);
+            use std::arch::x86_64::*;
+            let (tv, bv) = (_mm_set_sd(t), _mm_set_sd(self.t));
+            let m = _mm_cmplt_sd(tv, bv);
+            self.t = _mm_cvtsd_f64(_mm_or_pd(_mm_and_pd(m, tv), _mm_andnot_pd(m, bv)));
+            let mi = _mm_cvtsi128_si32(_mm_castpd_si128(m)) as u32;
+            self.who = (who & mi) | (self.who & !mi);
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        if t < self.t {
+            *self = Earliest { t, who };
         }
     }
-    /// Portable form of the x86-64 `offer_pair`.
-    #[cfg(not(target_arch = "x86_64"))]
+    /// Offer the pair of [`pair_time`]'s arguments.
     #[inline(always)]
     pub fn offer_pair(&mut self, dx: f64, dz: f64, vx: f64, vz: f64, sig2: f64, who: u32) {
-        self.offer_time(pair_time_branchy(dx, dz, vx, vz, sig2), who);
+        self.offer_time(pair_time(dx, dz, vx, vz, sig2), who);
     }
 }
 
