@@ -415,8 +415,8 @@ mod tests {
                 pair_time_branchy(v[0], v[1], v[2], v[3], s2),
             );
             assert!(t0.to_bits() == t1.to_bits(), "{v:?} {s2}: {t0} vs {t1}");
-            // The division-free form gives the same time for one candidate (non-finite
-            // input: never, where the reference may give NaN).
+            // Offered to an empty `Earliest`, the same time (non-finite input: never,
+            // where the reference may give NaN).
             let mut e = Earliest::never();
             e.offer_pair(v[0], v[1], v[2], v[3], s2, 7);
             if v.iter().all(|x| x.is_finite()) {
@@ -450,16 +450,13 @@ mod tests {
                     want = (t, j);
                 }
             }
-            // Cross-multiplied comparisons may order a near-tie the other way.
             assert!(
-                (e.time() - want.0).abs() <= 1e-12 * want.0.max(1.0),
+                e.time().to_bits() == want.0.to_bits(),
                 "{} vs {}",
                 e.time(),
                 want.0
             );
-            if e.who != want.1 {
-                assert!((e.time() - want.0).abs() <= 1e-12 * want.0.max(1.0));
-            }
+            assert_eq!(e.who, want.1);
         }
     }
 
