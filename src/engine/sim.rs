@@ -474,7 +474,7 @@ impl<
         if p != NONE {
             self.d[p as usize].next = nx;
         } else {
-            self.head[self.d[i].cell as usize] = nx;
+            self.head[c] = nx;
         }
         if nx != NONE {
             self.prev[nx as usize] = p;
@@ -783,15 +783,21 @@ impl<
 
     fn predict_full(&mut self, i: usize) {
         let best = self.predict_pairs_all(i);
-        let (tp, j) = (best.time(), best.who);
-        let (to, k) = self.predict_other(i);
-        let now = self.now;
+        let other = self.predict_other(i);
+        self.schedule(i, best, other);
+    }
+
+    /// Record disk i's next pair event and next other event (times from now) and queue
+    /// their minimum.
+    #[inline(always)]
+    fn schedule(&mut self, i: usize, pair: Earliest, (to, kind): (f64, u8)) {
+        let (now, j) = (self.now, pair.who);
         self.ev[i] = Ev {
-            tp: now + tp,
+            tp: now + pair.time(),
             to: now + to,
             partner: j,
             pctr: if j != NONE { self.d[j as usize].ctr } else { 0 },
-            kind: k,
+            kind,
         };
         self.push(i);
     }
@@ -1011,19 +1017,7 @@ impl<
         } else {
             self.predict_pairs_all(i)
         };
-        let now = self.now;
-        self.ev[i] = Ev {
-            tp: now + best.time(),
-            to: now + to,
-            partner: best.who,
-            pctr: if best.who != NONE {
-                self.d[best.who as usize].ctr
-            } else {
-                0
-            },
-            kind: k,
-        };
-        self.push(i);
+        self.schedule(i, best, (to, k));
     }
 
     fn system_event(&mut self) -> Result<bool, EngineError> {
