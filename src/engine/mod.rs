@@ -4,6 +4,7 @@
 //! warm-up and sampling.
 
 pub mod init;
+mod mem;
 pub mod queue;
 pub mod sim;
 

@@ -49,6 +49,10 @@ struct Group {
 }
 
 const ROOT: usize = 3;
+/// Trees of at least this many groups (2 MiB, a core's share of L2) prefetch the
+/// lowest `PREFETCH_LEVELS` levels of an update's path (16, 4 and 1 MiB at N = 10⁶).
+const PREFETCH_GROUPS: usize = 1 << 15;
+const PREFETCH_LEVELS: usize = 3;
 
 impl Tree {
     fn new(n: usize) -> Self {
@@ -60,13 +64,13 @@ impl Tree {
         // (m − 1)/3 internal nodes after the three unused slots.
         let first = ROOT + (m - 1) / 3;
         let len = first + m;
-        let mut groups = vec![
+        let mut groups = super::mem::big_vec(
+            len / 4,
             Group {
                 key: [f64::INFINITY; 4],
                 leaf: [0; 4],
-            };
-            len / 4
-        ];
+            },
+        );
         for q in first..len {
             groups[q / 4].leaf[q % 4] = (q - first) as u32;
         }
@@ -112,6 +116,19 @@ impl Tree {
             }
         }
     }
+    /// Start loading the lowest levels of leaf's path, which a large tree keeps out of
+    /// the caches, so the update after the event's predictions finds them there.
+    #[inline]
+    fn prefetch(&self, leaf: usize) {
+        if self.groups.len() < PREFETCH_GROUPS {
+            return;
+        }
+        let mut q = self.first + leaf;
+        for _ in 0..PREFETCH_LEVELS {
+            super::sim::prefetch(self.groups.as_ptr().wrapping_add(q / 4));
+            q = q / 4 + 2;
+        }
+    }
     #[inline]
     fn min(&self) -> (usize, f64) {
         let g = &self.groups[ROOT / 4];
@@ -148,8 +165,8 @@ impl Heap {
     fn new(n: usize) -> Self {
         Heap {
             heap: BinaryHeap::with_capacity(4 * n),
-            gen: vec![0; n],
-            keys: vec![f64::INFINITY; n],
+            gen: super::mem::big_vec(n, 0),
+            keys: super::mem::big_vec(n, f64::INFINITY),
         }
     }
     #[inline]
@@ -203,6 +220,13 @@ impl Queue {
         match self {
             Queue::Tree(q) => q.set(leaf, key),
             Queue::Heap(q) => q.set(leaf, key),
+        }
+    }
+    /// Hint that `leaf` will be set soon (the tree loads its path; the heap needs none).
+    #[inline]
+    pub fn prefetch(&self, leaf: usize) {
+        if let Queue::Tree(q) = self {
+            q.prefetch(leaf);
         }
     }
     #[inline]

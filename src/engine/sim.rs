@@ -16,6 +16,7 @@
 //! their minimum. Disks carry their own time (Lubachevsky 1991) and are moved only when
 //! an event touches them; a pair event is stale when the partner's counter moved on.
 
+use super::mem::big_vec;
 use super::queue::{Queue, QueueKind};
 use super::{EngineError, RunStats};
 use crate::observe::Frame;
@@ -99,6 +100,19 @@ struct Ev {
     partner: u32,
     pctr: u32,
     kind: u8,
+}
+
+/// Hint that the line at p is wanted soon. A prefetch never faults, so p may point
+/// anywhere (a list's NONE end is passed unchecked).
+#[inline(always)]
+pub(super) fn prefetch<T>(p: *const T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: PREFETCHT0 reads nothing architecturally and cannot fault.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch(p as *const i8, std::arch::x86_64::_MM_HINT_T0);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
 }
 
 /// Options that do not change the physics.
@@ -259,27 +273,27 @@ impl<
         let ncell = nx * nz;
         let mut sim = Sim {
             n,
-            d: vec![Disk::default(); n],
-            ev: vec![
+            d: big_vec(n, Disk::default()),
+            ev: big_vec(
+                n,
                 Ev {
                     tp: NEVER,
                     to: NEVER,
                     partner: NONE,
                     pctr: 0,
-                    kind: K_NONE
-                };
-                n
-            ],
+                    kind: K_NONE,
+                },
+            ),
             q: Queue::new(opts.queue, n + 1),
-            prev: vec![NONE; n],
-            head: vec![NONE; ncell],
+            prev: big_vec(n, NONE),
+            head: big_vec(ncell, NONE),
             slots: if opts.cell_slots.unwrap_or(ncell <= SLOTS_MAX_CELLS) {
-                vec![Slots::default(); ncell]
+                big_vec(ncell, Slots::default())
             } else {
                 Vec::new()
             },
             last: if TC {
-                vec![f64::NEG_INFINITY; n]
+                big_vec(n, f64::NEG_INFINITY)
             } else {
                 Vec::new()
             },
@@ -596,8 +610,18 @@ impl<
         let di = self.d[i];
         let mut best = seed;
         if self.slots.is_empty() {
-            for &c in cells {
-                self.scan_list(i, &di, c, &mut best);
+            // Large grids: the lists' first members are loaded (prefetched) together
+            // before any is solved, so their cache misses overlap instead of queueing
+            // behind each other's arithmetic.
+            let mut heads = [NONE; M];
+            for (h, &c) in heads.iter_mut().zip(cells) {
+                debug_assert!((c as usize) < self.head.len());
+                // SAFETY: cells come from `stencil`, always < nx·nz = head.len().
+                *h = unsafe { *self.head.get_unchecked(c as usize) };
+                prefetch(self.d.as_ptr().wrapping_add(*h as usize));
+            }
+            for &h in &heads {
+                self.walk_list(i, &di, h, &mut best);
             }
             return best;
         }
@@ -636,7 +660,13 @@ impl<
     fn scan_list(&self, i: usize, di: &Disk, c: u32, best: &mut Earliest) {
         debug_assert!((c as usize) < self.head.len());
         // SAFETY: cells come from `stencil`, always < nx·nz = head.len().
-        let mut j = unsafe { *self.head.get_unchecked(c as usize) };
+        let j = unsafe { *self.head.get_unchecked(c as usize) };
+        self.walk_list(i, di, j, best);
+    }
+
+    /// Offer every disk of the list that starts at j but i.
+    #[inline(always)]
+    fn walk_list(&self, i: usize, di: &Disk, mut j: u32, best: &mut Earliest) {
         while j != NONE {
             if j as usize != i {
                 self.offer(i, di, j, best);
@@ -660,6 +690,20 @@ impl<
         let left = if col == 0 { nx - 1 } else { col - 1 };
         let right = if col + 1 == nx { 0 } else { col + 1 };
         ([down, base, up], [left, col, right])
+    }
+
+    /// Start loading the list heads and first members of disk i's 3×3 block (large
+    /// grids), for a scan that comes after another.
+    #[inline(always)]
+    fn prefetch_stencil(&self, i: usize) {
+        let (rows, cols) = self.stencil(i);
+        for r in rows {
+            for c in cols {
+                // SAFETY: stencil cells are < nx·nz = head.len().
+                let h = unsafe { *self.head.get_unchecked((r + c) as usize) };
+                prefetch(self.d.as_ptr().wrapping_add(h as usize));
+            }
+        }
     }
 
     fn predict_pairs_all(&self, i: usize) -> Earliest {
@@ -822,6 +866,7 @@ impl<
         if i == self.n {
             return self.system_event();
         }
+        self.q.prefetch(i);
         let e = self.ev[i];
         if self.opts.strict {
             let kind = if e.tp <= e.to { 100 } else { e.kind };
@@ -863,6 +908,7 @@ impl<
     }
 
     fn collide(&mut self, i: usize, j: usize) {
+        self.q.prefetch(j);
         self.advance(i);
         self.advance(j);
         let (si, sj) = (self.d[i].sp, self.d[j].sp);
@@ -901,6 +947,9 @@ impl<
         self.d[i].ctr = self.d[i].ctr.wrapping_add(1);
         self.d[j].ctr = self.d[j].ctr.wrapping_add(1);
         self.stats.events.pair += 1;
+        if self.slots.is_empty() {
+            self.prefetch_stencil(j);
+        }
         self.predict_full(i);
         self.predict_full(j);
     }
