@@ -90,7 +90,12 @@ impl Tree {
             self.groups.get_unchecked_mut(q / 4).key[q % 4] = key;
             while q > ROOT {
                 let g = self.groups.get_unchecked(q / 4);
-                let (k, l) = (&g.key, &g.leaf);
+                // One scalar load per key. The lane written one level down is in this
+                // group; a vector load spanning it cannot take its value from the store
+                // buffer and waits for the store to retire (built for AVX2, LLVM paired
+                // the keys so, and fig1b ran at 1.9 M coll/s against 2.8).
+                let k: [f64; 4] = std::array::from_fn(|m| std::ptr::read_volatile(&g.key[m]));
+                let l = &g.leaf;
                 // The first of equal keys wins (`<`, not `<=`), so among equal keys the
                 // lowest leaf wins: a deterministic order.
                 let (a, al) = if k[1] < k[0] {
