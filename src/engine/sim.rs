@@ -949,8 +949,19 @@ impl<
         self.stats.events.pair += 1;
         if self.slots.is_empty() {
             self.prefetch_stencil(j);
+            self.predict_full(i);
+            // Large systems: withdraw j's void event, so the root shows the next event
+            // while j's neighbours are scanned, and start loading that event's records
+            // (the first load of an event otherwise waits a full cache miss).
+            self.q.set(j, NEVER);
+            let (k, _) = self.q.min();
+            if k < self.n {
+                prefetch(self.ev.as_ptr().wrapping_add(k));
+                prefetch(self.d.as_ptr().wrapping_add(k));
+            }
+        } else {
+            self.predict_full(i);
         }
-        self.predict_full(i);
         self.predict_full(j);
     }
 
