@@ -613,14 +613,7 @@ impl<
             // Large grids: the lists' first members are loaded (prefetched) together
             // before any is solved, so their cache misses overlap instead of queueing
             // behind each other's arithmetic.
-            let mut heads = [NONE; M];
-            for (h, &c) in heads.iter_mut().zip(cells) {
-                debug_assert!((c as usize) < self.head.len());
-                // SAFETY: cells come from `stencil`, always < nx·nz = head.len().
-                *h = unsafe { *self.head.get_unchecked(c as usize) };
-                prefetch(self.d.as_ptr().wrapping_add(*h as usize));
-            }
-            for &h in &heads {
+            for &h in &self.heads_prefetched(cells) {
                 self.walk_list(i, &di, h, &mut best);
             }
             return best;
@@ -653,6 +646,19 @@ impl<
             self.scan_list(i, &di, cells[k], &mut best);
         }
         best
+    }
+
+    /// The list heads of `cells`, with the first member of each prefetched.
+    #[inline(always)]
+    fn heads_prefetched<const M: usize>(&self, cells: &[u32; M]) -> [u32; M] {
+        let mut heads = [NONE; M];
+        for (h, &c) in heads.iter_mut().zip(cells) {
+            debug_assert!((c as usize) < self.head.len());
+            // SAFETY: cells come from `stencil`, always < nx·nz = head.len().
+            *h = unsafe { *self.head.get_unchecked(c as usize) };
+            prefetch(self.d.as_ptr().wrapping_add(*h as usize));
+        }
+        heads
     }
 
     /// Offer every disk of cell c's list but i.
@@ -692,21 +698,9 @@ impl<
         ([down, base, up], [left, col, right])
     }
 
-    /// Start loading the list heads and first members of disk i's 3×3 block (large
-    /// grids), for a scan that comes after another.
+    /// The nine cells of disk i's 3×3 block.
     #[inline(always)]
-    fn prefetch_stencil(&self, i: usize) {
-        let (rows, cols) = self.stencil(i);
-        for r in rows {
-            for c in cols {
-                // SAFETY: stencil cells are < nx·nz = head.len().
-                let h = unsafe { *self.head.get_unchecked((r + c) as usize) };
-                prefetch(self.d.as_ptr().wrapping_add(h as usize));
-            }
-        }
-    }
-
-    fn predict_pairs_all(&self, i: usize) -> Earliest {
+    fn block(&self, i: usize) -> [u32; 9] {
         let (rows, cols) = self.stencil(i);
         let mut cells = [0u32; 9];
         for (k, r) in rows.iter().enumerate() {
@@ -714,7 +708,11 @@ impl<
                 cells[3 * k + l] = r + c;
             }
         }
-        self.scan_cells(i, &cells, Earliest::never())
+        cells
+    }
+
+    fn predict_pairs_all(&self, i: usize) -> Earliest {
+        self.scan_cells(i, &self.block(i), Earliest::never())
     }
 
     /// Earliest non-pair event of disk i (at `now`): cell crossing, floor, ceiling.
@@ -947,20 +945,22 @@ impl<
         self.d[i].ctr = self.d[i].ctr.wrapping_add(1);
         self.d[j].ctr = self.d[j].ctr.wrapping_add(1);
         self.stats.events.pair += 1;
-        if self.slots.is_empty() {
-            self.prefetch_stencil(j);
-            self.predict_full(i);
-            // Large systems: withdraw j's void event, so the root shows the next event
-            // while j's neighbours are scanned, and start loading that event's records
-            // (the first load of an event otherwise waits a full cache miss).
+        // Large grids (lists, no slots): start loading j's neighbours before i's scan.
+        let large = self.slots.is_empty();
+        if large {
+            self.heads_prefetched(&self.block(j));
+        }
+        self.predict_full(i);
+        if large {
+            // Withdraw j's void event, so the root shows the next event while j's
+            // neighbours are scanned, and start loading that event's records (the first
+            // load of an event otherwise waits a full cache miss).
             self.q.set(j, NEVER);
             let (k, _) = self.q.min();
             if k < self.n {
                 prefetch(self.ev.as_ptr().wrapping_add(k));
                 prefetch(self.d.as_ptr().wrapping_add(k));
             }
-        } else {
-            self.predict_full(i);
         }
         self.predict_full(j);
     }
