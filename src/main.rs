@@ -54,6 +54,14 @@ enum Cmd {
         /// Run LAMMPS on N MPI ranks (`mpirun -np N lmp`)
         #[arg(long, value_name = "N", default_value_t = 1)]
         mpi: u32,
+        /// Run K independent replicas (seeds init.seed, init.seed + 1, …) into
+        /// OUT/replicas/rNN and write their ensemble to OUT: errors from the spread of
+        /// the replicas (Student t, K − 1 degrees of freedom)
+        #[arg(long, value_name = "K", default_value_t = 1)]
+        replicas: usize,
+        /// Replicas run at once (0 = one per core, divided by --mpi)
+        #[arg(long, value_name = "N", default_value_t = 0)]
+        jobs: usize,
     },
     /// Benchmark the event loop (collisions/s, bytes per disk) and write a CSV.
     Bench {
@@ -378,8 +386,16 @@ fn real_main(cli: Cli) -> Result<()> {
             quiet,
             timeout,
             mpi,
+            replicas,
+            jobs,
         } => {
             let which: Which = engine.parse().map_err(anyhow::Error::msg)?;
+            if replicas == 0 || replicas > 10_000 {
+                anyhow::bail!("--replicas {replicas}: must be between 1 and 10000");
+            }
+            if replicas > 1 && dump > 0 {
+                anyhow::bail!("--dump with --replicas: dump one replica at a time (run it alone with --set init.seed=S)");
+            }
             which
                 .check_mpi_ranks(mpi)
                 .map_err(|m| anyhow::anyhow!("--mpi {mpi}: {m}"))?;
@@ -400,10 +416,17 @@ fn real_main(cli: Cli) -> Result<()> {
                 mpi_ranks: mpi.max(1),
                 ..Default::default()
             };
-            let s = run::run_to_dir(&sc, which, &out, opts)
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let jobs = if jobs == 0 {
+                (cores / mpi.max(1) as usize).max(1)
+            } else {
+                jobs
+            };
+            let s = run::run_replicas_to_dir(&sc, which, &out, opts, replicas, jobs)
                 .with_context(|| format!("running {} with {engine}", scene.display()))?;
             if !quiet {
                 print_summary(&s);
+                println!("  outputs in {}", out.display());
             }
             Ok(())
         }
@@ -653,6 +676,30 @@ fn print_summary(s: &serde_json::Value) {
         f(&s["z_ratio"]),
         f(&s["delta"])
     );
+    if let Some(st) = s["stationarity"].as_object() {
+        let line: Vec<String> = st
+            .iter()
+            .map(|(k, v)| {
+                let ok = v["stationary"].as_bool().unwrap_or(false);
+                let lb = v["error_is_lower_bound"].as_bool().unwrap_or(false);
+                format!(
+                    "{k} {}{} (τ {:.3})",
+                    if ok { "stationary" } else { "DRIFTS" },
+                    if lb { ", error a lower bound" } else { "" },
+                    v["tau"].as_f64().unwrap_or(f64::NAN)
+                )
+            })
+            .collect();
+        println!("  stationarity: {}", line.join("; "));
+    }
+    if let Some(r) = s.get("replicas") {
+        println!(
+            "  errors from: {} ({} replica(s), {} dof)",
+            r["error_basis"].as_str().unwrap_or("?"),
+            r["count"],
+            r["dof"]
+        );
+    }
     if let Some(c) = s.get("collisions") {
         println!(
             "  {} collisions, {:.3e} collisions/s, {:.2} s wall, max overlap {:.2e}",

@@ -25,6 +25,10 @@ pub enum RunError {
     Io(String),
     #[error("interrupted by a signal; nothing was written")]
     Interrupted,
+    #[error(transparent)]
+    Scene(#[from] crate::scene::SceneError),
+    #[error("replicas: {0}")]
+    Ensemble(#[from] crate::observe::ensemble::EnsembleError),
 }
 
 /// Which simulator runs the scene.
@@ -128,6 +132,96 @@ pub fn run_to_dir(
 ) -> Result<Value, RunError> {
     let (obs, info) = run(scene, which, out, &opts)?;
     // A signal that arrived after the last poll still stops the run before any output.
+    if crate::interrupt::requested() {
+        return Err(RunError::Interrupted);
+    }
+    Ok(report::write_run(out, scene, &obs, &info)?)
+}
+
+/// Seeds of K replicas of a scene: init.seed, init.seed + 1, … (as sweeps number theirs).
+pub fn replica_seeds(scene: &Scene, k: usize) -> Vec<u64> {
+    (0..k as u64).map(|r| scene.init.seed.wrapping_add(r)).collect()
+}
+
+/// Run K independent replicas of `scene` (seeds [`replica_seeds`]) on `jobs` threads,
+/// each into `out/replicas/rNN/` with its own outputs, and write their ensemble (mean,
+/// replica-spread errors, stationarity of the replica-mean series) into `out`. K = 1 is
+/// [`run_to_dir`].
+pub fn run_replicas_to_dir(
+    scene: &Scene,
+    which: Which,
+    out: &Path,
+    opts: Options,
+    k: usize,
+    jobs: usize,
+) -> Result<Value, RunError> {
+    if k <= 1 {
+        return run_to_dir(scene, which, out, opts);
+    }
+    let start = std::time::Instant::now();
+    let seeds = replica_seeds(scene, k);
+    let scenes: Vec<Scene> = seeds
+        .iter()
+        .map(|s| scene.with_sets(&[format!("init.seed={s}")]))
+        .collect::<Result<_, _>>()?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.clamp(1, k))
+        .build()
+        .map_err(|e| RunError::Io(format!("thread pool: {e}")))?;
+    let width = format!("{}", k - 1).len().max(2);
+    let results: Vec<Result<(Observables, EngineInfo), RunError>> = pool.install(|| {
+        use rayon::prelude::*;
+        scenes
+            .par_iter()
+            .enumerate()
+            .map(|(r, sc)| {
+                let dir = out.join("replicas").join(format!("r{r:0width$}"));
+                let o = Options {
+                    sim: opts.sim.clone(),
+                    dump_every: 0,
+                    force: opts.force,
+                    progress: false,
+                    multi: None,
+                    label: None,
+                    timeout: opts.timeout,
+                    mpi_ranks: opts.mpi_ranks,
+                };
+                let (obs, info) = run(sc, which, &dir, &o)?;
+                if crate::interrupt::requested() {
+                    return Err(RunError::Interrupted);
+                }
+                report::write_run(&dir, sc, &obs, &info)?;
+                Ok((obs, info))
+            })
+            .collect()
+    });
+    let mut runs = Vec::with_capacity(k);
+    let mut infos = Vec::with_capacity(k);
+    for r in results {
+        let (o, i) = r?;
+        runs.push(o);
+        infos.push(i);
+    }
+    let (obs, rep) = crate::observe::ensemble::combine(&runs, &seeds)?;
+    let mut extra = infos[0].extra.clone();
+    extra.insert("replicas".into(), json!(rep));
+    let cpu: f64 = infos.iter().map(|i| i.wall_seconds).sum();
+    extra.insert("replica_wall_seconds_total".into(), json!(cpu));
+    for key in ["collisions", "events_total", "steps"] {
+        if let Some(total) = infos
+            .iter()
+            .map(|i| i.extra.get(key).and_then(|v| v.as_u64()))
+            .sum::<Option<u64>>()
+        {
+            extra.insert(key.into(), json!(total));
+        }
+    }
+    let info = EngineInfo {
+        engine: infos[0].engine.clone(),
+        engine_version: infos[0].engine_version.clone(),
+        wall_seconds: start.elapsed().as_secs_f64(),
+        extra,
+    };
     if crate::interrupt::requested() {
         return Err(RunError::Interrupted);
     }

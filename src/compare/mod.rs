@@ -89,17 +89,7 @@ pub fn welch_dof(sa: f64, nu_a: f64, sb: f64, nu_b: f64) -> f64 {
     }
 }
 
-/// Normal deviate with (nearly) the same tail probability as a Student t with `nu`
-/// degrees of freedom: Wallace (1959), z = (8ν + 1)/(8ν + 3) · sqrt(ν ln(1 + t²/ν)).
-/// A block error from 10 blocks has 9 degrees of freedom; treating its t as normal
-/// would flag 1.5% of honest 3σ tests instead of 0.27% and bias χ² per bin to 1.29.
-pub fn t_to_z(t: f64, nu: f64) -> f64 {
-    if !t.is_finite() || !nu.is_finite() || nu > 1e6 {
-        return t;
-    }
-    let nu = nu.max(1.0);
-    t.signum() * (8.0 * nu + 1.0) / (8.0 * nu + 3.0) * (nu * (t * t / nu).ln_1p()).sqrt()
-}
+pub use crate::observe::stats::dist::{chi2_to_z, t_to_z};
 
 /// Degrees of freedom of a block error from `n_blocks` blocks (∞ when unknown).
 pub fn block_dof(n_blocks: u64) -> f64 {
@@ -108,16 +98,6 @@ pub fn block_dof(n_blocks: u64) -> f64 {
     } else {
         f64::INFINITY
     }
-}
-
-/// Wilson–Hilferty normal deviate of a χ² with `k` degrees of freedom.
-pub fn chi2_to_z(chi2: f64, k: usize) -> f64 {
-    if k == 0 {
-        return 0.0;
-    }
-    let k = k as f64;
-    let c = 2.0 / (9.0 * k);
-    ((chi2 / k).cbrt() - (1.0 - c)) / c.sqrt()
 }
 
 fn key(z: f64) -> i64 {
@@ -373,31 +353,9 @@ mod tests {
 
     #[test]
     fn student_t_maps_to_the_normal_deviate_of_equal_tail() {
-        // t_{0.975, 9} = 2.262 and t_{0.99865, 9} ≈ 4.09 are the 1.96 and 3σ points.
-        assert!(
-            (t_to_z(2.262, 9.0) - 1.96).abs() < 0.01,
-            "{}",
-            t_to_z(2.262, 9.0)
-        );
-        assert!(
-            (t_to_z(-4.09, 9.0) + 3.0).abs() < 0.03,
-            "{}",
-            t_to_z(-4.09, 9.0)
-        );
-        assert_eq!(t_to_z(2.5, f64::INFINITY), 2.5);
-        assert!((t_to_z(2.5, 1e5) - 2.5).abs() < 1e-3);
         // Equal errors from 9 and 9 dof: 18 dof; an exact error on one side: the other's.
         assert!((welch_dof(1.0, 9.0, 1.0, 9.0) - 18.0).abs() < 1e-12);
         assert!((welch_dof(0.0, 19.0, 1.0, 9.0) - 9.0).abs() < 1e-12);
-    }
-
-    #[test]
-    fn wilson_hilferty_matches_chi2_quantiles() {
-        // 95th and 99.865th percentiles of χ²_50 are 67.505 and about 83.0.
-        assert!((chi2_to_z(67.505, 50) - 1.645).abs() < 0.01);
-        assert!((chi2_to_z(50.0 - 2.0 / 3.0, 50)).abs() < 0.02);
-        assert!(chi2_to_z(200.0, 50) > 3.0);
-        assert_eq!(chi2_to_z(0.0, 0), 0.0);
     }
 
     fn est(v: &[f64], e: f64) -> Vec<Estimate> {

@@ -10,9 +10,11 @@
 //! - [`output`]: atomic writes of profile/g(r) CSVs and JSON.
 
 pub mod dump;
+pub mod ensemble;
 pub mod gr;
 pub mod output;
 pub mod profiles;
+pub mod series;
 pub mod stats;
 
 pub use dump::{parse_dump, write_dump, Dump, DumpError, ParseOptions};

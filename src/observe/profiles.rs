@@ -8,6 +8,7 @@
 //! blocks for nonlinear quantities).
 
 use super::gr::{Gr, GrAccumulator};
+use super::series::{self, Stationarity};
 use super::stats::{self, Estimate, Plateau};
 use super::Frame;
 use crate::scene::{Scene, Top};
@@ -128,6 +129,11 @@ impl<T: Default + Clone> Bins<T> {
             self.data.resize(len, T::default());
         }
         self.data.get_mut((b - self.lo) as usize)
+    }
+
+    /// Reset every value to the default, keeping the allocation and the range.
+    pub fn clear_values(&mut self) {
+        self.data.iter_mut().for_each(|v| *v = T::default());
     }
 
     /// Value of bin `b` (default where never touched).
@@ -262,10 +268,20 @@ pub struct Observer {
     t_first: f64,
     t_last: f64,
     com_series: Vec<Vec<f64>>,
+    /// Per-frame series for the stationarity analysis: each species' temperature
+    /// (m/2 ⟨|v − v̄|²⟩ over the species in that frame), Z_1/Z_0 and δ from coarse bins.
+    temp_series: Vec<Vec<f64>>,
+    ratio_series: Vec<f64>,
+    delta_series: Vec<f64>,
+    coarse: Bins<[f64; 2]>,
     out_of_range: u64,
     gr: GrAccumulator,
     gr_every: usize,
 }
+
+/// Coarse bins of the per-frame δ series, in bin widths: one frame's counts in fine bins
+/// are mostly 0 or 1, which says little about the overlap of the two profiles.
+const COARSE_BINS: f64 = 4.0;
 
 impl Observer {
     /// `expected_samples` sets the block length `expected_samples / run.blocks` (at least
@@ -286,6 +302,10 @@ impl Observer {
             t_first: 0.0,
             t_last: 0.0,
             com_series: vec![Vec::new(); ns],
+            temp_series: vec![Vec::new(); ns],
+            ratio_series: Vec::new(),
+            delta_series: Vec::new(),
+            coarse: Bins::default(),
             out_of_range: 0,
             gr: GrAccumulator::new(scene),
             gr_every: scene.run.gr_every.max(1),
@@ -356,10 +376,26 @@ impl Observer {
         block.frames += 1;
         let mut zsum = vec![0.0; ns];
         let mut cnt = vec![0usize; ns];
+        // Σvx, Σvz, Σv² per species for the frame's temperature.
+        let mut vsum = vec![[0.0f64; 3]; ns];
+        self.coarse.clear_values();
+        let coarse_dz = COARSE_BINS * self.binning.dz;
         for k in 0..f.len() {
             let s = f.species[k] as usize;
             zsum[s] += f.z[k];
             cnt[s] += 1;
+            let v = &mut vsum[s];
+            v[0] += f.vx[k];
+            v[1] += f.vz[k];
+            v[2] += f.vx[k] * f.vx[k] + f.vz[k] * f.vz[k];
+            if s < 2 && ns >= 2 {
+                let cb = ((f.z[k] - self.binning.z0) / coarse_dz).floor();
+                if cb.abs() <= MAX_BINS as f64 {
+                    if let Some(c) = self.coarse.slot(cb as i64) {
+                        c[s] += 1.0;
+                    }
+                }
+            }
             let slot = self
                 .binning
                 .index(f.z[k])
@@ -380,7 +416,22 @@ impl Observer {
                 self.com_series[s].push(zc);
                 block.com_sum[s] += zc;
                 block.com_frames[s] += 1.0;
+                let c = cnt[s] as f64;
+                let [sx, sz, s2] = vsum[s];
+                let fl = (s2 - (sx * sx + sz * sz) / c).max(0.0);
+                self.temp_series[s].push(0.5 * self.masses[s] * fl / c);
             }
+        }
+        if ns >= 2 && cnt[0] > 0 && cnt[1] > 0 {
+            let (za, zb) = (zsum[0] / cnt[0] as f64, zsum[1] / cnt[1] as f64);
+            self.ratio_series.push(zb / za);
+            let (mut ab, mut aa, mut bb) = (0.0, 0.0, 0.0);
+            for (_, [a, b]) in self.coarse.iter() {
+                ab += a * b;
+                aa += a * a;
+                bb += b * b;
+            }
+            self.delta_series.push(1.0 - ab / (aa * bb).sqrt());
         }
         if self.frames % self.gr_every == 0 {
             self.gr.add_frame(f, &self.binning);
@@ -608,6 +659,53 @@ impl Observer {
             (None, None)
         };
 
+        // Stationarity and τ of every scalar's frame series; a block error that is
+        // smaller than the τ-based error of the same series (blocks shorter than the
+        // correlation time) is scaled up to it.
+        let dt = self.interval;
+        let t_start = self.t_first;
+        let block_err = |x: &[f64]| stats::blocked(x, nb.max(2)).map_or(0.0, |e| e.stderr);
+        let mut scalars = Vec::new();
+        let mut scalar_series = Vec::new();
+        let mut inflate = |name: String, x: &[f64], e: Option<&mut Estimate>| {
+            if x.len() < 2 {
+                return;
+            }
+            let st = series::stationarity(x, t_start, dt);
+            let tau_err = series::whole_series_stderr(x);
+            let be = block_err(x);
+            let factor = if be > 0.0 && tau_err > be { tau_err / be } else { 1.0 };
+            if let Some(e) = e {
+                e.stderr *= factor;
+            }
+            scalars.push(ScalarStats {
+                name,
+                stationarity: st,
+                error_inflation: factor,
+                lower_bound: !st.long_enough,
+            });
+            scalar_series.push(x.to_vec());
+        };
+        for s in 0..ns {
+            let n = &self.names[s];
+            inflate(format!("Z_{n}"), &self.com_series[s], com.get_mut(s));
+            inflate(
+                format!("T_{n}"),
+                &self.temp_series[s],
+                mean_temperature.get_mut(s),
+            );
+        }
+        let (mut z_ratio, mut delta) = (z_ratio, delta);
+        if ns >= 2 {
+            let n = &self.names;
+            inflate(
+                format!("Z_{}/Z_{}", n[1], n[0]),
+                &self.ratio_series,
+                z_ratio.as_mut(),
+            );
+            inflate("delta".into(), &self.delta_series, delta.as_mut());
+        }
+
         let dens_vals: Vec<Vec<f64>> = density
             .iter()
             .map(|d| d.iter().map(|e| e.value).collect())
@@ -635,6 +733,9 @@ impl Observer {
             com_plateau,
             z_ratio,
             delta,
+            scalars,
+            series: scalar_series,
+            sample_interval: dt,
             gr,
             out_of_range: self.out_of_range,
         }
@@ -651,6 +752,17 @@ pub fn delta_from_counts(ca: &[f64], cb: &[f64], widths: &[f64]) -> f64 {
         bb += b * b / w;
     }
     1.0 - ab / (aa * bb).sqrt()
+}
+
+/// How far one scalar's frame series can be trusted: its stationarity record, the factor
+/// by which its block error was scaled up to the τ-based error, and whether that error
+/// is only a lower bound (production span under 50 τ).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct ScalarStats {
+    pub name: String,
+    pub stationarity: Stationarity,
+    pub error_inflation: f64,
+    pub lower_bound: bool,
 }
 
 /// Everything measured in one run. Profiles are indexed `[species][bin]`.
@@ -691,6 +803,15 @@ pub struct Observables {
     pub z_ratio: Option<Estimate>,
     /// Segregation parameter δ of species 0 and 1 (paper Eq. 1), jackknife error.
     pub delta: Option<Estimate>,
+    /// Stationarity and error basis of every scalar (Z_i, T_i, Z_1/Z_0, δ).
+    pub scalars: Vec<ScalarStats>,
+    /// The frame series behind `scalars` (same order), for ensembles of replicas; not
+    /// serialised.
+    #[serde(skip)]
+    pub series: Vec<Vec<f64>>,
+    /// Time between frames.
+    #[serde(default)]
+    pub sample_interval: f64,
     pub gr: Gr,
     /// Disk-frames left out of the profiles (non-finite or absurd heights only).
     pub out_of_range: u64,

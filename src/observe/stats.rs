@@ -271,6 +271,106 @@ pub fn chi2(a: &[Estimate], b: &[Estimate]) -> (f64, usize) {
     (c, n)
 }
 
+/// Exact distribution functions (statrs): the tests' false-alarm rates are only as good
+/// as these tails.
+pub mod dist {
+    use statrs::distribution::{ChiSquared, ContinuousCDF, Normal, StudentsT};
+
+    fn std_normal() -> Normal {
+        Normal::new(0.0, 1.0).expect("N(0, 1)")
+    }
+
+    /// Standard normal CDF Φ(x).
+    pub fn normal_cdf(x: f64) -> f64 {
+        if x.is_nan() {
+            return f64::NAN;
+        }
+        std_normal().cdf(x)
+    }
+
+    /// Φ⁻¹(p) for 0 < p < 1 (±∞ at the ends).
+    pub fn normal_quantile(p: f64) -> f64 {
+        if p <= 0.0 {
+            return f64::NEG_INFINITY;
+        }
+        if p >= 1.0 {
+            return f64::INFINITY;
+        }
+        std_normal().inverse_cdf(p)
+    }
+
+    /// Quantile of Student's t with `nu` degrees of freedom (normal for ν = ∞ or huge).
+    pub fn t_quantile(p: f64, nu: f64) -> f64 {
+        if !(nu.is_finite() && nu < 1e7) {
+            return normal_quantile(p);
+        }
+        match StudentsT::new(0.0, 1.0, nu.max(1e-3)) {
+            Ok(t) if p > 0.0 && p < 1.0 => t.inverse_cdf(p),
+            _ => normal_quantile(p),
+        }
+    }
+
+    /// The normal deviate with the same tail probability as a Student t with `nu`
+    /// degrees of freedom: z = −Φ⁻¹(F_ν(−|t|))·sgn t, computed from the small tail so
+    /// that large |t| keeps its precision.
+    pub fn t_to_z(t: f64, nu: f64) -> f64 {
+        if !t.is_finite() || !(nu.is_finite() && nu < 1e7) {
+            return t;
+        }
+        let Ok(dist) = StudentsT::new(0.0, 1.0, nu.max(1e-3)) else {
+            return t;
+        };
+        let p = dist.cdf(-t.abs());
+        if p > 0.0 {
+            -normal_quantile(p) * t.signum()
+        } else {
+            // Beyond the double range of the tail: Wallace (1959) keeps the order.
+            let nu = nu.max(1.0);
+            t.signum() * (8.0 * nu + 1.0) / (8.0 * nu + 3.0) * (nu * (t * t / nu).ln_1p()).sqrt()
+        }
+    }
+
+    /// Normal deviate of χ² with `k` degrees of freedom, both tails exact: positive when
+    /// χ² is above its median (a difference, or understated errors), negative below
+    /// (overstated errors: the test has lost power).
+    pub fn chi2_to_z(chi2: f64, k: usize) -> f64 {
+        if k == 0 || chi2.is_nan() {
+            return 0.0;
+        }
+        if chi2.is_infinite() {
+            return f64::INFINITY;
+        }
+        let d = ChiSquared::new(k as f64).expect("k > 0");
+        let lower = d.cdf(chi2.max(0.0));
+        if lower < 0.5 {
+            normal_quantile(lower)
+        } else {
+            let upper = d.sf(chi2);
+            if upper > 0.0 {
+                -normal_quantile(upper)
+            } else {
+                f64::INFINITY
+            }
+        }
+    }
+
+    /// Upper `p` quantile of χ² with `nu` (real) degrees of freedom.
+    pub fn chi2_quantile(p: f64, nu: f64) -> f64 {
+        match ChiSquared::new(nu.max(1e-6)) {
+            Ok(d) => d.inverse_cdf(p.clamp(1e-300, 1.0 - 1e-16)),
+            Err(_) => f64::NAN,
+        }
+    }
+
+    /// Upper tail of χ² with `nu` (real) degrees of freedom at `x`.
+    pub fn chi2_sf(x: f64, nu: f64) -> f64 {
+        match ChiSquared::new(nu.max(1e-6)) {
+            Ok(d) => d.sf(x.max(0.0)),
+            Err(_) => f64::NAN,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -408,6 +508,26 @@ mod tests {
             jackknife(&[vec![1.0], vec![0.0]], |t| 1.0 / (t[0] - 1.0)),
             Err(StatsError::NonFinite { .. })
         ));
+    }
+
+    #[test]
+    fn exact_tails() {
+        use dist::*;
+        assert!((normal_cdf(1.959_963_985) - 0.975).abs() < 1e-9);
+        assert!((normal_quantile(0.001_349_898) + 3.0).abs() < 1e-6);
+        // t_{0.975, 9} = 2.262157; t_{0.99865, 9} = 4.0942 (tables).
+        assert!((t_quantile(0.975, 9.0) - 2.262_157).abs() < 1e-5);
+        assert!((t_to_z(2.262_157, 9.0) - 1.959_964).abs() < 1e-4);
+        assert!((t_to_z(-4.0942, 9.0) + 3.0).abs() < 2e-3);
+        assert_eq!(t_to_z(2.5, f64::INFINITY), 2.5);
+        assert!(t_to_z(1e6, 3.0) > 8.0 && t_to_z(1e300, 3.0) > 30.0);
+        // χ²_50: median 49.335, 95th percentile 67.505, 5th 34.764.
+        assert!(chi2_to_z(49.335, 50).abs() < 1e-3);
+        assert!((chi2_to_z(67.505, 50) - 1.644_85).abs() < 1e-3);
+        assert!((chi2_to_z(34.764, 50) + 1.644_85).abs() < 1e-3);
+        assert_eq!(chi2_to_z(0.0, 0), 0.0);
+        assert!(chi2_to_z(1e5, 10).is_infinite());
+        assert!((chi2_quantile(0.95, 50.0) - 67.505).abs() < 1e-2);
     }
 
     #[test]

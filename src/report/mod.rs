@@ -24,6 +24,9 @@ pub struct EngineInfo {
     pub extra: Map<String, Value>,
 }
 
+/// How every error in a summary was obtained.
+pub const ERROR_METHOD: &str = "one run: block averaging over contiguous blocks (Z ratio and delta by jackknife over blocks, delta from the whole-run profiles), each scalar's block error scaled up to the tau-based error sqrt(g Var/n) of its frame series when that is larger (g = 2 tau_int, Sokal's automatic window); 'error_is_lower_bound' when the series spans fewer than 50 tau. Replicas (replicas.count > 1): mean over K independent seeds, error s/sqrt(K), Student t with K-1 degrees of freedom. 'stationarity' per scalar: start t0 maximising the effective sample count (Chodera 2016), g, n_eff, tau, and a half-half drift test (|drift_z| <= 3)";
+
 /// Build the `summary.json` document.
 pub fn summary(scene: &Scene, obs: &Observables, info: &EngineInfo) -> Value {
     let mut z_cm = Map::new();
@@ -49,6 +52,16 @@ pub fn summary(scene: &Scene, obs: &Observables, info: &EngineInfo) -> Value {
             "peak_speed_convention": "bi-parabolic: 8A/T = (4/pi) A omega; sine: A omega",
         })
     });
+    let mut stationarity = Map::new();
+    for sc in &obs.scalars {
+        let mut rec = serde_json::to_value(sc.stationarity).unwrap_or(Value::Null);
+        if let Some(m) = rec.as_object_mut() {
+            m.insert("error_inflation".into(), json!(sc.error_inflation));
+            m.insert("error_is_lower_bound".into(), json!(sc.lower_bound));
+        }
+        stationarity.insert(sc.name.clone(), rec);
+    }
+    let stationary = obs.scalars.iter().all(|s| s.stationarity.stationary);
     let mut v = json!({
         "nutcracker_version": crate::VERSION,
         "engine": info.engine,
@@ -64,9 +77,17 @@ pub fn summary(scene: &Scene, obs: &Observables, info: &EngineInfo) -> Value {
         "n_blocks": obs.n_blocks,
         "sampling_time": obs.sampling_time,
         "wall_seconds": info.wall_seconds,
-        "error_method": "block averaging over contiguous blocks of samples; Z ratio and delta by jackknife over blocks; delta from the whole-run profiles",
+        "stationarity": stationarity,
+        "stationary": stationary,
+        "error_method": ERROR_METHOD,
     });
     let m = v.as_object_mut().expect("object");
+    if !info.extra.contains_key("replicas") {
+        m.insert(
+            "replicas".into(),
+            json!(crate::observe::ensemble::single(obs, scene.init.seed)),
+        );
+    }
     for (k, val) in &info.extra {
         m.insert(k.clone(), val.clone());
     }

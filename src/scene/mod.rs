@@ -172,6 +172,16 @@ impl Scene {
         (self.pair_restitution[i][j] + self.dem.restitution_offset).clamp(1e-6, 1.0)
     }
 
+    /// This scene with further `--set` overrides on top (e.g. another seed for a
+    /// replica), validated like a file.
+    pub fn with_sets(&self, sets: &[String]) -> Result<Scene, SceneError> {
+        let text = toml::to_string(&self.raw).map_err(|e| SceneError::Parse {
+            file: self.name.clone(),
+            msg: e.to_string(),
+        })?;
+        Self::from_str(&text, &self.name, sets)
+    }
+
     /// Load a scene file with `--set` overrides (each `KEY=VALUE`).
     pub fn load(path: &Path, sets: &[String]) -> Result<Scene, SceneError> {
         let file = path.display().to_string();
