@@ -360,12 +360,12 @@ fn real_main(cli: Cli) -> Result<()> {
                     let v = e.verdict.as_ref().map(|v| v.label.as_str()).unwrap_or("–");
                     println!("{:<10} {:>8.1} s  {v}", e.label, e.wall_seconds);
                 }
-                if c.agree {
-                    println!("all engines agree within {} standard errors", c.tolerance);
-                } else {
-                    for d in &c.discrepancies {
-                        println!("DISCREPANCY [{}] {}: {}", d.kind, d.pair, d.detail);
-                    }
+                println!("{}", c.headline);
+                for f in &c.stationarity_failures {
+                    println!("NOT STATIONARY {f}");
+                }
+                for d in &c.discrepancies {
+                    println!("DISCREPANCY [{}] {}: {}", d.kind, d.pair, d.detail);
                 }
                 println!("report: {}", out.join("report.html").display());
             }

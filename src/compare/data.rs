@@ -1,6 +1,7 @@
 //! One run's results as the comparison sees them, read back from the run directory
 //! (`summary.json`, `profiles.csv`, `gr.csv`), so fresh and cached runs are treated alike.
 
+use crate::observe::series::Stationarity;
 use crate::observe::stats::{Estimate, Plateau};
 use serde::Serialize;
 use serde_json::Value;
@@ -64,6 +65,61 @@ pub struct RunData {
     /// Factor by which the run's errors were inflated to the long-run plateau, per
     /// species (1 = untouched); see [`super::calibrate_errors`].
     pub error_inflation: Vec<f64>,
+    /// Independent replicas behind the values (1 = one run); errors are s/√K then.
+    pub replicas: usize,
+    /// Degrees of freedom of the errors (K − 1 for replicas, blocks − 1 for one run).
+    pub dof: f64,
+    /// Per scalar (`Z_A`, `T_A`, `Z_B/Z_A`, `delta`, …): stationarity of its series and
+    /// whether its error is only a lower bound.
+    pub stationarity: Vec<(String, Stationarity, bool)>,
+}
+
+impl RunData {
+    /// Every run passed its drift test on every scalar (true when none was recorded).
+    pub fn stationary(&self) -> bool {
+        self.stationarity.iter().all(|(_, s, _)| s.stationary)
+    }
+
+    /// Scalars whose drift test failed.
+    pub fn drifting(&self) -> Vec<String> {
+        self.stationarity
+            .iter()
+            .filter(|(_, s, _)| !s.stationary)
+            .map(|(n, s, _)| format!("{n} (drift z = {:.1})", s.drift_z))
+            .collect()
+    }
+
+    /// Stationarity record of a scalar by its comparison name (`T_A (mean)` → `T_A`,
+    /// `δ` → `delta`).
+    pub fn stationarity_of(&self, name: &str) -> Option<&Stationarity> {
+        let key = match name {
+            "δ" => "delta",
+            n => n.trim_end_matches(" (mean)"),
+        };
+        self.stationarity
+            .iter()
+            .find(|(n, _, _)| n == key)
+            .map(|(_, s, _)| s)
+    }
+
+    /// The scalars a comparison tests, in report order: Z_i and mean T_i per species,
+    /// then Z_1/Z_0 and δ.
+    pub fn scalars(&self) -> Vec<(String, Estimate)> {
+        let mut v = Vec::new();
+        for (s, n) in self.species.iter().enumerate() {
+            v.push((format!("Z_{n}"), self.z_cm[s]));
+            if self.mean_temperature[s].value.is_finite() {
+                v.push((format!("T_{n} (mean)"), self.mean_temperature[s]));
+            }
+        }
+        if let Some(z) = self.z_ratio {
+            v.push((format!("Z_{}/Z_{}", self.species[1], self.species[0]), z));
+        }
+        if let Some(d) = self.delta {
+            v.push(("δ".into(), d));
+        }
+        v
+    }
 }
 
 fn est(v: &Value) -> Option<Estimate> {
@@ -190,6 +246,28 @@ impl RunData {
             _ => GrData::default(),
         };
         let ns = species.len();
+        let replicas = s
+            .pointer("/replicas/count")
+            .and_then(|v| v.as_u64())
+            .unwrap_or(1)
+            .max(1) as usize;
+        let n_blocks = s.get("n_blocks").and_then(|v| v.as_u64()).unwrap_or(0);
+        let dof = s
+            .pointer("/replicas/dof")
+            .and_then(|v| v.as_f64())
+            .unwrap_or(n_blocks.saturating_sub(1).max(1) as f64);
+        let mut stationarity = Vec::new();
+        if let Some(m) = s.get("stationarity").and_then(|v| v.as_object()) {
+            for (k, v) in m {
+                if let Ok(st) = serde_json::from_value::<Stationarity>(v.clone()) {
+                    let lb = v
+                        .get("error_is_lower_bound")
+                        .and_then(|b| b.as_bool())
+                        .unwrap_or(false);
+                    stationarity.push((k.clone(), st, lb));
+                }
+            }
+        }
         Ok(RunData {
             dir: dir.to_path_buf(),
             engine: get_str("engine"),
@@ -225,6 +303,9 @@ impl RunData {
             gr,
             deck: s.get("deck").cloned(),
             error_inflation: vec![1.0; ns],
+            replicas,
+            dof,
+            stationarity,
         })
     }
 }

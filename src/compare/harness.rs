@@ -4,7 +4,8 @@
 //! then compare every pair and collect the discrepancies.
 
 use super::bias::floor_energy_deficit;
-use super::{calibrate_errors, compare_runs, verdict, PairComparison, RunData, Verdict};
+use super::matched::{alpha, compare_matched};
+use super::{compare_runs, verdict, PairComparison, RunData, Verdict};
 use crate::observe::output::{atomic_write, OutputError};
 use crate::run::{self, Which};
 use crate::scene::{Scene, SceneError};
@@ -86,7 +87,15 @@ pub struct RunEntry {
     pub reused: bool,
     pub deck: Option<serde_json::Value>,
     pub error_inflation: Vec<f64>,
+    /// Independent runs behind this entry (replicas, seeds init.seed + k).
+    pub replicas: usize,
+    /// Every scalar of the run passed its own drift test.
+    pub stationary: bool,
+    /// Scalars whose drift test failed.
+    pub drifting: Vec<String>,
     pub verdict: Option<Verdict>,
+    /// For the matched EDMD ensemble: how many replicas gave each verdict.
+    pub verdict_counts: Vec<(String, usize)>,
     /// Predicted relative deficit of the energy a soft floor contact returns, per
     /// species (DEM runs with a moving floor only).
     pub floor_energy_deficit: Vec<f64>,
@@ -99,6 +108,17 @@ pub struct Discrepancy {
     pub pair: String,
     pub what: String,
     pub detail: String,
+}
+
+/// Minimal detectable difference of one quantity in the matched comparison of the EDMD
+/// with one engine.
+#[derive(Debug, Clone, Serialize)]
+pub struct Mdd {
+    pub quantity: String,
+    pub engine: String,
+    pub abs: f64,
+    /// Relative to the EDMD's value (profiles: uniform relative offset).
+    pub rel: f64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -114,6 +134,27 @@ pub struct Comparison {
     pub runs: Vec<RunEntry>,
     /// EDMD on the scene against EDMD on the twin (present when a twin is used).
     pub twin_check: Option<PairComparison>,
+    /// The verdict: each DEM run against EDMD replicas of its exact protocol, and the DEM
+    /// engines against each other with the same spread.
+    pub matched: Vec<PairComparison>,
+    /// The matched EDMD ensemble against the EDMD's steady state: a difference means the
+    /// DEM's window has not reached the steady state.
+    pub protocol_check: Option<PairComparison>,
+    /// Whether the DEM protocol's window is stationary (protocol check and every DEM
+    /// run's own drift tests).
+    pub stationary: bool,
+    /// Why not, one line each ("DEM too short: not stationary …").
+    pub stationarity_failures: Vec<String>,
+    /// Minimal detectable differences of the matched comparison (EDMD vs each engine).
+    pub mdd: Vec<Mdd>,
+    /// One line: what the comparison found and what it could have seen.
+    pub headline: String,
+    /// Tests in the matched comparison and the chance that at least one of them raises a
+    /// false alarm (independent tests at the tolerance).
+    pub tests: usize,
+    pub family_false_alarm_rate: f64,
+    /// Steady state: the DEM runs against the long EDMD run (informative; the DEM is
+    /// judged by `matched`).
     pub pairs: Vec<PairComparison>,
     pub discrepancies: Vec<Discrepancy>,
     /// Differences beyond the tolerance that the soft-contact floor bias accounts for.
@@ -131,15 +172,17 @@ struct Task {
     role: Role,
     scene: Scene,
     sets: Vec<String>,
+    replicas: usize,
 }
 
-pub const METHOD: &str = "Errors: block averaging over contiguous blocks of samples (Flyvbjerg–Petersen block-size analysis checks the plateau); Z_B/Z_A and δ by jackknife over blocks. \
-Runs whose blocks are shorter than the correlation time get their errors (Z_i, T_i, profiles, Z_B/Z_A, δ) inflated by the long EDMD run's plateau-to-block ratio for Z_i — conservative for the profiles, whose bins decorrelate faster (compare χ²/bin with 1). \
-Scalars: t = (a − b)/sqrt(σa² + σb²), a Student t whose degrees of freedom (Welch–Satterthwaite, blocks − 1 per run) account for errors estimated from few blocks, turned into the normal deviate z of equal tail probability (Wallace 1959); a discrepancy when |z| exceeds the tolerance. \
-Profiles: per-bin z (the same way) on bins holding ≥ 2% of the species' peak density in both runs; χ² = Σz² mapped to a normal deviate z_χ (Wilson–Hilferty), a discrepancy when z_χ exceeds the tolerance (bins are treated as independent). \
-Verdicts: sandwich when n_B has maxima below and above A's maximum, each 2σ above the dip between them; otherwise B on top / at the bottom when the 95% interval of Z_B/Z_A lies above / below 1, else mixed.";
+pub const METHOD: &str = "Verdict by matched protocol: the EDMD also runs the DEM's exact protocol (same scene, initial lattice recipe, warm-up, window, sample interval) as K independent replicas (seeds init.seed + k); each DEM run is one more draw from that distribution under the null hypothesis, so z = (x_DEM − mean_EDMD)/(s·sqrt(1/K_DEM + 1/K)), s the replicas' run-to-run spread, a Student t with K − 1 degrees of freedom turned into the normal deviate of equal tail (exact, statrs); a discrepancy when |z| exceeds the tolerance. DEM engines against each other the same way. \
+Profiles: per-bin deviates the same way on bins holding >= 2% of the EDMD's peak density; chi2 = sum z^2 mapped to a normal deviate z_chi (exact chi2 tails, both sides): a discrepancy when z_chi > tolerance, 'errors overstated: no power' when z_chi < -tolerance (bins are treated as independent; the calibration measures what that costs). \
+Power: minimal detectable difference MDD = (t_{1-a/2} + t_{0.8})·sigma at the tolerance's two-sided rate a and 80% power; for profiles the smallest uniform relative offset the chi2 test sees at 80% power (Patnaik's non-central chi2). \
+Stationarity: each run's scalars carry a drift test (first vs second half of the window, tau-based errors); the matched EDMD ensemble is compared with the EDMD's long steady-state run: a difference means the DEM window still holds the transient, reported as 'DEM too short: not stationary', never as a physics discrepancy. \
+Steady-state pairs (DEM vs the long EDMD run, errors from blocks scaled to the tau-based error) are shown for information. \
+Verdicts: sandwich when n_B has maxima below and above A's maximum, each 2 sigma above the dip between them; otherwise B on top / at the bottom when the 95% interval of Z_B/Z_A lies above / below 1, else mixed; a DEM verdict that none of the matched EDMD replicas gives, and that differs from theirs on average, is a discrepancy.";
 
-fn completed(dir: &Path, engine: &str, hash: &str) -> bool {
+fn completed(dir: &Path, engine: &str, hash: &str, replicas: usize) -> bool {
     let Ok(text) = std::fs::read_to_string(dir.join("summary.json")) else {
         return false;
     };
@@ -149,6 +192,7 @@ fn completed(dir: &Path, engine: &str, hash: &str) -> bool {
     v.get("engine").and_then(|e| e.as_str()) == Some(engine)
         && v.get("nutcracker_version").and_then(|e| e.as_str()) == Some(crate::VERSION)
         && v.pointer("/scene/hash").and_then(|h| h.as_str()) == Some(hash)
+        && v.pointer("/replicas/count").and_then(|h| h.as_u64()) == Some(replicas as u64)
         && dir.join("profiles.csv").exists()
 }
 
@@ -193,6 +237,7 @@ pub fn compare(
             role: if use_twin { Role::Twin } else { Role::Scene },
             scene: Scene::load(file, &dem_sets)?,
             sets: dem_sets.clone(),
+            replicas: spec.dem_replicas,
         });
     }
     if engines.iter().any(|e| e == "edmd") || !dem.is_empty() {
@@ -204,6 +249,7 @@ pub fn compare(
             role: Role::Scene,
             scene: scene.clone(),
             sets: sets.to_vec(),
+            replicas: 1,
         });
         if use_twin {
             tasks.push(Task {
@@ -212,6 +258,18 @@ pub fn compare(
                 role: Role::Twin,
                 scene: Scene::load(file, &twin_sets)?,
                 sets: twin_sets.clone(),
+                replicas: 1,
+            });
+        }
+        if !dem.is_empty() {
+            // The DEM's exact protocol, many times: what the DEM runs are judged against.
+            tasks.push(Task {
+                label: "edmd-matched".into(),
+                which: Which::Edmd,
+                role: if use_twin { Role::Twin } else { Role::Scene },
+                scene: Scene::load(file, &dem_sets)?,
+                sets: dem_sets.clone(),
+                replicas: spec.matched_replicas,
             });
         }
     }
@@ -246,7 +304,7 @@ pub fn compare(
             }
         }
     }
-    let mut data: Vec<RunData> = tasks
+    let data: Vec<RunData> = tasks
         .iter()
         .map(|t| RunData::load(&runs_dir.join(&t.label)))
         .collect::<Result<_, _>>()?;
@@ -256,23 +314,43 @@ pub fn compare(
     } else {
         idx("edmd")
     };
+    let matched_idx = idx("edmd-matched");
     let mut notes = Vec::new();
-    if let Some(r) = reference {
-        let refd = data[r].clone();
-        for (k, t) in tasks.iter().enumerate() {
-            if matches!(t.which, Which::Dem(_)) {
-                notes.extend(calibrate_errors(&mut data[k], &refd));
-            }
+    for d in &data {
+        let lb: Vec<&str> = d
+            .stationarity
+            .iter()
+            .filter(|(_, _, lb)| *lb)
+            .map(|(n, _, _)| n.as_str())
+            .collect();
+        if d.replicas == 1 && !lb.is_empty() {
+            notes.push(format!(
+                "{} ({:.0} time units): the window spans fewer than 50 correlation times of {}; their single-run errors are lower bounds",
+                d.engine,
+                d.sampling_time,
+                lb.join(", ")
+            ));
         }
     }
-    for d in &data {
-        for (s, p) in d.plateau.iter().enumerate() {
-            if let Some(p) = p {
-                if !p.reached && d.error_inflation[s] == 1.0 {
-                    notes.push(format!(
-                        "{}: the block-size analysis of Z_{} reached no plateau; its error is a lower bound",
-                        d.engine, d.species[s]
-                    ));
+    // The matched replicas, one by one: their verdicts and their bin correlations.
+    let mut verdict_counts: Vec<(String, usize)> = Vec::new();
+    let mut matched_reps: Vec<RunData> = Vec::new();
+    if let Some(m) = matched_idx {
+        let rdir = runs_dir.join(&tasks[m].label).join("replicas");
+        if let Ok(rd) = std::fs::read_dir(&rdir) {
+            let mut dirs: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
+            dirs.sort();
+            for dir in dirs {
+                let Ok(r) = RunData::load(&dir) else { continue };
+                matched_reps.push(r.clone());
+                if r.species.len() < 2 {
+                    continue;
+                }
+                if let Some(v) = verdict(r.z_ratio, &r.profiles.z, &r.profiles.density[0], &r.profiles.density[1]) {
+                    match verdict_counts.iter_mut().find(|(l, _)| *l == v.label) {
+                        Some(c) => c.1 += 1,
+                        None => verdict_counts.push((v.label.clone(), 1)),
+                    }
                 }
             }
         }
@@ -330,16 +408,23 @@ pub fn compare(
             reused: reused[k],
             deck: d.deck.clone(),
             error_inflation: d.error_inflation.clone(),
+            replicas: d.replicas,
+            stationary: d.stationary(),
+            drifting: d.drifting(),
             verdict: v,
+            verdict_counts: if Some(k) == matched_idx {
+                verdict_counts.clone()
+            } else {
+                vec![]
+            },
             floor_energy_deficit: deficit,
         });
     }
-    // Pairs: each DEM engine against the EDMD of its scene, then the DEM engines
-    // against each other; the twin check separately.
-    let mut pairs = Vec::new();
     let dem_idx: Vec<usize> = (0..tasks.len())
         .filter(|&k| matches!(tasks[k].which, Which::Dem(_)))
         .collect();
+    // Steady state (informative): each DEM engine against the long EDMD run.
+    let mut pairs = Vec::new();
     if let Some(r) = reference {
         for &k in &dem_idx {
             pairs.push(compare_runs(
@@ -352,15 +437,71 @@ pub fn compare(
             ));
         }
     }
-    for (x, &i) in dem_idx.iter().enumerate() {
-        for &j in &dem_idx[x + 1..] {
-            pairs.push(compare_runs(
-                &data[i],
-                &data[j],
-                &tasks[i].label,
-                &tasks[j].label,
-                f64::NEG_INFINITY,
+    // The verdict: matched protocol.
+    let mut matched = Vec::new();
+    if let Some(m) = matched_idx {
+        for &k in &dem_idx {
+            matched.push(compare_matched(
+                &data[m],
+                &data[k],
+                &data[m],
+                &matched_reps,
+                &tasks[m].label,
+                &tasks[k].label,
                 tol,
+            ));
+        }
+        for (x, &i) in dem_idx.iter().enumerate() {
+            for &j in &dem_idx[x + 1..] {
+                matched.push(compare_matched(
+                    &data[i],
+                    &data[j],
+                    &data[m],
+                    &matched_reps,
+                    &tasks[i].label,
+                    &tasks[j].label,
+                    tol,
+                ));
+            }
+        }
+    }
+    // Is the DEM's window in the steady state? The matched ensemble against the long run.
+    let mut stationarity_failures = Vec::new();
+    let protocol_check = match (reference, matched_idx) {
+        (Some(r), Some(m)) => {
+            let pc = compare_runs(&data[r], &data[m], &tasks[r].label, &tasks[m].label, f64::NEG_INFINITY, tol);
+            let off: Vec<String> = pc
+                .scalars
+                .iter()
+                .filter(|s| s.beyond)
+                .map(|s| {
+                    format!(
+                        "{} {:.4} ± {:.4} in the window vs {:.4} ± {:.4} in the steady state (z = {:.1})",
+                        s.name, s.b.value, s.b.stderr, s.a.value, s.a.stderr, s.z
+                    )
+                })
+                .collect();
+            if !off.is_empty() {
+                let sc = &tasks[m].scene;
+                stationarity_failures.push(format!(
+                    "DEM too short: not stationary — {} EDMD runs of the DEM's protocol (warm-up {}, window {}) have not reached the steady state: {}",
+                    data[m].replicas,
+                    sc.run.warmup,
+                    sc.run.sampling,
+                    off.join("; ")
+                ));
+            }
+            Some(pc)
+        }
+        _ => None,
+    };
+    for &k in &dem_idx {
+        let d = &data[k];
+        if !d.stationary() {
+            stationarity_failures.push(format!(
+                "DEM too short: not stationary — {} drifts within its own window: {}",
+                tasks[k].label,
+                d.drifting().join(", ")
             ));
         }
     }
@@ -391,18 +532,36 @@ pub fn compare(
     let mut discrepancies = Vec::new();
     let mut explained = Vec::new();
     let entry = |l: &str| entries.iter().find(|e| e.label == l);
-    for p in &pairs {
+    let k_matched = matched_idx.map_or(0, |m| data[m].replicas);
+    for p in &matched {
         let name = format!("{} vs {}", p.a, p.b);
         if let (Some(va), Some(vb)) = (
             entry(&p.a).and_then(|e| e.verdict.as_ref()),
             entry(&p.b).and_then(|e| e.verdict.as_ref()),
         ) {
-            if va.kind != vb.kind {
+            // Against the matched ensemble, a verdict differs only when no replica gave
+            // it; between two DEM engines, when their labels differ and the ensemble
+            // never gave one of them.
+            let seen = |l: &str| verdict_counts.iter().any(|(x, c)| x == l && *c > 0);
+            let differs = va.kind != vb.kind && !(seen(&va.label) && seen(&vb.label));
+            if differs {
                 discrepancies.push(Discrepancy {
                     kind: "verdict".into(),
                     pair: name.clone(),
                     what: "segregation verdict".into(),
-                    detail: format!("{}: {}; {}: {}", p.a, va.label, p.b, vb.label),
+                    detail: format!(
+                        "{}: {}; {}: {} (the {} matched EDMD replicas gave: {})",
+                        p.a,
+                        va.label,
+                        p.b,
+                        vb.label,
+                        k_matched,
+                        verdict_counts
+                            .iter()
+                            .map(|(l, c)| format!("{l} × {c}"))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
                 });
             }
         }
@@ -419,8 +578,8 @@ pub fn compare(
                 pair: name.clone(),
                 what: s.name.clone(),
                 detail: format!(
-                    "{} = {:.4} ± {:.4} vs {:.4} ± {:.4}: z = {:.2} (t = {:.2}, {:.0} dof)",
-                    s.name, s.a.value, s.a.stderr, s.b.value, s.b.stderr, s.z, s.t, s.dof
+                    "{} = {:.4} ± {:.4} vs {:.4} ± {:.4}: z = {:.2} (t = {:.2}, {:.0} dof; detectable at 80%: {:.4})",
+                    s.name, s.a.value, s.a.stderr, s.b.value, s.b.stderr, s.z, s.t, s.dof, s.mdd
                 ),
             };
             let sp = data[0]
@@ -460,6 +619,14 @@ pub fn compare(
                 ),
             });
         }
+        for pr in p.profiles.iter().filter(|x| x.overstated) {
+            notes.push(format!(
+                "{name}: {} has χ²/bin = {:.2} (z_χ = {:.2}): the errors are overstated and this test has lost its power",
+                pr.name,
+                pr.chi2 / pr.bins.max(1) as f64,
+                pr.z_chi2
+            ));
+        }
     }
     if let Some(t) = &twin_check {
         for s in t.scalars.iter().filter(|s| s.beyond) {
@@ -485,6 +652,35 @@ pub fn compare(
             });
         }
     }
+    // Power of the verdict: the matched EDMD-vs-engine pairs.
+    let mut mdd = Vec::new();
+    for p in matched.iter().filter(|p| p.a == "edmd-matched") {
+        for s in &p.scalars {
+            mdd.push(super::harness::Mdd {
+                quantity: s.name.clone(),
+                engine: p.b.clone(),
+                abs: s.mdd,
+                rel: s.mdd_rel,
+            });
+        }
+        for pr in &p.profiles {
+            mdd.push(super::harness::Mdd {
+                quantity: pr.name.clone(),
+                engine: p.b.clone(),
+                abs: f64::NAN,
+                rel: pr.mdd_rel,
+            });
+        }
+    }
+    let tests: usize = matched
+        .iter()
+        .map(|p| p.scalars.len() + 2 * p.profiles.len())
+        .sum::<usize>()
+        + matched.len();
+    let a1 = alpha(tol);
+    let family = 1.0 - (1.0 - a1).powi(tests as i32);
+    let stationary = stationarity_failures.is_empty();
+    let headline = headline_text(&matched, &mdd, &discrepancies, &stationarity_failures, k_matched, tol);
     let c = Comparison {
         nutcracker_version: crate::VERSION.into(),
         scene_file: file.display().to_string(),
@@ -494,9 +690,17 @@ pub fn compare(
         twin_sets: if use_twin { spec.twin.clone() } else { vec![] },
         dem_sets: spec.dem.clone(),
         tolerance: tol,
-        agree: discrepancies.is_empty(),
+        agree: discrepancies.is_empty() && stationary,
         runs: entries,
         twin_check,
+        matched,
+        protocol_check,
+        stationary,
+        stationarity_failures,
+        mdd,
+        headline,
+        tests,
+        family_false_alarm_rate: family,
         pairs,
         discrepancies,
         explained,
@@ -506,6 +710,47 @@ pub fn compare(
         species: scene.species.iter().map(|s| s.name.clone()).collect(),
     };
     Ok((c, data))
+}
+
+/// The first line of every report: the verdict, and what it could have detected.
+fn headline_text(
+    matched: &[PairComparison],
+    mdd: &[Mdd],
+    discrepancies: &[Discrepancy],
+    failures: &[String],
+    k: usize,
+    tol: f64,
+) -> String {
+    if matched.is_empty() {
+        return if discrepancies.is_empty() {
+            "no DEM engine ran: EDMD only".into()
+        } else {
+            format!("{} discrepancies (EDMD only)", discrepancies.len())
+        };
+    }
+    // Largest MDD over engines, per quantity, in first-seen order.
+    let mut worst: Vec<(String, f64)> = Vec::new();
+    for m in mdd {
+        match worst.iter_mut().find(|(q, _)| *q == m.quantity) {
+            Some(w) => w.1 = w.1.max(m.rel),
+            None => worst.push((m.quantity.clone(), m.rel)),
+        }
+    }
+    let within = worst
+        .iter()
+        .map(|(q, r)| format!("{q} {:.1} %", 100.0 * r))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let head = if !failures.is_empty() {
+        "DEM too short: not stationary".to_string()
+    } else if !discrepancies.is_empty() {
+        format!("{} discrepancies", discrepancies.len())
+    } else {
+        "all engines agree".to_string()
+    };
+    format!(
+        "{head}. Matched protocol ({k} EDMD replicas): differences this large would have been detected at {tol}σ with 80 % power: {within}"
+    )
 }
 
 /// Run one task into `runs_dir/label` unless a complete run of the same hash is there.
@@ -521,7 +766,7 @@ fn run_task(
         Which::Edmd => "edmd",
         Which::Dem(e) => e.name(),
     };
-    if !opts.fresh && completed(&dir, engine, &t.scene.hash) {
+    if !opts.fresh && completed(&dir, engine, &t.scene.hash, t.replicas) {
         return Ok(true);
     }
     std::fs::create_dir_all(&dir).map_err(|e| OutputError::io(&dir, e))?;
@@ -544,7 +789,9 @@ fn run_task(
         force: opts.force,
         ..Default::default()
     };
-    run::run_to_dir(&t.scene, t.which, &dir, ro).map_err(|e| CompareError::Run {
+    let ranks = ro.mpi_ranks.max(1) as usize;
+    let jobs = (opts.jobs / ranks).max(1);
+    run::run_replicas_to_dir(&t.scene, t.which, &dir, ro, t.replicas, jobs).map_err(|e| CompareError::Run {
         label: t.label.clone(),
         source: e,
     })?;

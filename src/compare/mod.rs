@@ -17,6 +17,7 @@
 pub mod bias;
 pub mod data;
 pub mod harness;
+pub mod matched;
 pub mod verdict;
 
 pub use data::RunData;
@@ -41,6 +42,10 @@ pub struct ScalarDiff {
     /// The normal deviate with the same tail probability as `t` (what is tested).
     pub z: f64,
     pub beyond: bool,
+    /// Minimal detectable difference at the tolerance's false-alarm rate and 80 % power,
+    /// absolute and relative to the value.
+    pub mdd: f64,
+    pub mdd_rel: f64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -53,6 +58,17 @@ pub struct ProfileDiff {
     pub z_of_max: f64,
     pub bins_beyond: usize,
     pub beyond: bool,
+    /// χ² far below its median (z_χ < −tol): the errors are overstated and the test has
+    /// lost its power.
+    pub overstated: bool,
+    /// Smallest uniform relative offset of the profile the test detects at 80 % power.
+    pub mdd_rel: f64,
+    /// (z, per-bin normal deviate) of every tested bin, for the residual panel.
+    pub per_bin: Vec<(f64, f64)>,
+    /// χ² was referred to c·χ²_ν (correlated bins, [`matched::bin_correlation`]); c = 1,
+    /// ν = bins when the bins are treated as independent.
+    pub chi2_scale: f64,
+    pub chi2_dof: f64,
 }
 
 /// `a` against `b`.
@@ -100,7 +116,7 @@ pub fn block_dof(n_blocks: u64) -> f64 {
     }
 }
 
-fn key(z: f64) -> i64 {
+pub(crate) fn key(z: f64) -> i64 {
     (z * 1e6).round() as i64
 }
 
@@ -130,6 +146,8 @@ pub fn compare_profile(
     let mut max_abs = 0.0f64;
     let mut z_of_max = f64::NAN;
     let mut beyond = 0;
+    let mut snr = Vec::new();
+    let mut per_bin = Vec::new();
     for (i, &z) in za.iter().enumerate() {
         let Some(&j) = index_b.get(&key(z)) else {
             continue;
@@ -150,6 +168,8 @@ pub fn compare_profile(
         let s = t_to_z(t, welch_dof(pa[i].stderr, nu.0, pb[j].stderr, nu.1));
         chi2 += s * s;
         bins += 1;
+        per_bin.push((z, s));
+        snr.push(pa[i].value / (pa[i].stderr.powi(2) + pb[j].stderr.powi(2)).sqrt());
         if s.abs() > max_abs {
             max_abs = s.abs();
             z_of_max = z;
@@ -158,17 +178,18 @@ pub fn compare_profile(
             beyond += 1;
         }
     }
-    let zc = chi2_to_z(chi2, bins);
-    ProfileDiff {
-        name: name.into(),
-        bins,
+    matched::finish_profile(
+        name,
         chi2,
-        z_chi2: zc,
-        max_abs_z: max_abs,
+        bins,
+        max_abs,
         z_of_max,
-        bins_beyond: beyond,
-        beyond: zc > tol,
-    }
+        beyond,
+        &snr,
+        per_bin,
+        (1.0, bins as f64),
+        tol,
+    )
 }
 
 /// Compare two runs of the same species list; profile bins with centres below `z_min`
@@ -182,11 +203,12 @@ pub fn compare_runs(
     tol: f64,
 ) -> PairComparison {
     let mut scalars = Vec::new();
-    let nu = (block_dof(a.n_blocks), block_dof(b.n_blocks));
+    let nu = (a.dof, b.dof);
     let mut push = |name: String, x: Estimate, y: Estimate| {
         let t = z_score(x, y);
         let dof = welch_dof(x.stderr, nu.0, y.stderr, nu.1);
         let z = t_to_z(t, dof);
+        let m = matched::mdd((x.stderr.powi(2) + y.stderr.powi(2)).sqrt(), tol, dof);
         scalars.push(ScalarDiff {
             name,
             a: x,
@@ -195,6 +217,8 @@ pub fn compare_runs(
             dof,
             z,
             beyond: z.abs() > tol,
+            mdd: m,
+            mdd_rel: m / x.value.abs(),
         });
     };
     for (s, n) in a.species.iter().enumerate() {
@@ -436,6 +460,9 @@ mod tests {
             gr: Default::default(),
             deck: None,
             error_inflation: vec![1.0],
+            replicas: 1,
+            dof: n_blocks.saturating_sub(1).max(1) as f64,
+            stationarity: vec![],
         }
     }
 

@@ -107,6 +107,13 @@ fn cost_to_match(c: &Comparison, data: &[RunData]) -> Vec<String> {
             continue;
         }
         let factor = (b.stderr / a.stderr).powi(2);
+        if factor <= 1.0 {
+            out.push(format!(
+                "{}: its error on Z_B/Z_A ({:.4}) is already no larger than the EDMD's ({:.4}); both are single-run errors of windows of different lengths.",
+                e.label, b.stderr, a.stderr
+            ));
+            continue;
+        }
         // Wall time covers the warm-up too: divide by all the simulated time.
         let simulated = e
             .deck
@@ -131,38 +138,56 @@ fn cost_to_match(c: &Comparison, data: &[RunData]) -> Vec<String> {
     out
 }
 
+fn pct(x: f64) -> String {
+    if x.is_finite() {
+        format!("{:.1} %", 100.0 * x)
+    } else {
+        "–".into()
+    }
+}
+
 fn pair_table_md(p: &PairComparison, tol: f64) -> String {
     let mut s = format!(
-        "| {} vs {} | {} | {} | z (t, dof) | |\n|---|---|---|---|---|\n",
+        "| {} vs {} | {} | {} | z (t, dof) | detectable (80 %) | |\n|---|---|---|---|---|---|\n",
         p.a, p.b, p.a, p.b
     );
     for x in &p.scalars {
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {:.2} ({:.2}, {:.0}) | {} |",
+            "| {} | {} | {} | {:.2} ({:.2}, {:.0}) | {:.4} ({}) | {} |",
             x.name,
             pm(&x.a),
             pm(&x.b),
             x.z,
             x.t,
             x.dof,
+            x.mdd,
+            pct(x.mdd_rel),
             if x.beyond { "**beyond**" } else { "ok" }
         );
     }
     for x in &p.profiles {
         let _ = writeln!(
             s,
-            "| {} | χ² = {:.1} / {} bins | {} | z_χ = {:.2} | {} |",
+            "| {} | χ² = {:.1} / {} bins (χ²/bin {:.2}) | {} | z_χ = {:.2} | {} | {} |",
             x.name,
             x.chi2,
             x.bins,
+            x.chi2 / x.bins.max(1) as f64,
             if x.bins > 0 {
                 format!("max abs z = {:.2} at z = {:.2}", x.max_abs_z, x.z_of_max)
             } else {
                 "no common populated bins".into()
             },
             x.z_chi2,
-            if x.beyond { "**beyond**" } else { "ok" }
+            pct(x.mdd_rel),
+            if x.beyond {
+                "**beyond**"
+            } else if x.overstated {
+                "errors overstated: no power"
+            } else {
+                "ok"
+            }
         );
     }
     let _ = writeln!(s, "\nTolerance: {tol} standard errors.\n");
@@ -173,17 +198,77 @@ fn pair_table_md(p: &PairComparison, tol: f64) -> String {
 pub fn markdown(c: &Comparison, data: &[RunData]) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# nutcracker compare: {}\n", c.scene_name);
-    if c.agree {
+    let _ = writeln!(s, "**{}**\n", c.headline);
+    let _ = writeln!(
+        s,
+        "{} tests in the matched comparison at {}σ: the chance of at least one false alarm is {:.1} % if they were independent (measured: `reference/calibration/`).\n",
+        c.tests,
+        c.tolerance,
+        100.0 * c.family_false_alarm_rate
+    );
+    let _ = writeln!(s, "## Stationarity\n");
+    if c.stationarity_failures.is_empty() {
+        let _ = writeln!(s, "The DEM's window is stationary: its runs pass their drift tests and the EDMD replicas of its protocol agree with the EDMD's steady state.\n");
+    } else {
+        for f in &c.stationarity_failures {
+            let _ = writeln!(s, "- **{f}**");
+        }
+        s.push('\n');
+    }
+    let _ = writeln!(s, "| run | replicas | window | stationary | drifting |\n|---|---|---|---|---|");
+    for e in &c.runs {
         let _ = writeln!(
             s,
-            "**All engines agree** within {} standard errors ({} runs, {} pairwise tests).\n",
-            c.tolerance,
-            c.runs.len(),
-            c.pairs.len() + usize::from(c.twin_check.is_some())
+            "| {} | {} | {:.0} | {} | {} |",
+            e.label,
+            e.replicas,
+            e.sampling_time,
+            if e.stationary { "yes" } else { "**no**" },
+            if e.drifting.is_empty() { "–".to_string() } else { e.drifting.join(", ") }
         );
-    } else {
-        let (count, rest) = discrepancy_phrase(c);
-        let _ = writeln!(s, "**{count}** {rest}.\n");
+    }
+    s.push('\n');
+    if !c.mdd.is_empty() {
+        let mut engines: Vec<&str> = Vec::new();
+        for m in &c.mdd {
+            if !engines.contains(&m.engine.as_str()) {
+                engines.push(&m.engine);
+            }
+        }
+        let _ = writeln!(
+            s,
+            "## What this comparison can detect\n\nMinimal detectable difference against the matched EDMD ({}σ, 80 % power), relative to the EDMD's value (profiles: a uniform relative offset of every tested bin).\n",
+            c.tolerance
+        );
+        let mut h = "| quantity |".to_string();
+        let mut sep = "|---|".to_string();
+        for e in &engines {
+            let _ = write!(h, " {e} |");
+            sep.push_str("---|");
+        }
+        let _ = writeln!(s, "{h}\n{sep}");
+        let mut qs: Vec<&str> = Vec::new();
+        for m in &c.mdd {
+            if !qs.contains(&m.quantity.as_str()) {
+                qs.push(&m.quantity);
+            }
+        }
+        for q in qs {
+            let _ = write!(s, "| {q} |");
+            for e in &engines {
+                match c.mdd.iter().find(|m| m.quantity == q && m.engine == *e) {
+                    Some(m) if m.abs.is_finite() => {
+                        let _ = write!(s, " {} ({:.4}) |", pct(m.rel), m.abs);
+                    }
+                    Some(m) => {
+                        let _ = write!(s, " {} |", pct(m.rel));
+                    }
+                    None => s.push_str(" – |"),
+                }
+            }
+            s.push('\n');
+        }
+        s.push('\n');
     }
     let _ = writeln!(s, "## Discrepancies\n");
     if c.discrepancies.is_empty() {
@@ -212,14 +297,27 @@ pub fn markdown(c: &Comparison, data: &[RunData]) -> String {
     for e in &c.runs {
         match &e.verdict {
             Some(v) => {
+                let counts = if e.verdict_counts.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        "; replicas: {}",
+                        e.verdict_counts
+                            .iter()
+                            .map(|(l, n)| format!("{l} × {n}"))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    )
+                };
                 let _ = writeln!(
                     s,
-                    "| {} | {} | {} | {:.3} | {} |",
+                    "| {} | {} | {} | {:.3} | {}{} |",
                     e.label,
                     role(e.role),
                     v.label,
                     v.confidence,
-                    v.detail
+                    v.detail,
+                    counts
                 );
             }
             None => {
@@ -271,7 +369,23 @@ pub fn markdown(c: &Comparison, data: &[RunData]) -> String {
         s.push('\n');
         s.push_str(&pair_table_md(t, c.tolerance));
     }
-    let _ = writeln!(s, "## Pairwise tests\n");
+    if !c.matched.is_empty() {
+        let _ = writeln!(
+            s,
+            "## Matched protocol (the verdict)\n\nEach DEM run against EDMD replicas of its exact protocol; errors are the replicas' run-to-run spread.\n"
+        );
+        for p in &c.matched {
+            s.push_str(&pair_table_md(p, c.tolerance));
+        }
+    }
+    if let Some(p) = &c.protocol_check {
+        let _ = writeln!(
+            s,
+            "## Protocol check (the DEM's window against the steady state)\n\nThe matched EDMD ensemble against the long EDMD run: a difference means the DEM's warm-up and window still hold the transient.\n"
+        );
+        s.push_str(&pair_table_md(p, c.tolerance));
+    }
+    let _ = writeln!(s, "## Steady state (information)\n\nThe DEM runs against the long EDMD run, with each run's own errors (lower bounds for windows shorter than 50 correlation times).\n");
     for p in &c.pairs {
         s.push_str(&pair_table_md(p, c.tolerance));
     }
@@ -570,20 +684,22 @@ pub fn html(c: &Comparison, data: &[RunData], scene_text: &str) -> String {
     // Plots go right after the results table.
     let body = match body
         .find("<h2>Twin check")
-        .or_else(|| body.find("<h2>Pairwise"))
+        .or_else(|| body.find("<h2>Matched protocol"))
+        .or_else(|| body.find("<h2>Steady state"))
     {
         Some(i) => format!("{}{}{}", &body[..i], figs, &body[i..]),
         None => format!("{body}{figs}"),
     };
     let (cls, banner) = if c.agree {
-        (
-            "ok",
-            format!("All engines agree within {} standard errors", c.tolerance),
-        )
+        ("ok", esc(&c.headline))
     } else {
         ("bad", {
             let (count, rest) = discrepancy_phrase(c);
-            format!("{count} {rest}")
+            if c.stationary {
+                format!("{count} {rest}. {}", esc(&c.headline))
+            } else {
+                esc(&c.headline)
+            }
         })
     };
     format!(

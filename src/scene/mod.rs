@@ -119,6 +119,8 @@ pub struct CompareSpec {
     pub tolerance: f64,
     pub twin: Vec<String>,
     pub dem: Vec<String>,
+    pub dem_replicas: usize,
+    pub matched_replicas: usize,
 }
 
 impl Default for CompareSpec {
@@ -128,6 +130,8 @@ impl Default for CompareSpec {
             tolerance: 3.0,
             twin: vec![],
             dem: vec![],
+            dem_replicas: 1,
+            matched_replicas: 16,
         }
     }
 }
@@ -850,6 +854,19 @@ fn validate_compare(
             }
         }
         *dst = list.clone().unwrap_or_default();
+    }
+    // Bounds: a prediction interval from fewer than 4 replicas has t_{0.99865, 2} ≈ 19
+    // (no power); above the caps a comparison could not finish on one machine.
+    for (key, v, lo, hi, dst) in [
+        ("compare.dem_replicas", c.dem_replicas, 1, 64, &mut spec.dem_replicas),
+        ("compare.matched_replicas", c.matched_replicas, 4, 1000, &mut spec.matched_replicas),
+    ] {
+        if let Some(v) = v {
+            if v < lo || v > hi {
+                return Err(bad(key, format!("must be an integer from {lo} to {hi}, got {v}")));
+            }
+            *dst = v as usize;
+        }
     }
     Ok(spec)
 }

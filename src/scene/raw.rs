@@ -131,4 +131,9 @@ pub struct RawCompare {
     pub twin: Option<Vec<String>>,
     /// `KEY=VALUE` overrides for the DEM runs only: run length, stiffness, timestep.
     pub dem: Option<Vec<String>>,
+    /// Independent DEM runs per engine (seeds init.seed + k); default 1.
+    pub dem_replicas: Option<i64>,
+    /// EDMD replicas of the DEM's exact protocol that the DEM runs are judged against;
+    /// default 16.
+    pub matched_replicas: Option<i64>,
 }
