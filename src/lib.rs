@@ -6,6 +6,7 @@
 //! [`sweep`] runs grids of scenes and [`reproduce`] checks the paper's claims on them.
 
 pub mod bench;
+pub mod calibrate;
 pub mod compare;
 pub mod cost;
 pub mod engine;

@@ -63,6 +63,34 @@ enum Cmd {
         #[arg(long, value_name = "N", default_value_t = 0)]
         jobs: usize,
     },
+    /// Measure the comparison's false-alarm rate and its power: run `compare` over many
+    /// seeds, as it is and with errors injected into the DEM runs (restitution, mass of
+    /// the second species, floor amplitude); writes calibration.json, power.csv, power.svg.
+    Calibrate {
+        /// Scene file with a [compare] section naming a DEM engine
+        scene: PathBuf,
+        /// Output directory (trials under OUT/trials, reused when complete)
+        #[arg(long, short)]
+        out: PathBuf,
+        /// Seeds per setting
+        #[arg(long, default_value_t = 20)]
+        seeds: usize,
+        /// Seeds for one setting, ID=N (repeatable), e.g. --seeds-for none=40
+        #[arg(long = "seeds-for", value_name = "ID=N")]
+        seeds_for: Vec<String>,
+        /// Comma-separated setting ids (none, restitution-0.02, mass_B-0.1, …); default all
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<String>,
+        /// Comparisons at once (0 = one per core)
+        #[arg(long, default_value_t = 0)]
+        jobs: usize,
+        /// Kill a DEM engine that runs longer than this many seconds
+        #[arg(long, value_name = "SECONDS", default_value_t = 3600.0)]
+        timeout: f64,
+        /// No progress lines
+        #[arg(long, short)]
+        quiet: bool,
+    },
     /// Benchmark the event loop (collisions/s, bytes per disk) and write a CSV.
     Bench {
         #[arg(long, short, default_value = "bench.csv")]
@@ -428,6 +456,59 @@ fn real_main(cli: Cli) -> Result<()> {
                 print_summary(&s);
                 println!("  outputs in {}", out.display());
             }
+            Ok(())
+        }
+        Cmd::Calibrate {
+            scene,
+            out,
+            seeds,
+            seeds_for,
+            only,
+            jobs,
+            timeout,
+            quiet,
+        } => {
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let mut per = Vec::new();
+            for s in &seeds_for {
+                let (id, n) = s
+                    .split_once('=')
+                    .ok_or_else(|| anyhow::anyhow!("--seeds-for {s}: expected ID=N"))?;
+                let n: usize = n
+                    .parse()
+                    .map_err(|e| anyhow::anyhow!("--seeds-for {s}: {e}"))?;
+                per.push((id.to_string(), n));
+            }
+            let opts = nutcracker::calibrate::Options {
+                seeds,
+                seeds_for: per,
+                only,
+                jobs: if jobs == 0 { cores } else { jobs },
+                progress: !quiet,
+                timeout: std::time::Duration::try_from_secs_f64(timeout)
+                    .map_err(|e| anyhow::anyhow!("--timeout {timeout}: {e}"))?,
+            };
+            let c = nutcracker::calibrate::run(&scene, &out, &opts)
+                .with_context(|| format!("calibrating {}", scene.display()))?;
+            if let (Some(r), Some(k)) = (c.false_alarm_rate, c.false_alarms) {
+                println!(
+                    "false alarms at zero injection: {k} of {} seeds ({:.0} %; nominal {:.1} %)",
+                    c.seeds,
+                    100.0 * r,
+                    100.0 * c.nominal_false_alarm_rate
+                );
+            }
+            for p in c.power.iter().filter(|p| p.quantity == "report" && p.injected != "none") {
+                println!(
+                    "{} {}: detected on {} of {} seeds ({:.0} %)",
+                    p.injected,
+                    p.size,
+                    p.detections,
+                    p.seeds,
+                    100.0 * p.detection_rate
+                );
+            }
+            println!("written: {}", out.join("calibration.json").display());
             Ok(())
         }
         Cmd::Bench {

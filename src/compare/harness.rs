@@ -43,6 +43,9 @@ pub struct Options {
     pub progress: bool,
     pub timeout: std::time::Duration,
     pub force: bool,
+    /// `KEY=VALUE` overrides applied to the DEM runs only, after `compare.dem` — an
+    /// error injected on purpose (calibration); the matched EDMD runs without them.
+    pub inject: Vec<String>,
 }
 
 impl Default for Options {
@@ -57,6 +60,7 @@ impl Default for Options {
             progress: false,
             timeout: std::time::Duration::from_secs(6 * 3600),
             force: false,
+            inject: vec![],
         }
     }
 }
@@ -229,17 +233,27 @@ pub fn compare(
     }
     let mut dem_sets = twin_sets.clone();
     dem_sets.extend(spec.dem.iter().cloned());
+    let mut injected_sets = dem_sets.clone();
+    injected_sets.extend(opts.inject.iter().cloned());
     let mut tasks = Vec::new();
     for e in &dem {
         tasks.push(Task {
             label: e.to_string(),
             which: e.parse().map_err(CompareError::Plan)?,
             role: if use_twin { Role::Twin } else { Role::Scene },
-            scene: Scene::load(file, &dem_sets)?,
-            sets: dem_sets.clone(),
+            scene: Scene::load(file, &injected_sets)?,
+            sets: injected_sets.clone(),
             replicas: spec.dem_replicas,
         });
     }
+    // The matched replicas take the seeds after the DEM's (init.seed + K_DEM + k), so no
+    // replica starts from a DEM run's initial state.
+    let dem_scene = Scene::load(file, &dem_sets)?;
+    let mut matched_sets = dem_sets.clone();
+    matched_sets.push(format!(
+        "init.seed={}",
+        dem_scene.init.seed.wrapping_add(spec.dem_replicas as u64)
+    ));
     if engines.iter().any(|e| e == "edmd") || !dem.is_empty() {
         // The DEM runs are judged against the EDMD of their own scene, so an EDMD run
         // of it exists whenever a DEM engine runs.
@@ -267,8 +281,8 @@ pub fn compare(
                 label: "edmd-matched".into(),
                 which: Which::Edmd,
                 role: if use_twin { Role::Twin } else { Role::Scene },
-                scene: Scene::load(file, &dem_sets)?,
-                sets: dem_sets.clone(),
+                scene: Scene::load(file, &matched_sets)?,
+                sets: matched_sets.clone(),
                 replicas: spec.matched_replicas,
             });
         }

@@ -1,0 +1,475 @@
+//! `nutcracker calibrate`: what the comparison's "agree" and "discrepancy" are worth,
+//! measured. The whole comparison (matched protocol, stationarity, verdicts) is run over
+//! many seeds, first as it is — every flag raised then is a false alarm — and then with
+//! errors of known size injected into the DEM runs only (restitution offsets, a heavier
+//! B, a larger floor amplitude); the fraction of seeds on which the report flags the
+//! error is the detection probability, per quantity and for the report as a whole.
+//! Calibration by injection is the only direct measure of a test's power (project notes,
+//! statistics.md).
+
+use crate::compare::harness::{self, Comparison};
+use crate::observe::output::{atomic_write, write_json, OutputError};
+use crate::report::svg::{line_plot, Series, COLORS};
+use crate::scene::{Scene, SceneError};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrateError {
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    #[error("seed {seed}, {setting}: {source}")]
+    Compare {
+        seed: u64,
+        setting: String,
+        #[source]
+        source: harness::CompareError,
+    },
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    #[error("{0}")]
+    Plan(String),
+    #[error("interrupted by a signal")]
+    Interrupted,
+}
+
+/// One injected error: its kind, its size and the overrides that make it.
+#[derive(Debug, Clone, Serialize)]
+pub struct Setting {
+    /// "none", "restitution", "mass_B", "amplitude".
+    pub injected: String,
+    /// Restitution: absolute offset; mass and amplitude: relative offset.
+    pub size: f64,
+    pub sets: Vec<String>,
+}
+
+impl Setting {
+    pub fn id(&self) -> String {
+        if self.injected == "none" {
+            "none".into()
+        } else {
+            format!("{}-{}", self.injected, self.size)
+        }
+    }
+}
+
+/// `x` rounded to 12 significant digits, so `2 × 1.1` is written 2.2.
+fn clean(x: f64) -> f64 {
+    format!("{x:.12e}").parse().unwrap_or(x)
+}
+
+/// The settings of issue 14: none; restitution −0.005, −0.01, −0.02, −0.05 (every pair);
+/// the second species' mass +5 %, +10 %, +25 %; the floor amplitude +5 %.
+pub fn settings(scene: &Scene) -> Vec<Setting> {
+    let mut v = vec![Setting {
+        injected: "none".into(),
+        size: 0.0,
+        sets: vec![],
+    }];
+    for d in [0.005, 0.01, 0.02, 0.05] {
+        v.push(Setting {
+            injected: "restitution".into(),
+            size: d,
+            sets: vec![format!("dem.restitution_offset={}", -d)],
+        });
+    }
+    if let Some(b) = scene.species.get(1) {
+        for f in [0.05, 0.10, 0.25] {
+            v.push(Setting {
+                injected: format!("mass_{}", b.name),
+                size: f,
+                sets: vec![format!("species.{}.mass={}", b.name, clean(b.mass * (1.0 + f)))],
+            });
+        }
+    }
+    if let Some(fl) = scene.floor.as_ref().filter(|f| f.moving()) {
+        v.push(Setting {
+            injected: "amplitude".into(),
+            size: 0.05,
+            sets: vec![format!("floor.amplitude={}", clean(fl.amplitude * 1.05))],
+        });
+    }
+    v
+}
+
+/// One comparison of one seed under one setting.
+#[derive(Debug, Clone, Serialize)]
+pub struct Trial {
+    pub setting: String,
+    pub seed: u64,
+    /// The report said "agree" (exit code 0).
+    pub agree: bool,
+    pub stationary: bool,
+    /// Quantities flagged in the matched EDMD-vs-DEM comparison ("verdict" for a
+    /// verdict discrepancy).
+    pub flagged: Vec<String>,
+    pub wall_seconds: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct PowerRow {
+    pub injected: String,
+    pub size: f64,
+    /// A quantity, or "report" for the whole report (exit code 1).
+    pub quantity: String,
+    pub detection_rate: f64,
+    pub detections: usize,
+    pub seeds: usize,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Calibration {
+    pub nutcracker_version: String,
+    pub git_commit: Option<String>,
+    pub scene_file: String,
+    pub scene_name: String,
+    pub scene_hash: String,
+    pub engines: Vec<String>,
+    pub tolerance: f64,
+    pub dem_replicas: usize,
+    pub matched_replicas: usize,
+    /// Seeds per setting by default (init.seed = 1 + 1000 k: no overlap with replica
+    /// seeds); `power[].seeds` has each setting's count.
+    pub seeds: usize,
+    /// Nominal family-wise rate of the matched tests if they were independent.
+    pub nominal_false_alarm_rate: f64,
+    /// Measured at zero injection: the fraction of seeds whose report flagged anything.
+    pub false_alarm_rate: Option<f64>,
+    pub false_alarms: Option<usize>,
+    /// 95 % Clopper–Pearson-free (Wilson) interval of the false-alarm rate.
+    pub false_alarm_interval: Option<(f64, f64)>,
+    pub power: Vec<PowerRow>,
+    pub settings: Vec<Setting>,
+    pub trials: Vec<Trial>,
+    pub machine: String,
+    pub wall_seconds: f64,
+    pub method: String,
+}
+
+pub const METHOD: &str = "Each trial is one full `nutcracker compare` of the scene with init.seed = 1 + 1000 k (the DEM runs take seeds s … s + K_DEM − 1, the matched EDMD replicas the next K): the DEM engines run the scene's [compare] protocol with the setting's overrides applied to them only; the EDMD runs it without. At zero injection every flag is a false alarm; with an injection, the detection rate is the fraction of seeds on which the report (exit code 1) or a given quantity was flagged. Intervals: Wilson score, 95 %.";
+
+/// Wilson score interval of k successes in n at 95 %.
+pub fn wilson(k: usize, n: usize) -> (f64, f64) {
+    if n == 0 {
+        return (0.0, 1.0);
+    }
+    let (k, n) = (k as f64, n as f64);
+    let z = 1.959_964;
+    let p = k / n;
+    let d = 1.0 + z * z / n;
+    let c = (p + z * z / (2.0 * n)) / d;
+    let h = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt() / d;
+    ((c - h).max(0.0), (c + h).min(1.0))
+}
+
+fn trial_of(setting: &Setting, seed: u64, c: &Comparison) -> Trial {
+    let mut flagged = Vec::new();
+    for p in c.matched.iter().filter(|p| p.a == "edmd-matched") {
+        for s in p.scalars.iter().filter(|s| s.beyond) {
+            flagged.push(s.name.clone());
+        }
+        for pr in p.profiles.iter().filter(|x| x.beyond) {
+            flagged.push(pr.name.clone());
+        }
+    }
+    if c.discrepancies.iter().any(|d| d.kind == "verdict") {
+        flagged.push("verdict".into());
+    }
+    if !c.stationary {
+        flagged.push("stationarity".into());
+    }
+    flagged.sort();
+    flagged.dedup();
+    Trial {
+        setting: setting.id(),
+        seed,
+        agree: c.agree,
+        stationary: c.stationary,
+        flagged,
+        wall_seconds: c.wall_seconds,
+    }
+}
+
+pub struct Options {
+    pub seeds: usize,
+    /// Seeds for particular settings (id, count), overriding `seeds`.
+    pub seeds_for: Vec<(String, usize)>,
+    /// Only these setting ids (`none`, `restitution-0.05`, …); empty = all.
+    pub only: Vec<String>,
+    pub jobs: usize,
+    pub progress: bool,
+    pub timeout: std::time::Duration,
+}
+
+fn jobs_list_len(chosen: &[Setting], count_for: &dyn Fn(&Setting) -> usize) -> usize {
+    chosen.iter().map(count_for).sum()
+}
+
+/// Run the calibration of `file` into `out` (trials under `out/trials/`, reused when
+/// complete) and write `calibration.json`, `power.csv`, `power.svg`.
+pub fn run(file: &Path, out: &Path, opts: &Options) -> Result<Calibration, CalibrateError> {
+    let start = std::time::Instant::now();
+    let scene = Scene::load(file, &[])?;
+    if opts.seeds == 0 || opts.seeds > 10_000 {
+        return Err(CalibrateError::Plan(format!(
+            "--seeds {}: must be between 1 and 10000",
+            opts.seeds
+        )));
+    }
+    let all = settings(&scene);
+    for o in &opts.only {
+        if !all.iter().any(|s| &s.id() == o) {
+            return Err(CalibrateError::Plan(format!(
+                "--only {o}: no such setting ({})",
+                all.iter().map(|s| s.id()).collect::<Vec<_>>().join(", ")
+            )));
+        }
+    }
+    let chosen: Vec<Setting> = all
+        .into_iter()
+        .filter(|s| opts.only.is_empty() || opts.only.contains(&s.id()))
+        .collect();
+    if !scene.compare.engines.iter().any(|e| e != "edmd") {
+        return Err(CalibrateError::Plan(
+            "compare.engines names no DEM engine: nothing to calibrate".into(),
+        ));
+    }
+    for (id, n) in &opts.seeds_for {
+        if !chosen.iter().any(|s| &s.id() == id) || *n == 0 || *n > 10_000 {
+            return Err(CalibrateError::Plan(format!(
+                "--seeds-for {id}={n}: no such setting among those chosen, or a count outside 1–10000"
+            )));
+        }
+    }
+    let count_for = |st: &Setting| {
+        opts.seeds_for
+            .iter()
+            .find(|(id, _)| *id == st.id())
+            .map_or(opts.seeds, |(_, n)| *n)
+    };
+    let jobs_list: Vec<(usize, u64)> = (0..chosen.len())
+        .flat_map(|i| (0..count_for(&chosen[i]) as u64).map(move |k| (i, 1 + 1000 * k)))
+        .collect();
+    // Interleave settings so an interrupted calibration has a bit of every one.
+    let mut jobs_list = jobs_list;
+    jobs_list.sort_by_key(|&(i, s)| (s, i));
+    let queue = Mutex::new(jobs_list.into_iter().rev().collect::<Vec<_>>());
+    let results: Mutex<Vec<Result<Trial, CalibrateError>>> = Mutex::new(Vec::new());
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let total = jobs_list_len(&chosen, &count_for);
+    std::thread::scope(|sc| {
+        for _ in 0..opts.jobs.max(1) {
+            sc.spawn(|| loop {
+                if crate::interrupt::requested() {
+                    break;
+                }
+                let next = queue.lock().expect("queue").pop();
+                let Some((i, seed)) = next else { break };
+                let st = &chosen[i];
+                let dir: PathBuf = out.join("trials").join(st.id()).join(format!("seed-{seed}"));
+                let o = harness::Options {
+                    engines: None,
+                    tolerance: None,
+                    fresh: false,
+                    jobs: 1,
+                    progress: false,
+                    timeout: opts.timeout,
+                    force: false,
+                    inject: st.sets.clone(),
+                };
+                let r = harness::compare(file, &[format!("init.seed={seed}")], &dir, &o)
+                    .map(|(c, _)| trial_of(st, seed, &c))
+                    .map_err(|e| CalibrateError::Compare {
+                        seed,
+                        setting: st.id(),
+                        source: e,
+                    });
+                let n = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+                if opts.progress {
+                    match &r {
+                        Ok(t) => eprintln!(
+                            "[{n}/{total}] {} seed {seed}: {} {}",
+                            t.setting,
+                            if t.agree { "agree" } else { "FLAGGED" },
+                            t.flagged.join(" ")
+                        ),
+                        Err(e) => eprintln!("[{n}/{total}] error: {e}"),
+                    }
+                }
+                results.lock().expect("results").push(r);
+            });
+        }
+    });
+    if crate::interrupt::requested() {
+        return Err(CalibrateError::Interrupted);
+    }
+    let mut trials = Vec::new();
+    for r in results.into_inner().expect("results") {
+        trials.push(r?);
+    }
+    trials.sort_by(|a, b| a.setting.cmp(&b.setting).then(a.seed.cmp(&b.seed)));
+    // Quantities: every one ever flagged, plus the report.
+    let mut quantities: Vec<String> = vec!["report".into()];
+    for t in &trials {
+        for q in &t.flagged {
+            if !quantities.contains(q) {
+                quantities.push(q.clone());
+            }
+        }
+    }
+    let mut power = Vec::new();
+    let mut fa = None;
+    for st in &chosen {
+        let ts: Vec<&Trial> = trials.iter().filter(|t| t.setting == st.id()).collect();
+        let n = ts.len();
+        for q in &quantities {
+            let k = ts
+                .iter()
+                .filter(|t| if q == "report" { !t.agree } else { t.flagged.contains(q) })
+                .count();
+            if st.injected == "none" && q == "report" {
+                fa = Some((k, n));
+            }
+            power.push(PowerRow {
+                injected: st.injected.clone(),
+                size: st.size,
+                quantity: q.clone(),
+                detection_rate: k as f64 / n.max(1) as f64,
+                detections: k,
+                seeds: n,
+            });
+        }
+    }
+    let tol = scene.compare.tolerance;
+    // Tests per trial as the harness counts them (scalars, two tails per profile, the
+    // verdict), for one DEM engine against the matched EDMD.
+    let ns = scene.species.len();
+    let q = 2 * ns + if ns >= 2 { 2 } else { 0 } + 2 * 2 * ns + 1;
+    let nominal = 1.0 - (1.0 - crate::compare::matched::alpha(tol)).powi(q as i32);
+    let cal = Calibration {
+        nutcracker_version: crate::VERSION.into(),
+        git_commit: crate::cost::machine::git_commit(file.parent().unwrap_or(Path::new("."))),
+        scene_file: file.display().to_string(),
+        scene_name: scene.name.clone(),
+        scene_hash: scene.hash.clone(),
+        engines: scene.compare.engines.clone(),
+        tolerance: tol,
+        dem_replicas: scene.compare.dem_replicas,
+        matched_replicas: scene.compare.matched_replicas,
+        seeds: opts.seeds,
+        nominal_false_alarm_rate: nominal,
+        false_alarm_rate: fa.map(|(k, n)| k as f64 / n.max(1) as f64),
+        false_alarms: fa.map(|(k, _)| k),
+        false_alarm_interval: fa.map(|(k, n)| wilson(k, n)),
+        power,
+        settings: chosen,
+        trials,
+        machine: format!("{:?}", crate::cost::machine::machine()),
+        wall_seconds: start.elapsed().as_secs_f64(),
+        method: METHOD.into(),
+    };
+    write(out, &cal)?;
+    Ok(cal)
+}
+
+/// `calibration.json`, `power.csv` (injected,size,quantity,detection_rate,detections,
+/// seeds) and `power.svg` (the report's detection rate against the injected size).
+pub fn write(out: &Path, c: &Calibration) -> Result<(), OutputError> {
+    std::fs::create_dir_all(out).map_err(|e| OutputError::io(out, e))?;
+    write_json(&out.join("calibration.json"), c)?;
+    let mut csv = String::from("injected,size,quantity,detection_rate,detections,seeds\n");
+    for r in &c.power {
+        csv.push_str(&format!(
+            "{},{},{},{},{},{}\n",
+            r.injected, r.size, r.quantity, r.detection_rate, r.detections, r.seeds
+        ));
+    }
+    atomic_write(&out.join("power.csv"), csv.as_bytes())?;
+    let mut kinds: Vec<&str> = Vec::new();
+    for s in &c.settings {
+        if s.injected != "none" && !kinds.contains(&s.injected.as_str()) {
+            kinds.push(&s.injected);
+        }
+    }
+    let fa = c.false_alarm_rate;
+    let series: Vec<Series> = kinds
+        .iter()
+        .enumerate()
+        .map(|(k, kind)| {
+            let mut pts: Vec<(f64, f64)> = c
+                .power
+                .iter()
+                .filter(|r| r.injected == *kind && r.quantity == "report")
+                .map(|r| (r.size, r.detection_rate))
+                .collect();
+            if let Some(f) = fa {
+                pts.push((0.0, f));
+            }
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            Series {
+                label: kind.to_string(),
+                color: COLORS[k % COLORS.len()],
+                x: pts.iter().map(|p| p.0).collect(),
+                y: pts.iter().map(|p| p.1).collect(),
+                err: vec![],
+                dashed: false,
+            }
+        })
+        .collect();
+    let svg = line_plot(
+        &format!(
+            "{}: detection rate of the report, {} seeds per point",
+            c.scene_name, c.seeds
+        ),
+        "injected error (restitution: absolute; mass, amplitude: relative)",
+        "fraction of seeds flagged",
+        &series,
+        None,
+    );
+    atomic_write(&out.join("power.svg"), svg.as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wilson_interval() {
+        let (lo, hi) = wilson(0, 20);
+        assert!(lo == 0.0 && (hi - 0.161).abs() < 0.002, "{hi}");
+        let (lo, hi) = wilson(10, 20);
+        assert!((lo - 0.299).abs() < 0.002 && (hi - 0.701).abs() < 0.002);
+    }
+
+    #[test]
+    fn settings_cover_the_issue() {
+        let s = Scene::from_str(
+            &std::fs::read_to_string(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/reference/scenes/calib-small.toml"
+            ))
+            .unwrap(),
+            "calib-small",
+            &[],
+        )
+        .unwrap();
+        let ids: Vec<String> = settings(&s).iter().map(|x| x.id()).collect();
+        assert_eq!(
+            ids,
+            [
+                "none",
+                "restitution-0.005",
+                "restitution-0.01",
+                "restitution-0.02",
+                "restitution-0.05",
+                "mass_B-0.05",
+                "mass_B-0.1",
+                "mass_B-0.25",
+                "amplitude-0.05"
+            ]
+        );
+        let m = &settings(&s)[6];
+        assert_eq!(m.sets, ["species.B.mass=2.2"]);
+    }
+}
