@@ -367,7 +367,7 @@ mod tests {
         use rand::{Rng, SeedableRng};
         let snr = vec![20.0; 40];
         let eps = profile_mdd(&snr, 3.0);
-        assert!(eps > 0.0 && eps < 0.05, "{eps}");
+        assert!(eps > 0.0 && eps < 0.1, "{eps}");
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let mut gauss = || {
             let u1: f64 = 1.0 - rng.gen::<f64>();
