@@ -46,16 +46,53 @@ fn three_engines_agree_on_a_small_scene_and_exit_zero() {
     assert_eq!(code, 0, "stderr: {err}\n{c:#}");
     assert_eq!(c["agree"], true);
     let runs = c["runs"].as_array().unwrap();
-    let engines: Vec<&str> = runs.iter().map(|r| r["engine"].as_str().unwrap()).collect();
-    assert_eq!(engines, ["lammps", "liggghts", "edmd"]);
+    let labels: Vec<&str> = runs.iter().map(|r| r["label"].as_str().unwrap()).collect();
+    assert_eq!(labels, ["lammps", "liggghts", "edmd", "edmd-matched"]);
     // Every engine finds the reverse Brazil nut effect (heavier B at the bottom) here.
     for r in runs {
         assert_eq!(r["verdict"]["kind"], "b_at_bottom", "{r:#}");
+        assert_eq!(r["stationary"], true, "{r:#}");
     }
-    // edmd vs lammps, edmd vs liggghts, lammps vs liggghts.
-    assert_eq!(c["pairs"].as_array().unwrap().len(), 3);
+    assert_eq!(runs[3]["replicas"], 16);
+    // The verdict: edmd-matched vs lammps, vs liggghts, lammps vs liggghts; the steady
+    // state pairs: the long EDMD run vs each engine.
+    assert_eq!(c["matched"].as_array().unwrap().len(), 3);
+    assert_eq!(c["pairs"].as_array().unwrap().len(), 2);
+    assert_eq!(c["stationary"], true);
+    // Power per quantity and engine: finite, positive, and a quantity of every kind.
+    let mdd = c["mdd"].as_array().unwrap();
+    for q in ["Z_B/Z_A", "T_A (mean)", "n_A(z)", "T_A(z)"] {
+        for e in ["lammps", "liggghts"] {
+            let m = mdd
+                .iter()
+                .find(|m| m["quantity"] == q && m["engine"] == e)
+                .unwrap_or_else(|| panic!("no MDD for {q}, {e}"));
+            let rel = m["rel"].as_f64().unwrap();
+            assert!(rel > 0.0 && rel < 1.0, "{q} {e}: {rel}");
+        }
+    }
+    // Every run's summary says how stationary it was and where its errors come from.
+    for r in runs {
+        let s: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.path().join(r["dir"].as_str().unwrap()).join("summary.json"))
+                .unwrap(),
+        )
+        .unwrap();
+        for q in ["Z_A", "Z_B", "T_A", "T_B", "Z_B/Z_A", "delta"] {
+            let st = &s["stationarity"][q];
+            for k in ["t0", "g", "n_eff", "stationary", "tau"] {
+                assert!(!st[k].is_null(), "{}: stationarity.{q}.{k} missing", r["label"]);
+            }
+        }
+        assert!(s["replicas"]["count"].as_u64().unwrap() >= 1);
+    }
+    let md = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+    // The first screen: the headline with its MDDs, then stationarity, then power.
+    let head: String = md.lines().take(30).collect::<Vec<_>>().join("\n");
+    assert!(head.contains("all engines agree") && head.contains("detected at 3σ with 80 % power"), "{head}");
+    assert!(head.contains("## Stationarity") && head.contains("## What this comparison can detect"), "{head}");
     let html = std::fs::read_to_string(dir.path().join("report.html")).unwrap();
-    assert!(html.contains("All engines agree") && html.contains("<svg"));
+    assert!(html.contains("all engines agree") && html.contains("<svg"));
     // Self-contained: no scripts, stylesheets or images fetched from anywhere.
     assert!(!html.contains("<script") && !html.contains("<link") && !html.contains("<img"));
 }
@@ -86,11 +123,77 @@ fn a_dem_restitution_off_by_0_2_is_a_discrepancy_with_exit_1() {
     // Less elastic DEM disks: a colder, lower bed — Z_A and T_A far off.
     assert!(
         d.iter()
-            .any(|x| x["pair"] == "edmd vs lammps" && x["what"] == "Z_A"),
+            .any(|x| x["pair"] == "edmd-matched vs lammps" && x["what"] == "Z_A"),
         "{d:#?}"
     );
     let report = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
     assert!(report.contains("discrepanc"));
+}
+
+/// DEM runs stopped inside the transient (no warm-up, a 30-unit window from the
+/// lattice): the report says "DEM too short: not stationary" with exit 1, and raises no
+/// physics discrepancy, because EDMD runs of the same protocol show the same transient.
+#[test]
+fn a_dem_run_inside_its_transient_is_not_stationary_and_matches_its_protocol() {
+    if !need("lmp", "LAMMPS") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let scene = root().join("tests/scenes/good/compare-transient.toml");
+    let (code, c, err) = compare(&[scene.to_str().unwrap()], dir.path());
+    let md = std::fs::read_to_string(dir.path().join("report.md")).unwrap_or_default();
+    println!("{md}");
+    assert_eq!(code, 1, "stderr: {err}");
+    assert_eq!(c["stationary"], false);
+    let why = c["stationarity_failures"].as_array().unwrap();
+    assert!(
+        why.iter().any(|w| w.as_str().unwrap().starts_with("DEM too short: not stationary")),
+        "{why:#?}"
+    );
+    // The matched comparison agrees: no physics discrepancy.
+    assert_eq!(c["discrepancies"].as_array().unwrap().len(), 0, "{c:#}");
+    assert!(c["headline"].as_str().unwrap().starts_with("DEM too short: not stationary"));
+    // While the DEM against the steady state would have looked like a discrepancy.
+    let ss = &c["pairs"][0]["scalars"];
+    assert!(
+        ss.as_array().unwrap().iter().any(|s| s["beyond"] == true),
+        "steady-state pair: {ss:#}"
+    );
+    assert!(md.lines().take(12).any(|l| l.contains("DEM too short: not stationary")));
+}
+
+/// A reduced calibration: the harness still sees a 0.05 restitution offset in the DEM
+/// and does not raise false alarms on most seeds.
+#[test]
+fn reduced_calibration_sees_a_restitution_offset_and_few_false_alarms() {
+    if !need("lmp", "LAMMPS") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_nutcracker"))
+        .arg("calibrate")
+        .arg(root().join("reference/scenes/calib-small.toml"))
+        .args(["--seeds", "3", "--only", "none,restitution-0.05", "--quiet", "--out"])
+        .arg(dir.path())
+        .output()
+        .expect("run nutcracker");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let c: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("calibration.json")).unwrap(),
+    )
+    .unwrap();
+    println!("{}", String::from_utf8_lossy(&o.stdout));
+    let fa = c["false_alarms"].as_u64().unwrap();
+    assert!(fa <= 1, "false alarms on {fa} of 3 seeds: {c:#}");
+    let row = c["power"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["injected"] == "restitution" && r["quantity"] == "report")
+        .unwrap()
+        .clone();
+    assert!(row["detections"].as_u64().unwrap() >= 2, "{row:#}");
+    assert!(dir.path().join("power.csv").exists() && dir.path().join("power.svg").exists());
 }
 
 #[test]

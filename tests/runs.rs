@@ -271,3 +271,50 @@ fn fig1b_through_each_engine_gives_the_right_counts() {
         );
     }
 }
+
+/// Errors validated against replicas: on the small comparison scene, the Z_B error that
+/// one run quotes (blocks scaled up to the τ-based error) is within a factor 1.5 of the
+/// spread of 16 independent replicas, and the ensemble's summary says so.
+#[test]
+fn one_runs_quoted_error_matches_the_spread_of_replicas() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenes/good/compare-small.toml");
+    let o = std::process::Command::new(bin())
+        .arg("run")
+        .arg(&scene)
+        .args(["--replicas", "16", "--set", "run.sampling=10000", "-q", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let read = |p: &Path| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(p.join("summary.json")).unwrap()).unwrap()
+    };
+    let ens = read(dir.path());
+    assert_eq!(ens["replicas"]["count"], 16);
+    assert_eq!(ens["replicas"]["error_basis"], "replicas");
+    assert_eq!(ens["replicas"]["dof"], 15.0);
+    let mut quoted = Vec::new();
+    let mut values = Vec::new();
+    for r in 0..16 {
+        let s = read(&dir.path().join("replicas").join(format!("r{r:02}")));
+        assert_eq!(s["replicas"]["count"], 1);
+        assert_eq!(s["scene"]["seed"], 3 + r);
+        let (v, e) = est(&s["z_cm"]["B"]);
+        values.push(v);
+        quoted.push(e);
+        assert!(s["stationarity"]["Z_B"]["tau"].as_f64().unwrap() > 0.0);
+    }
+    let m = values.iter().sum::<f64>() / 16.0;
+    let spread = (values.iter().map(|v| (v - m).powi(2)).sum::<f64>() / 15.0).sqrt();
+    quoted.sort_by(f64::total_cmp);
+    let median = 0.5 * (quoted[7] + quoted[8]);
+    println!("Z_B: spread of 16 replicas {spread:.4}, median quoted single-run error {median:.4}");
+    assert!(
+        median / spread < 1.5 && spread / median < 1.5,
+        "quoted {median} vs spread {spread}"
+    );
+    // The ensemble's error is that spread over √16.
+    let (_, e) = est(&ens["z_cm"]["B"]);
+    assert!((e - spread / 4.0).abs() < 1e-9 * spread.max(1.0), "{e} vs {}", spread / 4.0);
+}
