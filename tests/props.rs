@@ -621,3 +621,60 @@ fn cell_slots_and_cell_lists_both_run_clean() {
         );
     }
 }
+
+proptest! {
+    #![proptest_config(cases(32))]
+
+    /// Issue 18: the event roots must hold at every scale of gravity and speed, not just
+    /// near g ~ v² / σ. g from 1e-30 to 1e6 and speeds from 1e-12 to 1e6 (log-uniform;
+    /// the floor's speed Aω and the TC time scale with them) over static, sine and
+    /// bi-parabolic floors, elastic or not: the strict checker must find no overlap and
+    /// nobody below the floor. The cell-crossing root (v_z + √(v_z² + 2gΔz))/g cancelled
+    /// for 2gΔz ≪ v_z²: with g ≤ 1e-18 and v ~ 1 disks never left their cell downwards and
+    /// passed through those below (overlaps up to 0.4σ); this property finds that.
+    #[test]
+    fn event_roots_hold_over_scales_of_gravity_and_speed(
+        sp in prop::collection::vec(species(), 1..3),
+        log_g in -30.0..6.0f64,
+        log_v in -12.0..6.0f64,
+        waveform in 0..3usize,
+        floor_e in prop_oneof![Just(1.0), 0.5..1.0f64],
+        seed in 0..1000u64,
+    ) {
+        let (g, v) = (10f64.powf(log_g), 10f64.powf(log_v));
+        let wf = ["static", "sine", "biparabolic"][waveform];
+        let dmax = sp.iter().map(|s| s.diameter).fold(0.0, f64::max);
+        let width = (10.0f64).max(5.5 * dmax);
+        let amp = 0.01;
+        let motion = if wf == "static" {
+            String::new()
+        } else {
+            format!("amplitude = {amp}\nomega = {:e}\n", v / amp)
+        };
+        // The TC model's t_c as a small part of the shorter of the flight and fall times,
+        // so that inelastic disks neither collapse nor turn elastic wholesale.
+        let tc = 1e-4 * (1.0 / v).min((1.0 / g).sqrt());
+        let text = format!(
+            "version = 1\nname = \"scales\"\ngravity = {g:e}\n[box]\nwidth = {width}\n[floor]\nwaveform = \"{wf}\"\n{motion}restitution = {floor_e}\n{}[collapse]\ntc = {tc:e}\n[init]\nseed = {seed}\ntemperature = {:e}\n[run]\nwarmup = 0.0\nsampling = 1.0\ninterval = 0.1\nblocks = 2\n",
+            species_toml(&sp),
+            v * v
+        );
+        let s = match Scene::from_str(&text, "prop", &[]) {
+            Ok(s) => s,
+            Err(_) => return Err(TestCaseError::reject("the disks do not fit the width")),
+        };
+        let f0 = engine::init::initial_state(&s);
+        let mut sim = engine::build(&s, &f0, strict())
+            .map_err(|e| TestCaseError::fail(format!("g {g:e} v {v:e} {wf}: {e}")))?;
+        sim.run_events(5_000)
+            .map_err(|e| TestCaseError::fail(format!("g {g:e} v {v:e} {wf}: {e}")))?;
+        let worst = sim.check().map_err(|e| TestCaseError::fail(e.to_string()))?;
+        prop_assert!(worst <= 1e-9 && sim.stats().max_overlap <= 1e-9, "overlap {worst}");
+        let f = sim.frame();
+        let a = s.floor.as_ref().unwrap().amplitude;
+        for i in 0..f.len() {
+            let r = 0.5 * s.species[f.species[i] as usize].diameter;
+            prop_assert!(f.z[i] >= -a + r - 1e-9, "disk {i} at z = {} below the floor", f.z[i]);
+        }
+    }
+}

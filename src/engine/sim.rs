@@ -740,7 +740,10 @@ impl<
         if G {
             // Up: first root of z + vz t − g t²/2 = zhi, if the disk gets there (then it
             // comes before any down crossing); else down: the later root of the same at
-            // zlo (always exists). Both are computed, one is kept.
+            // zlo (always exists). Both are computed, one is kept. Both in the stable form
+            // (Numerical Recipes §5.6): the up root as 2·gap/(vz + √D), which adds numbers
+            // of one sign for vz > 0 (the only case kept) and never divides by g, the
+            // down root by `roots::fall_time` (the textbook (vz + √D)/g cancelled there).
             let gap = zhi - d.z;
             let disc_up = d.vz * d.vz - 2.0 * self.g * gap;
             let t_up = if gap <= 0.0 {
@@ -750,13 +753,11 @@ impl<
             };
             // `&`/`|`, not `&&`/`||`: no short-circuit branches.
             let up = (d.vz > 0.0) & ((gap <= 0.0) | (disc_up >= 0.0));
-            let disc_dn = d.vz * d.vz + 2.0 * self.g * (d.z - zlo);
-            let t_dn = if disc_dn <= 0.0 {
-                0.0
+            let t_dn = if bottom {
+                NEVER
             } else {
-                ((d.vz + disc_dn.sqrt()) / self.g).max(0.0)
+                roots::fall_time(d.z - zlo, d.vz, self.g)
             };
-            let t_dn = if bottom { NEVER } else { t_dn };
             let tz = if up { t_up } else { t_dn };
             best = min_ev(best, (tz, if up { K_ZP } else { K_ZM }));
         } else if d.vz > 0.0 {

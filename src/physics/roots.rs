@@ -120,6 +120,50 @@ pub fn pair_time_branchy(dx: f64, dz: f64, vx: f64, vz: f64, sig2: f64) -> f64 {
     c / (disc.sqrt() - b)
 }
 
+/// Real roots of a t² + b t + c = 0 (a ≠ 0), ascending, or None if there are none.
+/// Numerically stable form (Numerical Recipes, 3rd ed., §5.6):
+/// q = −½(b + sgn(b)√(b² − 4ac)), roots q/a and c/q; each adds numbers of one sign, so
+/// neither loses digits to cancellation when 4ac ≪ b² (the textbook (−b ± √…)/2a does:
+/// one of its roots is then the difference of two nearly equal numbers).
+#[inline]
+pub fn quadratic_roots(a: f64, b: f64, c: f64) -> Option<(f64, f64)> {
+    let disc = b * b - 4.0 * a * c;
+    if disc.is_nan() || disc < 0.0 {
+        return None;
+    }
+    let q = -0.5 * (b + disc.sqrt().copysign(b));
+    if q == 0.0 {
+        // b = 0 and disc = 0, so c = 0: a double root at 0.
+        return Some((0.0, 0.0));
+    }
+    let (r0, r1) = (q / a, c / q);
+    Some(if r0 <= r1 { (r0, r1) } else { (r1, r0) })
+}
+
+/// Time until a disk at height h ≥ 0 above a level, rising at vz under gravity g > 0
+/// (z(t) = h + vz t − g t²/2 relative to the level), comes down to it: the later root,
+/// which always exists for h ≥ 0; 0 if the disk is at or (round-off) below the level and
+/// not rising. Numerical Recipes' stable form (see [`quadratic_roots`]) with a = g/2,
+/// b = −vz, c = −h: the later root is (vz + √D)/g for vz > 0 and 2h/(√D − vz) otherwise,
+/// D = vz² + 2gh. The textbook (vz + √D)/g, used for every vz before, cancels for a disk
+/// falling fast through a short drop (2gh ≪ vz²): with g = 1e-20 it gave 0 or a time
+/// ~1e16 off, so the disk never crossed into the cell below and passed through its
+/// neighbours there. Both forms are evaluated, one numerator–denominator pair selected,
+/// and one division done: no branch the predictor would have to learn (vz's sign).
+#[inline(always)]
+pub fn fall_time(h: f64, vz: f64, g: f64) -> f64 {
+    let disc = vz * vz + 2.0 * g * h;
+    let s = disc.sqrt();
+    let up = vz > 0.0;
+    let num = if up { vz + s } else { 2.0 * h };
+    let den = if up { g } else { s - vz };
+    if disc <= 0.0 {
+        0.0
+    } else {
+        (num / den).max(0.0)
+    }
+}
+
 /// First time τ ≥ 0 at which a gap g(τ) = h + wτ − kτ² closes while closing
 /// (g = 0, g' < 0). `h` is the current gap, `w` its rate (positive = opening) and `k`
 /// half the effective acceleration pulling the disk onto the wall (g_eff/2; negative when
@@ -269,23 +313,20 @@ pub fn pair_time_accel(dx: f64, dz: f64, vx: f64, vz: f64, q: f64, sig2: f64, tm
     let sig = sig2.sqrt();
     // Only upper bounds: a lower bound would put the bracket's end where f is below its
     // own round-off and the root could be lost.
-    let (lo, mut hi) = (0.0, if tmax.is_finite() { tmax } else { 1e12 });
+    // No fixed cap on an unbounded horizon (a cap of 1e12 once stood here, and at speeds
+    // of 1e-12 contacts beyond it were lost): the |Δz| window below is finite whenever
+    // q ≠ 0, which holds here.
+    let (lo, mut hi) = (0.0, tmax);
     if vx != 0.0 {
         let (a, b) = ((-sig - dx) / vx, (sig - dx) / vx);
         hi = hi.min(a.max(b));
     } else if dx.abs() > sig {
         return NEVER;
     }
-    // Largest root of q t² + vz t + dz = ±σ bounds the last time |Δz| ≤ σ.
-    let far = |s: f64| {
-        let disc = vz * vz - 4.0 * q * (dz - s);
-        if disc < 0.0 {
-            f64::NEG_INFINITY
-        } else {
-            let r = disc.sqrt();
-            f64::max((-vz + r) / (2.0 * q), (-vz - r) / (2.0 * q))
-        }
-    };
+    // Largest root of q t² + vz t + dz = ±σ bounds the last time |Δz| ≤ σ. In the stable
+    // form: the textbook (−vz ± √D)/2q lost that root to cancellation when 4q(dz ∓ σ) ≪
+    // vz² (weak gravity, fast disks), cutting the window short and missing the contact.
+    let far = |s: f64| quadratic_roots(q, vz, dz - s).map_or(f64::NEG_INFINITY, |r| r.1);
     hi = hi.min(f64::max(far(sig), far(-sig)));
     if lo >= hi {
         return NEVER;
@@ -334,6 +375,7 @@ pub fn pair_time_accel(dx: f64, dz: f64, vx: f64, vz: f64, q: f64, sig2: f64, tm
 /// advancement with the bound |g''| ≤ g + Aω²: each step goes to the root of a lower
 /// bound of the gap, so no contact is ever skipped; a step count limit returns a
 /// re-check time instead (flagged by `true`) so a grazing approach cannot hang the run.
+#[allow(clippy::too_many_arguments)]
 pub fn sine_floor_time(
     z: f64,
     vz: f64,
@@ -469,6 +511,84 @@ mod tests {
         // Wall pulling away faster than gravity, disk moving up: never.
         assert_eq!(gap_time(0.1, 0.5, -1.0), NEVER);
         assert_eq!(gap_time(-1e-15, -1.0, 1.0), 0.0);
+    }
+
+    /// Residual of h + vz t − g t²/2 = 0 against the size of its terms, in ulps.
+    fn fall_residual(h: f64, vz: f64, g: f64, t: f64) -> f64 {
+        let terms = [h, vz * t, -0.5 * g * t * t];
+        let scale = terms.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        terms.iter().sum::<f64>().abs() / (scale * f64::EPSILON)
+    }
+
+    #[test]
+    fn fall_time_keeps_its_digits_where_the_textbook_root_cancels() {
+        // A disk 1 above the level falling at 1 under g = 1e-20: t = 1 − 5e-21 ≈ 1. The
+        // textbook (vz + √(vz² + 2gh))/g, used before, gives exactly 0 (√ rounds to |vz|):
+        // no digit left, and the disk never crossed into the cell below.
+        let (h, vz, g): (f64, f64, f64) = (1.0, -1.0, 1e-20);
+        let naive = (vz + (vz * vz + 2.0 * g * h).sqrt()) / g;
+        assert_eq!(naive, 0.0);
+        assert!((fall_time(h, vz, g) - 1.0).abs() < 1e-15);
+        // Milder: g = 1e-8 leaves the textbook form about 8 digits; the stable one all.
+        let (h, vz, g): (f64, f64, f64) = (0.7, -1.3, 1e-8);
+        let naive = (vz + (vz * vz + 2.0 * g * h).sqrt()) / g;
+        let t = fall_time(h, vz, g);
+        assert!(fall_residual(h, vz, g, t) < 4.0, "{t}");
+        assert!(fall_residual(h, vz, g, naive) > 1e6, "{naive}");
+        // Across scales, falling and rising: the residual stays at round-off.
+        for g in [1e-30, 1e-18, 1e-6, 1.0, 1e6] {
+            for v in [1e-12, 1e-6, 1.0, 1e6] {
+                for (h, vz) in [(0.5, -v), (0.5, v), (1e-9, -v), (2.0, 0.0)] {
+                    let t = fall_time(h, vz, g);
+                    assert!(t > 0.0 && t.is_finite(), "g {g} h {h} vz {vz}: {t}");
+                    let r = fall_residual(h, vz, g, t);
+                    assert!(r < 8.0, "g {g} h {h} vz {vz}: t {t}, residual {r} ulp");
+                }
+            }
+        }
+        // Thrown up from the level: back after 2 vz / g.
+        assert!((fall_time(0.0, 1.0, 2.0) - 1.0).abs() < 1e-15);
+        // At or a hair below the level and not rising: now.
+        assert_eq!(fall_time(0.0, -1.0, 1.0), 0.0);
+        assert_eq!(fall_time(-1e-15, -1.0, 1.0), 0.0);
+        assert_eq!(fall_time(-1e-15, 0.0, 1.0), 0.0);
+    }
+
+    #[test]
+    fn quadratic_roots_keep_their_digits() {
+        // t² + 1e10 t + 1 = 0: roots −1e10 and −1e-10. The textbook (−b + √(b² − 4ac))/2a
+        // gives exactly 0 for the small one (b² − 4 rounds to b²); the stable form, c/q.
+        let (a, b, c): (f64, f64, f64) = (1.0, 1e10, 1.0);
+        assert_eq!((-b + (b * b - 4.0 * a * c).sqrt()) / (2.0 * a), 0.0);
+        let (r0, r1) = quadratic_roots(a, b, c).unwrap();
+        assert!(
+            (r0 + 1e10).abs() < 1e-5 && (r1 + 1e-10).abs() < 1e-25,
+            "{r0} {r1}"
+        );
+        // Negative b, and a tiny leading coefficient (the linear limit t = −c/b).
+        let (r0, r1) = quadratic_roots(1e-20, -1.0, 3.0).unwrap();
+        assert!(
+            (r0 - 3.0).abs() < 1e-15 && (r1 - 1e20).abs() < 1e5,
+            "{r0} {r1}"
+        );
+        assert_eq!(quadratic_roots(1.0, 0.0, 1.0), None);
+        assert_eq!(quadratic_roots(1.0, 0.0, 0.0), Some((0.0, 0.0)));
+        assert_eq!(quadratic_roots(1.0, -3.0, 2.0), Some((1.0, 2.0)));
+        assert_eq!(quadratic_roots(-1.0, 3.0, -2.0), Some((1.0, 2.0)));
+        assert_eq!(quadratic_roots(1.0, f64::NAN, 1.0), None);
+    }
+
+    #[test]
+    fn accel_pair_window_survives_weak_gravity_and_slow_disks() {
+        // j 2 below i, rising at 1 towards it, relative acceleration 2q = 2e-20: contact
+        // at t ≈ 1. The textbook root of the |Δz| window's end cancelled to 0, so the
+        // window was empty and the contact lost.
+        let t = pair_time_accel(0.0, -2.0, 0.0, 1.0, 1e-20, 1.0, NEVER);
+        assert!((t - 1.0).abs() < 1e-12, "{t}");
+        // Rising at 1e-13 under 2q = 2e-40: contact at t ≈ 1e13, beyond the fixed 1e12
+        // horizon that once capped an unbounded search.
+        let t = pair_time_accel(0.0, -2.0, 0.0, 1e-13, 1e-40, 1.0, NEVER);
+        assert!((t / 1e13 - 1.0).abs() < 1e-9, "{t}");
     }
 
     #[test]
