@@ -5,8 +5,10 @@
 //! temporary files are dropped and nothing partial is renamed into place. A second
 //! signal while the flag is already set exits at once (status 130), for a stuck process.
 //!
-//! Where it is polled: the EDMD driver [`crate::engine::run_scene`] between its 200
-//! slices, the DEM runner [`crate::engines::runner::run_deck`] every 50 ms while the
+//! Where it is polled: the EDMD event loop itself (`run_until` and `run_events` of
+//! [`crate::engine::Simulation`]) about every 10⁶ events, so that a run that spins inside
+//! one slice (inelastic collapse, a tiny sample interval) stops too, and the EDMD driver
+//! [`crate::engine::run_scene`] between its 200 slices; the DEM runner [`crate::engines::runner::run_deck`] every 50 ms while the
 //! engine runs (the engine is killed and its directory removed), and
 //! [`crate::run::run_to_dir`] before the outputs are written. A sweep should call
 //! [`install`] once, check [`requested`] between runs, and treat an `Interrupted`

@@ -462,6 +462,99 @@ fn a_signal_stops_a_run_cleanly() {
     assert!(runs.is_empty(), "run directories left: {runs:?}");
 }
 
+/// Wait for `child` at most `secs`; kill it and fail if it is still running then (the
+/// runs below hung for ever before the event loop polled the flag and the clock).
+fn wait_or_kill(mut child: std::process::Child, secs: f64, what: &str) -> std::process::Output {
+    let t0 = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if t0.elapsed().as_secs_f64() > secs {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{what}: still running after {secs} s (killed)");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    child.wait_with_output().unwrap()
+}
+
+/// A run that spins inside one slice of the driver (here a sample interval of 1e-9: 4·10¹²
+/// samples, the clock advancing but no slice ever ending) stops on one SIGTERM, fast:
+/// the event loop polls the flag about every 10⁶ events (a sample counting as N). Before,
+/// the flag was polled only between slices and one signal was ignored.
+#[test]
+fn one_sigterm_stops_a_spinning_run_within_two_seconds() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let mut c = bin();
+    c.args([
+        "run",
+        root().join("reference/scenes/fig1b.toml").to_str().unwrap(),
+    ])
+    .args([
+        "--set",
+        "run.warmup=0",
+        "--set",
+        "run.sampling=4000",
+        "--set",
+        "run.interval=1e-9",
+        // Creates the output directory at once (a sign the run got going); no dump
+        // sample is ever due.
+        "--dump",
+        "1000000000000",
+        "-q",
+        "--out",
+    ])
+    .arg(&out)
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped());
+    let child = c.spawn().unwrap();
+    wait_for(&out, 10.0);
+    std::thread::sleep(Duration::from_millis(300));
+    signal(child.id(), "TERM");
+    let t0 = Instant::now();
+    let o = wait_or_kill(child, 10.0, "after one SIGTERM");
+    let took = t0.elapsed();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{stderr}");
+    assert!(stderr.contains("interrupted"), "{stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    assert!(took < Duration::from_secs(2), "took {took:?} to stop");
+    let left = leftovers(&out);
+    assert!(left.is_empty(), "left {left:?}");
+}
+
+/// Inelastic collapse (α = 0.2, no TC model): the clock stops advancing. The stall
+/// detector ends the run with one line naming the cause and the cure, exit 2, within
+/// bounded time (about 10⁷ events: a few seconds), and nothing is written.
+#[test]
+fn a_collapsing_scene_ends_with_a_stall_error_not_a_hang() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let mut c = bin();
+    c.args([
+        "run",
+        root()
+            .join("tests/scenes/hard/collapse.toml")
+            .to_str()
+            .unwrap(),
+        "-q",
+        "--out",
+    ])
+    .arg(&out)
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped());
+    let o = wait_or_kill(c.spawn().unwrap(), 120.0, "a collapsing run");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    assert!(!shows_panic(&stderr), "{stderr}");
+    for want in ["stalled", "inelastic collapse", "collapse.tc > 0"] {
+        assert!(stderr.contains(want), "no {want:?} in {stderr}");
+    }
+    let left = leftovers(&out);
+    assert!(left.is_empty(), "left {left:?}");
+}
+
 /// Every result file names its provenance: summary.json in fields, the CSVs in a first
 /// comment line that CSV readers skip.
 #[test]

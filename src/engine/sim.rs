@@ -35,6 +35,18 @@ pub const W_BIPARABOLIC: u8 = 3;
 
 const NONE: u32 = u32::MAX;
 
+/// Events between two polls of the interrupt flag and the stall detector (about 10⁶:
+/// a fraction of a second at any event rate, and a counter's cost per event). A sample
+/// counts as N events (it visits every disk), so that a run spinning on samples polls
+/// as often in wall time.
+const POLL_EVERY: u32 = 1 << 20;
+/// The run has stalled when this many polls in a row (about 10⁷ events) find the clock
+/// advanced by less than `STALL_SPAN` times the time scale (the larger of |t| and
+/// σ_min / v at the start). A healthy run is 8 orders of magnitude away: even 10⁶ dense
+/// disks advance by about 10⁻⁴ σ/v over 10⁷ events; inelastic collapse by nothing.
+const STALL_POLLS: u32 = 10;
+const STALL_SPAN: f64 = 1e-12;
+
 /// Members of a cell indexed inline (see [`Slots`]).
 const CAP: usize = 4;
 /// `Disk::slot` of a disk not in its cell's inline slots.
@@ -196,6 +208,16 @@ pub struct Sim<
     pub stats: RunStats,
     virial: f64,
     opts: SimOptions,
+    /// Events left before the next [`Sim::poll`].
+    poll_left: u32,
+    /// Clock, event and sample counts when the clock last advanced by more than the
+    /// stall span, and polls since.
+    stall_t: f64,
+    stall_events: u64,
+    stall_samples: u64,
+    stall_polls: u32,
+    /// Time scale of the scene, σ_min / v (see [`STALL_EVENTS`]).
+    tscale: f64,
     /// Recent events, kept only in strict mode so a violation can be explained.
     trace: std::collections::VecDeque<(f64, u32, u32, u8)>,
 }
@@ -333,6 +355,12 @@ impl<
             stats: RunStats::default(),
             virial: 0.0,
             opts,
+            poll_left: POLL_EVERY,
+            stall_t: init.t,
+            stall_events: 0,
+            stall_samples: 0,
+            stall_polls: 0,
+            tscale: time_scale(scene, init),
             trace: Default::default(),
         };
         if W == W_BIPARABOLIC {
@@ -855,7 +883,7 @@ impl<
     #[inline]
     fn step(&mut self) -> Result<bool, EngineError> {
         let (i, t) = self.q.min();
-        if !(t >= self.now) {
+        if t.is_nan() || t < self.now {
             return Err(EngineError::Stalled(format!(
                 "event time {t} before now {} (disk {i})",
                 self.now
@@ -900,10 +928,81 @@ impl<
                 }
             }
         }
-        if self.opts.check_every > 0 && self.stats.events.total() % self.opts.check_every == 0 {
+        if self.opts.check_every > 0
+            && self
+                .stats
+                .events
+                .total()
+                .is_multiple_of(self.opts.check_every)
+        {
             self.check()?;
         }
         Ok(true)
+    }
+
+    /// Count one event; every [`POLL_EVERY`] events, [`Sim::poll`].
+    #[inline(always)]
+    fn tick(&mut self) -> Result<(), EngineError> {
+        self.poll_left -= 1;
+        if self.poll_left == 0 {
+            self.poll()?;
+        }
+        Ok(())
+    }
+
+    /// Inside the event loop, so that a run that spins (inelastic collapse, a sample
+    /// interval below the clock's resolution) still stops: on a SIGINT/SIGTERM
+    /// ([`crate::interrupt`]) with `Interrupted`, and on a clock that no longer advances
+    /// with `Stalled`, naming the likely cause.
+    #[cold]
+    #[inline(never)]
+    fn poll(&mut self) -> Result<(), EngineError> {
+        self.poll_left = POLL_EVERY;
+        if crate::interrupt::requested() {
+            return Err(EngineError::Interrupted);
+        }
+        let (events, samples) = (self.stats.events.total(), self.stats.events.sample);
+        let span = STALL_SPAN * self.tscale.max(self.now.abs());
+        if self.now - self.stall_t > span {
+            self.stall_t = self.now;
+            self.stall_events = events;
+            self.stall_samples = samples;
+            self.stall_polls = 0;
+            return Ok(());
+        }
+        self.stall_polls += 1;
+        if self.stall_polls < STALL_POLLS {
+            return Ok(());
+        }
+        let stuck = events - self.stall_events;
+        let cause = if 2 * (samples - self.stall_samples) >= stuck {
+            format!(
+                "the events are samples: run.interval = {:e} is too small for the clock to \
+                 advance, raise it",
+                self.sample_dt
+            )
+        } else if INEL && !TC {
+            "likely inelastic collapse (infinitely many collisions in finite time): set \
+             collapse.tc > 0, e.g. collapse.tc = 1e-4"
+                .to_string()
+        } else if INEL {
+            format!(
+                "likely inelastic collapse that collapse.tc = {:e} does not stop: raise it",
+                self.tc
+            )
+        } else {
+            "the events no longer advance the clock (please report this scene)".to_string()
+        };
+        let t = if (1e-3..1e9).contains(&self.now.abs()) {
+            format!("{}", self.now)
+        } else {
+            format!("{:e}", self.now)
+        };
+        Err(EngineError::Stalled(format!(
+            "simulated time stuck at t = {t} for {stuck} events (advanced by {:.1e}, less than \
+             {span:.1e}); {cause}",
+            self.now - self.stall_t
+        )))
     }
 
     fn collide(&mut self, i: usize, j: usize) {
@@ -1339,6 +1438,29 @@ impl<
     }
 }
 
+/// The stall detector's time scale: the smallest diameter over the fastest of the
+/// initial rms speed, the free-fall speed over that diameter and the floor's peak speed
+/// (1 if nothing moves).
+fn time_scale(scene: &Scene, init: &Frame) -> f64 {
+    let n = init.len().max(1) as f64;
+    let v2 = (0..init.len())
+        .map(|i| init.vx[i] * init.vx[i] + init.vz[i] * init.vz[i])
+        .sum::<f64>()
+        / n;
+    let smin = scene
+        .species
+        .iter()
+        .map(|s| s.diameter)
+        .fold(f64::INFINITY, f64::min);
+    let floor_v = scene.floor.as_ref().map_or(0.0, |f| f.peak_speed());
+    let v = v2.sqrt().max((scene.gravity * smin).sqrt()).max(floor_v);
+    if v > 0.0 && v.is_finite() && smin.is_finite() {
+        smin / v
+    } else {
+        1.0
+    }
+}
+
 #[inline(always)]
 fn min_ev(a: (f64, u8), b: (f64, u8)) -> (f64, u8) {
     if b.0 < a.0 {
@@ -1396,7 +1518,9 @@ impl<
             }
             if self.stats.samples != s0 {
                 on_sample(&self.frame);
+                self.poll_left = self.poll_left.saturating_sub(self.n as u32).max(1);
             }
+            self.tick()?;
         }
         self.stats.sim_time = self.now;
         Ok(())
@@ -1404,6 +1528,7 @@ impl<
     fn run_events(&mut self, n: u64) -> Result<(), EngineError> {
         for _ in 0..n {
             self.step()?;
+            self.tick()?;
         }
         self.stats.sim_time = self.now;
         Ok(())
