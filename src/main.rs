@@ -780,6 +780,18 @@ fn print_summary(s: &serde_json::Value) {
             r["count"],
             r["dof"]
         );
+        if let Some(ch) = r["error_check"].as_array().filter(|c| !c.is_empty()) {
+            println!("  single-run error check (median quoted vs spread of the replicas):");
+            for c in ch {
+                println!(
+                    "    {:10} {:.4} vs {:.4}  (ratio {:.2})",
+                    c["name"].as_str().unwrap_or("?"),
+                    c["median_quoted"].as_f64().unwrap_or(f64::NAN),
+                    c["spread"].as_f64().unwrap_or(f64::NAN),
+                    c["ratio"].as_f64().unwrap_or(f64::NAN)
+                );
+            }
+        }
     }
     if let Some(c) = s.get("collisions") {
         println!(

@@ -25,6 +25,43 @@ pub struct Replicas {
     pub dof: f64,
     /// Per scalar: how many replicas passed the drift test on their own.
     pub stationary_count: Vec<(String, usize)>,
+    /// Per scalar: the error one run quotes (median over the replicas) against the
+    /// replicas' actual spread — the check of the single-run error method.
+    #[serde(default)]
+    pub error_check: Vec<ErrorCheck>,
+}
+
+/// One scalar's single-run error against the spread of independent replicas.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ErrorCheck {
+    pub name: String,
+    /// Sample standard deviation of the replicas' values.
+    pub spread: f64,
+    /// Median of the errors the replicas quote for themselves.
+    pub median_quoted: f64,
+    /// median_quoted / spread (1 when the single-run errors are right).
+    pub ratio: f64,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
+fn error_check(name: String, ests: Vec<Estimate>) -> ErrorCheck {
+    let vals: Vec<f64> = ests.iter().map(|e| e.value).collect();
+    let spread = stats::stderr_of_mean(&vals) * (vals.len() as f64).sqrt();
+    let mq = median(ests.iter().map(|e| e.stderr).collect());
+    ErrorCheck {
+        name,
+        spread,
+        median_quoted: mq,
+        ratio: mq / spread,
+    }
 }
 
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -218,12 +255,31 @@ pub fn combine(runs: &[Observables], seeds: &[u64]) -> Result<(Observables, Repl
         gr,
         out_of_range: runs.iter().map(|r| r.out_of_range).sum(),
     };
+    let mut checks = Vec::new();
+    for s in 0..ns {
+        let n = &first.species[s];
+        checks.push(error_check(format!("Z_{n}"), runs.iter().map(|r| r.com[s]).collect()));
+        checks.push(error_check(
+            format!("T_{n}"),
+            runs.iter().map(|r| r.mean_temperature[s]).collect(),
+        ));
+    }
+    if ns >= 2 {
+        let n = &first.species;
+        if let Some(v) = runs.iter().map(|r| r.z_ratio).collect::<Option<Vec<_>>>() {
+            checks.push(error_check(format!("Z_{}/Z_{}", n[1], n[0]), v));
+        }
+        if let Some(v) = runs.iter().map(|r| r.delta).collect::<Option<Vec<_>>>() {
+            checks.push(error_check("delta".into(), v));
+        }
+    }
     let rep = Replicas {
         count: k,
         seeds: seeds.to_vec(),
         error_basis: "replicas".into(),
         dof: (k as f64 - 1.0).max(1.0),
         stationary_count,
+        error_check: checks,
     };
     Ok((obs, rep))
 }
@@ -240,6 +296,7 @@ pub fn single(obs: &Observables, seed: u64) -> Replicas {
             .iter()
             .map(|s| (s.name.clone(), s.stationarity.stationary as usize))
             .collect(),
+        error_check: vec![],
     }
 }
 
@@ -284,6 +341,9 @@ mod tests {
         assert!((total - 20.0).abs() < 1e-9, "{total}");
         assert_eq!(e.scalars.len(), runs[0].scalars.len());
         assert!(e.scalars.iter().all(|s| s.stationarity.stationary));
+        let c = rep.error_check.iter().find(|c| c.name == "Z_B").unwrap();
+        assert!((c.spread - stats::stderr_of_mean(&zb) * 12f64.sqrt()).abs() < 1e-12);
+        assert!(c.ratio > 0.5 && c.ratio < 2.0, "{c:?}");
     }
 
     #[test]
