@@ -5,7 +5,7 @@
 
 use super::bias::floor_energy_deficit;
 use super::matched::{alpha, compare_matched};
-use super::{compare_runs, verdict, PairComparison, RunData, Verdict};
+use super::{compare_runs_with, verdict, PairComparison, RunData, Verdict};
 use crate::observe::output::{atomic_write, OutputError};
 use crate::run::{self, Which};
 use crate::scene::{Scene, SceneError};
@@ -441,13 +441,14 @@ pub fn compare(
     let mut pairs = Vec::new();
     if let Some(r) = reference {
         for &k in &dem_idx {
-            pairs.push(compare_runs(
+            pairs.push(compare_runs_with(
                 &data[r],
                 &data[k],
                 &tasks[r].label,
                 &tasks[k].label,
                 f64::NEG_INFINITY,
                 tol,
+                &matched_reps,
             ));
         }
     }
@@ -483,7 +484,15 @@ pub fn compare(
     let mut stationarity_failures = Vec::new();
     let protocol_check = match (reference, matched_idx) {
         (Some(r), Some(m)) => {
-            let pc = compare_runs(&data[r], &data[m], &tasks[r].label, &tasks[m].label, f64::NEG_INFINITY, tol);
+            let pc = compare_runs_with(
+                &data[r],
+                &data[m],
+                &tasks[r].label,
+                &tasks[m].label,
+                f64::NEG_INFINITY,
+                tol,
+                &matched_reps,
+            );
             let off: Vec<String> = pc
                 .scalars
                 .iter()
@@ -532,13 +541,16 @@ pub fn compare(
                 amp(&tasks[a].scene),
                 amp(&tasks[b].scene)
             ));
-            Some(compare_runs(
+            // Bin correlations from the matched replicas (the twin's DEM protocol): the
+            // long runs' block means move together across bins as the short windows do.
+            Some(compare_runs_with(
                 &data[a],
                 &data[b],
                 "edmd",
                 "edmd-twin",
                 z_min,
                 tol,
+                &matched_reps,
             ))
         }
         _ => None,

@@ -117,6 +117,29 @@ pub fn bin_correlation(columns: &[Vec<f64>]) -> (f64, f64) {
     (c, k as f64 * k as f64 / tr)
 }
 
+/// Each replica's density (or temperature) of species `name` per bin, by bin key: the
+/// samples from which [`bin_correlation`] estimates how the bins move together.
+pub fn replica_bins(replicas: &[RunData], name: &str, temperature: bool) -> Vec<HashMap<i64, f64>> {
+    replicas
+        .iter()
+        .filter_map(|d| {
+            let i = d.species.iter().position(|m| m == name)?;
+            let p = &d.profiles;
+            let v = if temperature { &p.temperature[i] } else { &p.density[i] };
+            Some(p.z.iter().zip(v).map(|(z, e)| (key(*z), e.value)).collect())
+        })
+        .collect()
+}
+
+/// The (c, ν) of [`bin_correlation`] for the bins `zs`, from replica bins.
+pub fn scale_for(zs: &[f64], reps: &[HashMap<i64, f64>]) -> (f64, f64) {
+    let cols: Vec<Vec<f64>> = zs
+        .iter()
+        .map(|z| reps.iter().map(|m| m.get(&key(*z)).copied().unwrap_or(0.0)).collect())
+        .collect();
+    bin_correlation(&cols)
+}
+
 /// Run-to-run spread of one run of the protocol, from an ensemble of K runs whose errors
 /// are s/√K.
 fn spread(e: Estimate, k: usize) -> f64 {
@@ -181,15 +204,7 @@ pub fn compare_matched(
                 let v = if pick == 0 { &p.density[i] } else { &p.temperature[i] };
                 (p.z.clone(), v.clone(), p.density[i].clone())
             };
-            // Each replica's value in a bin, by bin key (species by name).
-            let reps: Vec<HashMap<i64, f64>> = replicas
-                .iter()
-                .filter_map(|d| {
-                    let i = d.species.iter().position(|m| m == n)?;
-                    let (z, v, _) = get(d, i);
-                    Some(z.iter().zip(&v).map(|(z, e)| (key(*z), e.value)).collect())
-                })
-                .collect();
+            let reps = replica_bins(replicas, n, pick == 1);
             let (zr, vr, dr) = get(reference, s);
             let (za, va, da) = get(a, ia);
             let (zb, vb, db) = get(b, ib);

@@ -136,6 +136,7 @@ pub fn compare_profile(
     nu: (f64, f64),
     z_min: f64,
     tol: f64,
+    reps: &[std::collections::HashMap<i64, f64>],
 ) -> ProfileDiff {
     let peak = |d: &[Estimate]| d.iter().map(|e| e.value).fold(0.0, f64::max);
     let (ma, mb) = (peak(da), peak(db));
@@ -186,14 +187,19 @@ pub fn compare_profile(
         z_of_max,
         beyond,
         &snr,
-        per_bin,
-        (1.0, bins as f64),
+        per_bin.clone(),
+        if reps.is_empty() {
+            (1.0, bins as f64)
+        } else {
+            matched::scale_for(&per_bin.iter().map(|p| p.0).collect::<Vec<_>>(), reps)
+        },
         tol,
     )
 }
 
 /// Compare two runs of the same species list; profile bins with centres below `z_min`
-/// are left out (the floor layer, when the runs' floors differ).
+/// are left out (the floor layer, when the runs' floors differ). Bins are treated as
+/// independent; see [`compare_runs_with`].
 pub fn compare_runs(
     a: &RunData,
     b: &RunData,
@@ -201,6 +207,20 @@ pub fn compare_runs(
     lb: &str,
     z_min: f64,
     tol: f64,
+) -> PairComparison {
+    compare_runs_with(a, b, la, lb, z_min, tol, &[])
+}
+
+/// [`compare_runs`], with the profiles' χ² referred to c·χ²_ν for the bin correlation
+/// that `replicas` show (none: independent bins).
+pub fn compare_runs_with(
+    a: &RunData,
+    b: &RunData,
+    la: &str,
+    lb: &str,
+    z_min: f64,
+    tol: f64,
+    replicas: &[RunData],
 ) -> PairComparison {
     let mut scalars = Vec::new();
     let nu = (a.dof, b.dof);
@@ -258,6 +278,7 @@ pub fn compare_runs(
             nu,
             z_min,
             tol,
+            &matched::replica_bins(replicas, n, false),
         ));
         profiles.push(compare_profile(
             &format!("T_{n}(z)"),
@@ -270,6 +291,7 @@ pub fn compare_runs(
             nu,
             z_min,
             tol,
+            &matched::replica_bins(replicas, n, true),
         ));
     }
     PairComparison {
@@ -410,6 +432,7 @@ mod tests {
             (f64::INFINITY, f64::INFINITY),
             f64::NEG_INFINITY,
             3.0,
+            &[],
         );
         assert!(p.bins > 20 && !p.beyond, "{p:?}");
         assert!((p.chi2 / p.bins as f64 - 1.0).abs() < 1e-9);
@@ -428,6 +451,7 @@ mod tests {
             (9.0, 9.0),
             f64::NEG_INFINITY,
             3.0,
+            &[],
         );
         assert!(p.beyond && p.z_chi2 > 10.0, "{p:?}");
     }
