@@ -378,6 +378,8 @@ pub fn run(
         ));
     }
     if let Some((f, path)) = dump {
+        crate::observe::output::public(f.as_file())
+            .map_err(|e| RunError::Io(format!("{}: {e}", path.display())))?;
         f.persist(&path)
             .map_err(|e| RunError::Io(format!("{}: {e}", path.display())))?;
     }

@@ -47,7 +47,19 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
     let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(err)?;
     tmp.write_all(bytes).map_err(err)?;
     tmp.as_file().sync_all().map_err(err)?;
+    public(tmp.as_file()).map_err(err)?;
     tmp.persist(path).map_err(|e| err(e.error))?;
+    Ok(())
+}
+
+/// Results are for co-workers and web servers too: 0644, as a plain `create` under the
+/// usual umask 022 gives (a temporary file is created 0600).
+pub fn public(f: &std::fs::File) -> std::io::Result<()> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        f.set_permissions(std::fs::Permissions::from_mode(0o644))?;
+    }
     Ok(())
 }
 
@@ -172,6 +184,20 @@ pub fn write_gr_csv_with(
         rows.push(row);
     }
     atomic_write(path, &csv_bytes(path, first_comment, rows)?)
+}
+
+#[cfg(test)]
+mod perm_tests {
+    #[test]
+    #[cfg(unix)]
+    fn outputs_are_readable_by_others() {
+        use std::os::unix::fs::PermissionsExt;
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("x.json");
+        super::write_json(&p, &serde_json::json!({"a": 1})).unwrap();
+        let mode = std::fs::metadata(&p).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode, 0o644);
+    }
 }
 
 #[cfg(test)]
