@@ -300,6 +300,19 @@ pub fn run(
             extra.insert("tc".into(), json!(scene.tc));
             extra.insert("rest_time".into(), json!(scene.rest_time));
             extra.insert("simulated_time".into(), json!(o.stats.sim_time));
+            extra.insert("warmup_used".into(), json!(o.warmup));
+            if let Some(ok) = o.equilibrated {
+                extra.insert("equilibrated".into(), json!(ok));
+                if !ok {
+                    extra.insert(
+                        "equilibration".into(),
+                        json!(format!(
+                            "not stationary after {} time units (run.max_warmup): Z_i or T_i still drift; the samples that follow hold the transient",
+                            o.warmup
+                        )),
+                    );
+                }
+            }
             extra.insert("code_path".into(), json!(o.variant));
             extra.insert("bytes_per_disk".into(), json!(o.bytes as f64 / n));
             (

@@ -318,3 +318,34 @@ fn one_runs_quoted_error_matches_the_spread_of_replicas() {
     let (_, e) = est(&ens["z_cm"]["B"]);
     assert!((e - spread / 4.0).abs() < 1e-9 * spread.max(1.0), "{e} vs {}", spread / 4.0);
 }
+
+/// `run.equilibrate = "auto"`: the warm-up lasts until Z_i and T_i are stationary (the
+/// small bed starts from a lattice and settles within a few hundred units), and a ceiling
+/// too short for that is reported as "not stationary after T".
+#[test]
+fn automatic_warm_up_runs_until_stationary_or_says_it_did_not() {
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenes/good/compare-small.toml");
+    let go = |sets: &[&str]| -> serde_json::Value {
+        let dir = tempfile::tempdir().unwrap();
+        let mut c = std::process::Command::new(bin());
+        c.arg("run").arg(&scene).args(["-q", "--out"]).arg(dir.path());
+        for s in sets {
+            c.args(["--set", s]);
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&std::fs::read(dir.path().join("summary.json")).unwrap()).unwrap()
+    };
+    let s = go(&["run.equilibrate=auto", "run.warmup=0", "run.sampling=1000"]);
+    let w = s["warmup_used"].as_f64().unwrap();
+    assert_eq!(s["equilibrated"], true, "{s:#}");
+    assert!(w >= 25.0 && w <= 2000.0, "warm-up {w}");
+    let s = go(&["run.equilibrate=auto", "run.warmup=0", "run.max_warmup=5", "run.sampling=1000"]);
+    assert_eq!(s["equilibrated"], false, "{s:#}");
+    assert_eq!(s["warmup_used"], 5.0);
+    assert!(s["equilibration"].as_str().unwrap().contains("not stationary after 5"));
+    // A fixed warm-up is what it was.
+    let s = go(&["run.sampling=1000"]);
+    assert_eq!(s["warmup_used"], 50.0);
+    assert!(s.get("equilibrated").is_none());
+}

@@ -232,6 +232,10 @@ pub fn compare(
         twin_sets.extend(spec.twin.iter().cloned());
     }
     let mut dem_sets = twin_sets.clone();
+    // A DEM deck warms up for a fixed time; the matched EDMD must do the same.
+    if scene.run.auto_warmup.is_some() {
+        dem_sets.push("run.equilibrate=fixed".into());
+    }
     dem_sets.extend(spec.dem.iter().cloned());
     let mut injected_sets = dem_sets.clone();
     injected_sets.extend(opts.inject.iter().cloned());

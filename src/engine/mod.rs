@@ -133,6 +133,49 @@ pub struct RunOutcome {
     pub wall_seconds: f64,
     pub variant: String,
     pub bytes: usize,
+    /// The warm-up the run used (`run.warmup`, or what the automatic one took).
+    pub warmup: f64,
+    /// With `run.equilibrate = "auto"`: whether every Z_i and T_i passed its
+    /// stationarity test before the ceiling.
+    pub equilibrated: Option<bool>,
+}
+
+/// Per-species centre of mass and temperature of the warm-up probes.
+struct Probe {
+    masses: Vec<f64>,
+    z: Vec<Vec<f64>>,
+    t: Vec<Vec<f64>>,
+}
+
+impl Probe {
+    fn add(&mut self, f: &Frame) {
+        let ns = self.masses.len();
+        let mut acc = vec![[0.0f64; 5]; ns];
+        for k in 0..f.len() {
+            let a = &mut acc[f.species[k] as usize];
+            a[0] += 1.0;
+            a[1] += f.z[k];
+            a[2] += f.vx[k];
+            a[3] += f.vz[k];
+            a[4] += f.vx[k] * f.vx[k] + f.vz[k] * f.vz[k];
+        }
+        for (s, a) in acc.iter().enumerate() {
+            if a[0] > 0.0 {
+                self.z[s].push(a[1] / a[0]);
+                let fl = (a[4] - (a[2] * a[2] + a[3] * a[3]) / a[0]).max(0.0);
+                self.t[s].push(0.5 * self.masses[s] * fl / a[0]);
+            }
+        }
+    }
+
+    /// Every series has a stationary production part (drift test) holding at least
+    /// ten effective samples, so the test had some power.
+    fn stationary(&self, dt: f64) -> bool {
+        self.z.iter().chain(&self.t).all(|x| {
+            let st = crate::observe::series::stationarity(x, 0.0, dt);
+            st.stationary && st.n_eff >= 10.0
+        })
+    }
 }
 
 /// Run a scene from its initial state: warm-up, then `sampling / interval` samples, each
@@ -147,13 +190,49 @@ pub fn run_scene(
     let start = std::time::Instant::now();
     let mut sim = build(scene, &init, opts)?;
     let r = &scene.run;
+    let mut warmup = r.warmup;
+    let mut equilibrated = None;
+    if let Some(ceiling) = r.auto_warmup {
+        // Warm up in chunks of at least `run.warmup` (and 50 samples), probing Z_i and
+        // T_i every interval from t = 0, until the probes are stationary or the ceiling.
+        let mut probe = Probe {
+            masses: scene.species.iter().map(|s| s.mass).collect(),
+            z: vec![Vec::new(); scene.species.len()],
+            t: vec![Vec::new(); scene.species.len()],
+        };
+        let chunk = r.warmup.max(50.0 * r.interval);
+        let probes = (ceiling / r.interval).floor() as u64;
+        sim.schedule_samples(r.interval, r.interval, probes);
+        let mut t = 0.0;
+        let ok = loop {
+            t = (t + chunk).min(ceiling);
+            let mut add = |f: &Frame| probe.add(f);
+            sim.run_until(t, &mut add)?;
+            progress(t);
+            if crate::interrupt::requested() {
+                return Err(EngineError::Interrupted);
+            }
+            if probe.stationary(r.interval) {
+                break true;
+            }
+            if t >= ceiling {
+                break false;
+            }
+        };
+        warmup = t;
+        equilibrated = Some(ok);
+    }
     let count = (r.sampling / r.interval).round() as u64;
-    sim.schedule_samples(r.warmup + r.interval, r.interval, count);
-    let t_end = r.warmup + count as f64 * r.interval;
+    sim.schedule_samples(warmup + r.interval, r.interval, count);
+    let t_end = warmup + count as f64 * r.interval;
     // Advance in slices so progress can be shown and a stall is caught.
     let slices = 200;
     for k in 1..=slices {
-        let t = t_end * k as f64 / slices as f64;
+        // (A fixed warm-up keeps the slices it always had: same stops, same output.)
+        let t = match equilibrated {
+            None => t_end * k as f64 / slices as f64,
+            Some(_) => warmup + (t_end - warmup) * k as f64 / slices as f64,
+        };
         sim.run_until(t, on_sample)?;
         progress(t);
         if crate::interrupt::requested() {
@@ -165,5 +244,7 @@ pub fn run_scene(
         wall_seconds: start.elapsed().as_secs_f64(),
         variant: sim.variant(),
         bytes: sim.bytes(),
+        warmup,
+        equilibrated,
     })
 }

@@ -88,6 +88,8 @@ pub struct Species {
 #[derive(Debug, Clone, Serialize)]
 pub struct Run {
     pub warmup: f64,
+    /// Some(ceiling) when the warm-up runs until stationary (`run.equilibrate = "auto"`).
+    pub auto_warmup: Option<f64>,
     pub sampling: f64,
     pub interval: f64,
     pub bin_width: f64,
@@ -693,8 +695,39 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
         .iter()
         .map(|s| s.diameter)
         .fold(f64::INFINITY, f64::min);
+    let warmup = nonneg("run.warmup", r.warmup)?;
+    let auto_warmup = match r.equilibrate.as_deref() {
+        // An explicit "fixed" may keep a ceiling from the file (compare's DEM runs).
+        Some("fixed") => None,
+        None => {
+            if r.max_warmup.is_some() {
+                return Err(bad(
+                    "run.max_warmup",
+                    "only with run.equilibrate = \"auto\"".into(),
+                ));
+            }
+            None
+        }
+        Some("auto") => {
+            let m = r.max_warmup.unwrap_or((10.0 * warmup).max(2000.0));
+            if !(m.is_finite() && m >= warmup && m > 0.0) {
+                return Err(bad(
+                    "run.max_warmup",
+                    format!("must be a finite number of at least run.warmup = {warmup}, got {m}"),
+                ));
+            }
+            Some(m)
+        }
+        Some(o) => {
+            return Err(bad(
+                "run.equilibrate",
+                format!("must be \"fixed\" or \"auto\", got \"{o}\""),
+            ))
+        }
+    };
     let run = Run {
-        warmup: nonneg("run.warmup", r.warmup)?,
+        warmup,
+        auto_warmup,
         sampling: nonneg("run.sampling", r.sampling)?,
         interval: pos("run.interval", r.interval)?,
         bin_width: pos("run.bin_width", r.bin_width.unwrap_or(0.5 * sigma_min))?,
