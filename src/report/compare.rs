@@ -209,6 +209,15 @@ pub fn markdown(c: &Comparison, data: &[RunData]) -> String {
     let _ = writeln!(s, "## Stationarity\n");
     if c.stationarity_failures.is_empty() {
         let _ = writeln!(s, "The DEM's window is stationary: its runs pass their drift tests and the EDMD replicas of its protocol agree with the EDMD's steady state.\n");
+        for e in c.runs.iter().filter(|e| e.replicas > 1 && !e.drifting.is_empty()) {
+            let _ = writeln!(
+                s,
+                "The mean of the {} {} replicas still drifts within the window ({}): a residual transient, smaller than the protocol check resolves in the mean over the window (below).\n",
+                e.replicas,
+                e.label,
+                e.drifting.join(", ")
+            );
+        }
     } else {
         for f in &c.stationarity_failures {
             let _ = writeln!(s, "- **{f}**");
