@@ -490,11 +490,16 @@ fn real_main(cli: Cli) -> Result<()> {
             };
             let c = nutcracker::calibrate::run(&scene, &out, &opts)
                 .with_context(|| format!("calibrating {}", scene.display()))?;
-            if let (Some(r), Some(k)) = (c.false_alarm_rate, c.false_alarms) {
+            if let Some(p) = c
+                .power
+                .iter()
+                .find(|p| p.injected == "none" && p.quantity == "report")
+            {
                 println!(
-                    "false alarms at zero injection: {k} of {} seeds ({:.0} %; nominal {:.1} %)",
-                    c.seeds,
-                    100.0 * r,
+                    "false alarms at zero injection: {} of {} seeds ({:.0} %; nominal {:.1} %)",
+                    p.detections,
+                    p.seeds,
+                    100.0 * p.detection_rate,
                     100.0 * c.nominal_false_alarm_rate
                 );
             }

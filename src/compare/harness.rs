@@ -522,13 +522,36 @@ pub fn compare(
         }
         _ => None,
     };
+    // A DEM run's own drift test is judged against the drift that the matched replicas
+    // show in the same window (a prediction interval of drift_z): τ estimated from one
+    // short window is too noisy to trust |drift_z| ≤ 3 by itself.
     for &k in &dem_idx {
         let d = &data[k];
-        if !d.stationary() {
+        let mut off = Vec::new();
+        for (name, st, _) in &d.stationarity {
+            let drifts: Vec<f64> = matched_reps
+                .iter()
+                .filter_map(|r| r.stationarity.iter().find(|(n, _, _)| n == name))
+                .map(|(_, s, _)| s.drift_z)
+                .filter(|x| x.is_finite())
+                .collect();
+            let beyond = if drifts.len() >= 4 {
+                let kf = drifts.len() as f64;
+                let m = drifts.iter().sum::<f64>() / kf;
+                let sd = (drifts.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (kf - 1.0)).sqrt();
+                let t = (st.drift_z - m) / (sd * (1.0 + 1.0 / kf).sqrt());
+                let z = super::t_to_z(t, kf - 1.0);
+                (z.abs() > tol).then(|| format!("{name} (drift z = {:.1}; the replicas: {m:.1} ± {sd:.1})", st.drift_z))
+            } else {
+                (!st.stationary).then(|| format!("{name} (drift z = {:.1})", st.drift_z))
+            };
+            off.extend(beyond);
+        }
+        if !off.is_empty() {
             stationarity_failures.push(format!(
-                "DEM too short: not stationary — {} drifts within its own window: {}",
+                "DEM too short: not stationary — {} drifts within its own window more than EDMD runs of its protocol do: {}",
                 tasks[k].label,
-                d.drifting().join(", ")
+                off.join(", ")
             ));
         }
     }

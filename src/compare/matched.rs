@@ -140,6 +140,48 @@ pub fn scale_for(zs: &[f64], reps: &[HashMap<i64, f64>]) -> (f64, f64) {
     bin_correlation(&cols)
 }
 
+/// The null distribution of a profile's χ², measured on the replicas themselves: each
+/// replica is compared with the other K − 1 exactly as a DEM run is compared with all K
+/// (per-bin t with K − 2 dof, its normal deviate squared and summed), and c·χ²_ν is
+/// fitted to the K values by their mean and variance (Satterthwaite 1946). This takes in
+/// the bins' correlation and any non-normality of sparse bins at once. None with fewer
+/// than 8 replicas or a degenerate spread.
+pub fn loo_scale(columns: &[Vec<f64>], _nu: f64) -> Option<(f64, f64)> {
+    let k = columns.first().map_or(0, |c| c.len());
+    if k < 8 || columns.is_empty() {
+        return None;
+    }
+    let kf = k as f64;
+    let mut chis = Vec::with_capacity(k);
+    for r in 0..k {
+        let mut chi = 0.0;
+        for col in columns {
+            let sum: f64 = col.iter().sum::<f64>() - col[r];
+            let m = sum / (kf - 1.0);
+            let ss: f64 = col
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| *i != r)
+                .map(|(_, x)| (x - m) * (x - m))
+                .sum();
+            let s = (ss / (kf - 2.0)).sqrt();
+            if !(s > 0.0) {
+                continue;
+            }
+            let t = (col[r] - m) / (s * (1.0 + 1.0 / (kf - 1.0)).sqrt());
+            let z = t_to_z(t, kf - 2.0);
+            chi += z * z;
+        }
+        chis.push(chi);
+    }
+    let mean = chis.iter().sum::<f64>() / kf;
+    let var = chis.iter().map(|c| (c - mean) * (c - mean)).sum::<f64>() / (kf - 1.0);
+    if !(mean > 0.0 && var > 0.0) {
+        return None;
+    }
+    Some((var / (2.0 * mean), 2.0 * mean * mean / var))
+}
+
 /// Run-to-run spread of one run of the protocol, from an ensemble of K runs whose errors
 /// are s/√K.
 fn spread(e: Estimate, k: usize) -> f64 {
@@ -279,7 +321,7 @@ fn matched_profile(
             beyond += 1;
         }
     }
-    let scale = bin_correlation(&columns);
+    let scale = loo_scale(&columns, nu).unwrap_or_else(|| bin_correlation(&columns));
     finish_profile(name, chi2, bins, max_abs, z_of_max, beyond, &snr, per_bin, scale, tol)
 }
 
