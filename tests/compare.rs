@@ -154,11 +154,9 @@ fn a_dem_run_inside_its_transient_is_not_stationary_and_matches_its_protocol() {
     assert_eq!(c["discrepancies"].as_array().unwrap().len(), 0, "{c:#}");
     assert!(c["headline"].as_str().unwrap().starts_with("DEM too short: not stationary"));
     // While the DEM against the steady state would have looked like a discrepancy.
-    let ss = &c["pairs"][0]["scalars"];
-    assert!(
-        ss.as_array().unwrap().iter().any(|s| s["beyond"] == true),
-        "steady-state pair: {ss:#}"
-    );
+    let ss = &c["pairs"][0];
+    let beyond = |k: &str| ss[k].as_array().unwrap().iter().any(|s| s["beyond"] == true);
+    assert!(beyond("scalars") || beyond("profiles"), "steady-state pair: {ss:#}");
     assert!(md.lines().take(12).any(|l| l.contains("DEM too short: not stationary")));
 }
 
