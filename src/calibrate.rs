@@ -417,10 +417,17 @@ pub fn write(out: &Path, c: &Calibration) -> Result<(), OutputError> {
             }
         })
         .collect();
+    let lo = c.power.iter().map(|r| r.seeds).min().unwrap_or(0);
+    let hi = c.power.iter().map(|r| r.seeds).max().unwrap_or(0);
+    let seeds = if lo == hi {
+        format!("{lo}")
+    } else {
+        format!("{lo}–{hi}")
+    };
     let svg = line_plot(
         &format!(
-            "{}: detection rate of the report, {} seeds per point",
-            c.scene_name, c.seeds
+            "{}: detection rate of the report, {seeds} seeds per point",
+            c.scene_name
         ),
         "injected error (restitution: absolute; mass, amplitude: relative)",
         "fraction of seeds flagged",
