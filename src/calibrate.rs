@@ -79,7 +79,11 @@ pub fn settings(scene: &Scene) -> Vec<Setting> {
             v.push(Setting {
                 injected: format!("mass_{}", b.name),
                 size: f,
-                sets: vec![format!("species.{}.mass={}", b.name, clean(b.mass * (1.0 + f)))],
+                sets: vec![format!(
+                    "species.{}.mass={}",
+                    b.name,
+                    clean(b.mass * (1.0 + f))
+                )],
             });
         }
     }
@@ -267,7 +271,10 @@ pub fn run(file: &Path, out: &Path, opts: &Options) -> Result<Calibration, Calib
                 let next = queue.lock().expect("queue").pop();
                 let Some((i, seed)) = next else { break };
                 let st = &chosen[i];
-                let dir: PathBuf = out.join("trials").join(st.id()).join(format!("seed-{seed}"));
+                let dir: PathBuf = out
+                    .join("trials")
+                    .join(st.id())
+                    .join(format!("seed-{seed}"));
                 let o = harness::Options {
                     engines: None,
                     tolerance: None,
@@ -326,7 +333,13 @@ pub fn run(file: &Path, out: &Path, opts: &Options) -> Result<Calibration, Calib
         for q in &quantities {
             let k = ts
                 .iter()
-                .filter(|t| if q == "report" { !t.agree } else { t.flagged.contains(q) })
+                .filter(|t| {
+                    if q == "report" {
+                        !t.agree
+                    } else {
+                        t.flagged.contains(q)
+                    }
+                })
                 .count();
             if st.injected == "none" && q == "report" {
                 fa = Some((k, n));

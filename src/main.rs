@@ -503,7 +503,11 @@ fn real_main(cli: Cli) -> Result<()> {
                     100.0 * c.nominal_false_alarm_rate
                 );
             }
-            for p in c.power.iter().filter(|p| p.quantity == "report" && p.injected != "none") {
+            for p in c
+                .power
+                .iter()
+                .filter(|p| p.quantity == "report" && p.injected != "none")
+            {
                 println!(
                     "{} {}: detected on {} of {} seeds ({:.0} %)",
                     p.injected,

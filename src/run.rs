@@ -140,7 +140,9 @@ pub fn run_to_dir(
 
 /// Seeds of K replicas of a scene: init.seed, init.seed + 1, … (as sweeps number theirs).
 pub fn replica_seeds(scene: &Scene, k: usize) -> Vec<u64> {
-    (0..k as u64).map(|r| scene.init.seed.wrapping_add(r)).collect()
+    (0..k as u64)
+        .map(|r| scene.init.seed.wrapping_add(r))
+        .collect()
 }
 
 /// Run K independent replicas of `scene` (seeds [`replica_seeds`]) on `jobs` threads,

@@ -74,14 +74,22 @@ fn three_engines_agree_on_a_small_scene_and_exit_zero() {
     // Every run's summary says how stationary it was and where its errors come from.
     for r in runs {
         let s: serde_json::Value = serde_json::from_str(
-            &std::fs::read_to_string(dir.path().join(r["dir"].as_str().unwrap()).join("summary.json"))
-                .unwrap(),
+            &std::fs::read_to_string(
+                dir.path()
+                    .join(r["dir"].as_str().unwrap())
+                    .join("summary.json"),
+            )
+            .unwrap(),
         )
         .unwrap();
         for q in ["Z_A", "Z_B", "T_A", "T_B", "Z_B/Z_A", "delta"] {
             let st = &s["stationarity"][q];
             for k in ["t0", "g", "n_eff", "stationary", "tau"] {
-                assert!(!st[k].is_null(), "{}: stationarity.{q}.{k} missing", r["label"]);
+                assert!(
+                    !st[k].is_null(),
+                    "{}: stationarity.{q}.{k} missing",
+                    r["label"]
+                );
             }
         }
         assert!(s["replicas"]["count"].as_u64().unwrap() >= 1);
@@ -89,8 +97,14 @@ fn three_engines_agree_on_a_small_scene_and_exit_zero() {
     let md = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
     // The first screen: the headline with its MDDs, then stationarity, then power.
     let head: String = md.lines().take(30).collect::<Vec<_>>().join("\n");
-    assert!(head.contains("all engines agree") && head.contains("detected at 3σ with 80 % power"), "{head}");
-    assert!(head.contains("## Stationarity") && head.contains("## What this comparison can detect"), "{head}");
+    assert!(
+        head.contains("all engines agree") && head.contains("detected at 3σ with 80 % power"),
+        "{head}"
+    );
+    assert!(
+        head.contains("## Stationarity") && head.contains("## What this comparison can detect"),
+        "{head}"
+    );
     let html = std::fs::read_to_string(dir.path().join("report.html")).unwrap();
     assert!(html.contains("all engines agree") && html.contains("<svg"));
     // Self-contained: no scripts, stylesheets or images fetched from anywhere.
@@ -147,17 +161,35 @@ fn a_dem_run_inside_its_transient_is_not_stationary_and_matches_its_protocol() {
     assert_eq!(c["stationary"], false);
     let why = c["stationarity_failures"].as_array().unwrap();
     assert!(
-        why.iter().any(|w| w.as_str().unwrap().starts_with("DEM too short: not stationary")),
+        why.iter().any(|w| w
+            .as_str()
+            .unwrap()
+            .starts_with("DEM too short: not stationary")),
         "{why:#?}"
     );
     // The matched comparison agrees: no physics discrepancy.
     assert_eq!(c["discrepancies"].as_array().unwrap().len(), 0, "{c:#}");
-    assert!(c["headline"].as_str().unwrap().starts_with("DEM too short: not stationary"));
+    assert!(c["headline"]
+        .as_str()
+        .unwrap()
+        .starts_with("DEM too short: not stationary"));
     // While the DEM against the steady state would have looked like a discrepancy.
     let ss = &c["pairs"][0];
-    let beyond = |k: &str| ss[k].as_array().unwrap().iter().any(|s| s["beyond"] == true);
-    assert!(beyond("scalars") || beyond("profiles"), "steady-state pair: {ss:#}");
-    assert!(md.lines().take(12).any(|l| l.contains("DEM too short: not stationary")));
+    let beyond = |k: &str| {
+        ss[k]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|s| s["beyond"] == true)
+    };
+    assert!(
+        beyond("scalars") || beyond("profiles"),
+        "steady-state pair: {ss:#}"
+    );
+    assert!(md
+        .lines()
+        .take(12)
+        .any(|l| l.contains("DEM too short: not stationary")));
 }
 
 /// A reduced calibration: the harness still sees a 0.05 restitution offset in the DEM
@@ -171,7 +203,14 @@ fn reduced_calibration_sees_a_restitution_offset_and_few_false_alarms() {
     let o = Command::new(env!("CARGO_BIN_EXE_nutcracker"))
         .arg("calibrate")
         .arg(root().join("reference/scenes/calib-small.toml"))
-        .args(["--seeds", "3", "--only", "none,restitution-0.05", "--quiet", "--out"])
+        .args([
+            "--seeds",
+            "3",
+            "--only",
+            "none,restitution-0.05",
+            "--quiet",
+            "--out",
+        ])
         .arg(dir.path())
         .output()
         .expect("run nutcracker");

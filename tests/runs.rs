@@ -282,7 +282,14 @@ fn one_runs_quoted_error_matches_the_spread_of_replicas() {
     let o = std::process::Command::new(bin())
         .arg("run")
         .arg(&scene)
-        .args(["--replicas", "16", "--set", "run.sampling=10000", "-q", "--out"])
+        .args([
+            "--replicas",
+            "16",
+            "--set",
+            "run.sampling=10000",
+            "-q",
+            "--out",
+        ])
         .arg(dir.path())
         .output()
         .unwrap();
@@ -316,7 +323,11 @@ fn one_runs_quoted_error_matches_the_spread_of_replicas() {
     );
     // The ensemble's error is that spread over √16.
     let (_, e) = est(&ens["z_cm"]["B"]);
-    assert!((e - spread / 4.0).abs() < 1e-9 * spread.max(1.0), "{e} vs {}", spread / 4.0);
+    assert!(
+        (e - spread / 4.0).abs() < 1e-9 * spread.max(1.0),
+        "{e} vs {}",
+        spread / 4.0
+    );
 }
 
 /// `run.equilibrate = "auto"`: the warm-up lasts until Z_i and T_i are stationary (the
@@ -328,7 +339,10 @@ fn automatic_warm_up_runs_until_stationary_or_says_it_did_not() {
     let go = |sets: &[&str]| -> serde_json::Value {
         let dir = tempfile::tempdir().unwrap();
         let mut c = std::process::Command::new(bin());
-        c.arg("run").arg(&scene).args(["-q", "--out"]).arg(dir.path());
+        c.arg("run")
+            .arg(&scene)
+            .args(["-q", "--out"])
+            .arg(dir.path());
         for s in sets {
             c.args(["--set", s]);
         }
@@ -340,10 +354,18 @@ fn automatic_warm_up_runs_until_stationary_or_says_it_did_not() {
     let w = s["warmup_used"].as_f64().unwrap();
     assert_eq!(s["equilibrated"], true, "{s:#}");
     assert!(w >= 25.0 && w <= 2000.0, "warm-up {w}");
-    let s = go(&["run.equilibrate=auto", "run.warmup=0", "run.max_warmup=5", "run.sampling=1000"]);
+    let s = go(&[
+        "run.equilibrate=auto",
+        "run.warmup=0",
+        "run.max_warmup=5",
+        "run.sampling=1000",
+    ]);
     assert_eq!(s["equilibrated"], false, "{s:#}");
     assert_eq!(s["warmup_used"], 5.0);
-    assert!(s["equilibration"].as_str().unwrap().contains("not stationary after 5"));
+    assert!(s["equilibration"]
+        .as_str()
+        .unwrap()
+        .contains("not stationary after 5"));
     // A fixed warm-up is what it was.
     let s = go(&["run.sampling=1000"]);
     assert_eq!(s["warmup_used"], 50.0);

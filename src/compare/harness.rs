@@ -364,7 +364,12 @@ pub fn compare(
                 if r.species.len() < 2 {
                     continue;
                 }
-                if let Some(v) = verdict(r.z_ratio, &r.profiles.z, &r.profiles.density[0], &r.profiles.density[1]) {
+                if let Some(v) = verdict(
+                    r.z_ratio,
+                    &r.profiles.z,
+                    &r.profiles.density[0],
+                    &r.profiles.density[1],
+                ) {
                     match verdict_counts.iter_mut().find(|(l, _)| *l == v.label) {
                         Some(c) => c.1 += 1,
                         None => verdict_counts.push((v.label.clone(), 1)),
@@ -541,7 +546,12 @@ pub fn compare(
                 let sd = (drifts.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (kf - 1.0)).sqrt();
                 let t = (st.drift_z - m) / (sd * (1.0 + 1.0 / kf).sqrt());
                 let z = super::t_to_z(t, kf - 1.0);
-                (z.abs() > tol).then(|| format!("{name} (drift z = {:.1}; the replicas: {m:.1} ± {sd:.1})", st.drift_z))
+                (z.abs() > tol).then(|| {
+                    format!(
+                        "{name} (drift z = {:.1}; the replicas: {m:.1} ± {sd:.1})",
+                        st.drift_z
+                    )
+                })
             } else {
                 (!st.stationary).then(|| format!("{name} (drift z = {:.1})", st.drift_z))
             };
@@ -733,7 +743,14 @@ pub fn compare(
     let a1 = alpha(tol);
     let family = 1.0 - (1.0 - a1).powi(tests as i32);
     let stationary = stationarity_failures.is_empty();
-    let headline = headline_text(&matched, &mdd, &discrepancies, &stationarity_failures, k_matched, tol);
+    let headline = headline_text(
+        &matched,
+        &mdd,
+        &discrepancies,
+        &stationarity_failures,
+        k_matched,
+        tol,
+    );
     let c = Comparison {
         nutcracker_version: crate::VERSION.into(),
         scene_file: file.display().to_string(),
@@ -844,9 +861,11 @@ fn run_task(
     };
     let ranks = ro.mpi_ranks.max(1) as usize;
     let jobs = (opts.jobs / ranks).max(1);
-    run::run_replicas_to_dir(&t.scene, t.which, &dir, ro, t.replicas, jobs).map_err(|e| CompareError::Run {
-        label: t.label.clone(),
-        source: e,
+    run::run_replicas_to_dir(&t.scene, t.which, &dir, ro, t.replicas, jobs).map_err(|e| {
+        CompareError::Run {
+            label: t.label.clone(),
+            source: e,
+        }
     })?;
     Ok(false)
 }

@@ -125,7 +125,11 @@ pub fn replica_bins(replicas: &[RunData], name: &str, temperature: bool) -> Vec<
         .filter_map(|d| {
             let i = d.species.iter().position(|m| m == name)?;
             let p = &d.profiles;
-            let v = if temperature { &p.temperature[i] } else { &p.density[i] };
+            let v = if temperature {
+                &p.temperature[i]
+            } else {
+                &p.density[i]
+            };
             Some(p.z.iter().zip(v).map(|(z, e)| (key(*z), e.value)).collect())
         })
         .collect()
@@ -135,7 +139,11 @@ pub fn replica_bins(replicas: &[RunData], name: &str, temperature: bool) -> Vec<
 pub fn scale_for(zs: &[f64], reps: &[HashMap<i64, f64>]) -> (f64, f64) {
     let cols: Vec<Vec<f64>> = zs
         .iter()
-        .map(|z| reps.iter().map(|m| m.get(&key(*z)).copied().unwrap_or(0.0)).collect())
+        .map(|z| {
+            reps.iter()
+                .map(|m| m.get(&key(*z)).copied().unwrap_or(0.0))
+                .collect()
+        })
         .collect();
     bin_correlation(&cols)
 }
@@ -243,7 +251,11 @@ pub fn compare_matched(
         ] {
             let get = |d: &RunData, i: usize| -> (Vec<f64>, Vec<Estimate>, Vec<Estimate>) {
                 let p = &d.profiles;
-                let v = if pick == 0 { &p.density[i] } else { &p.temperature[i] };
+                let v = if pick == 0 {
+                    &p.density[i]
+                } else {
+                    &p.temperature[i]
+                };
                 (p.z.clone(), v.clone(), p.density[i].clone())
             };
             let reps = replica_bins(replicas, n, pick == 1);
@@ -295,8 +307,7 @@ fn matched_profile(
         let (Some(&i), Some(&j)) = (ia.get(&key(z)), ib.get(&key(z))) else {
             continue;
         };
-        if dr[k].value < MIN_DENSITY_FRACTION * peak || a.2[i].value <= 0.0 || b.2[j].value <= 0.0
-        {
+        if dr[k].value < MIN_DENSITY_FRACTION * peak || a.2[i].value <= 0.0 || b.2[j].value <= 0.0 {
             continue;
         }
         let sigma = spread(vr[k], kr) * f;
@@ -312,7 +323,11 @@ fn matched_profile(
         bins += 1;
         per_bin.push((z, s));
         snr.push(vr[k].value / sigma);
-        columns.push(reps.iter().map(|m| m.get(&key(z)).copied().unwrap_or(0.0)).collect());
+        columns.push(
+            reps.iter()
+                .map(|m| m.get(&key(z)).copied().unwrap_or(0.0))
+                .collect(),
+        );
         if s.abs() > max_abs {
             max_abs = s.abs();
             z_of_max = z;
@@ -322,7 +337,9 @@ fn matched_profile(
         }
     }
     let scale = loo_scale(&columns, nu).unwrap_or_else(|| bin_correlation(&columns));
-    finish_profile(name, chi2, bins, max_abs, z_of_max, beyond, &snr, per_bin, scale, tol)
+    finish_profile(
+        name, chi2, bins, max_abs, z_of_max, beyond, &snr, per_bin, scale, tol,
+    )
 }
 
 /// The χ² verdict of a profile, both tails: beyond when z_χ > tol, errors overstated
@@ -405,7 +422,9 @@ mod tests {
         };
         // 20 bins, 200 replicas: independent → c ≈ 1; one common mode with weight 0.8
         // (r = 0.64 between bins) → tr(R²) = 20 + 380·0.41 = 175.6, c ≈ 8.8.
-        let ind: Vec<Vec<f64>> = (0..20).map(|_| (0..200).map(|_| gauss()).collect()).collect();
+        let ind: Vec<Vec<f64>> = (0..20)
+            .map(|_| (0..200).map(|_| gauss()).collect())
+            .collect();
         let (c, nu) = bin_correlation(&ind);
         assert!((c - 1.0).abs() < 0.2 && (nu - 20.0).abs() < 4.0, "{c} {nu}");
         let common: Vec<f64> = (0..200).map(|_| gauss()).collect();

@@ -91,7 +91,10 @@ fn bin_of(b: &Binning, z: f64) -> i64 {
 }
 
 /// Combine replicas into one result with replica-spread errors.
-pub fn combine(runs: &[Observables], seeds: &[u64]) -> Result<(Observables, Replicas), EnsembleError> {
+pub fn combine(
+    runs: &[Observables],
+    seeds: &[u64],
+) -> Result<(Observables, Replicas), EnsembleError> {
     let first = runs.first().ok_or(EnsembleError::Empty)?;
     for (k, r) in runs.iter().enumerate().skip(1) {
         if r.species != first.species {
@@ -171,7 +174,11 @@ pub fn combine(runs: &[Observables], seeds: &[u64]) -> Result<(Observables, Repl
         }
     }
     let across = |f: &dyn Fn(&Observables) -> Option<f64>| -> Option<Estimate> {
-        let v: Vec<f64> = runs.iter().filter_map(f).filter(|x| x.is_finite()).collect();
+        let v: Vec<f64> = runs
+            .iter()
+            .filter_map(f)
+            .filter(|x| x.is_finite())
+            .collect();
         (!v.is_empty()).then(|| mean_pm(&v))
     };
     let com: Vec<Estimate> = (0..ns)
@@ -258,7 +265,10 @@ pub fn combine(runs: &[Observables], seeds: &[u64]) -> Result<(Observables, Repl
     let mut checks = Vec::new();
     for s in 0..ns {
         let n = &first.species[s];
-        checks.push(error_check(format!("Z_{n}"), runs.iter().map(|r| r.com[s]).collect()));
+        checks.push(error_check(
+            format!("Z_{n}"),
+            runs.iter().map(|r| r.com[s]).collect(),
+        ));
         checks.push(error_check(
             format!("T_{n}"),
             runs.iter().map(|r| r.mean_temperature[s]).collect(),
@@ -334,10 +344,18 @@ mod tests {
         assert!((e.com[1].stderr - stats::stderr_of_mean(&zb)).abs() < 1e-12);
         // Uncorrelated frames: the spread matches one run's own error over √K.
         let one_err = runs[0].com[1].stderr / (12f64).sqrt();
-        assert!((e.com[1].stderr / one_err - 1.0).abs() < 0.6, "{} vs {one_err}", e.com[1].stderr);
+        assert!(
+            (e.com[1].stderr / one_err - 1.0).abs() < 0.6,
+            "{} vs {one_err}",
+            e.com[1].stderr
+        );
         // Profiles keep every run's particles.
         let lx = e.width;
-        let total: f64 = e.density[1].iter().zip(&e.bin_width).map(|(n, w)| n.value * w * lx).sum();
+        let total: f64 = e.density[1]
+            .iter()
+            .zip(&e.bin_width)
+            .map(|(n, w)| n.value * w * lx)
+            .sum();
         assert!((total - 20.0).abs() < 1e-9, "{total}");
         assert_eq!(e.scalars.len(), runs[0].scalars.len());
         assert!(e.scalars.iter().all(|s| s.stationarity.stationary));

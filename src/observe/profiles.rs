@@ -674,7 +674,11 @@ impl Observer {
             let st = series::stationarity(x, t_start, dt);
             let tau_err = series::whole_series_stderr(x);
             let be = block_err(x);
-            let factor = if be > 0.0 && tau_err > be { tau_err / be } else { 1.0 };
+            let factor = if be > 0.0 && tau_err > be {
+                tau_err / be
+            } else {
+                1.0
+            };
             if let Some(e) = e {
                 e.stderr *= factor;
             }

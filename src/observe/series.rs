@@ -369,7 +369,10 @@ mod tests {
                 assert!(rel < 0.15, "φ = {phi}: τ = {} vs {exact}", a.tau);
                 hits += ((a.tau - exact).abs() <= 2.0 * a.tau_err) as usize;
                 let gy = geyer_ims(&x);
-                assert!((gy / exact - 1.0).abs() < 0.2, "Geyer φ = {phi}: {gy} vs {exact}");
+                assert!(
+                    (gy / exact - 1.0).abs() < 0.2,
+                    "Geyer φ = {phi}: {gy} vs {exact}"
+                );
                 assert!(a.converged);
             }
             assert!(hits >= 6, "φ = {phi}: τ within 2σ on {hits} of 8 seeds");
@@ -391,12 +394,22 @@ mod tests {
             false_alarms += (!s.stationary) as usize;
             assert!(s.long_enough);
             // The τ-based error matches the exact one: σ² g / n with σ² = 1/(1 − φ²).
-            let exact = ((1.0 / (1.0 - phi * phi)) * (1.0 + phi) / (1.0 - phi)
+            let exact = ((1.0 / (1.0 - phi * phi)) * (1.0 + phi)
+                / (1.0 - phi)
                 / (20_000 - s.discarded) as f64)
                 .sqrt();
-            assert!((s.stderr / exact - 1.0).abs() < 0.25, "{} vs {exact}", s.stderr);
+            assert!(
+                (s.stderr / exact - 1.0).abs() < 0.25,
+                "{} vs {exact}",
+                s.stderr
+            );
             // τ = 9.5 samples of 0.5 time units, within 3 of its own errors.
-            assert!((s.tau - 0.5 * 9.5).abs() < 3.0 * s.tau_err, "τ = {} ± {}", s.tau, s.tau_err);
+            assert!(
+                (s.tau - 0.5 * 9.5).abs() < 3.0 * s.tau_err,
+                "τ = {} ± {}",
+                s.tau,
+                s.tau_err
+            );
         }
         // 3σ two-sided: 0.27 % nominal; allow 2 of 40 for the estimated g.
         assert!(false_alarms <= 2, "{false_alarms} of 40 drift alarms");

@@ -209,7 +209,11 @@ pub fn markdown(c: &Comparison, data: &[RunData]) -> String {
     let _ = writeln!(s, "## Stationarity\n");
     if c.stationarity_failures.is_empty() {
         let _ = writeln!(s, "The DEM's window is stationary: its runs pass their drift tests and the EDMD replicas of its protocol agree with the EDMD's steady state.\n");
-        for e in c.runs.iter().filter(|e| e.replicas > 1 && !e.drifting.is_empty()) {
+        for e in c
+            .runs
+            .iter()
+            .filter(|e| e.replicas > 1 && !e.drifting.is_empty())
+        {
             let _ = writeln!(
                 s,
                 "The mean of the {} {} replicas still drifts within the window ({}): a residual transient, smaller than the protocol check resolves in the mean over the window (below).\n",
@@ -224,7 +228,10 @@ pub fn markdown(c: &Comparison, data: &[RunData]) -> String {
         }
         s.push('\n');
     }
-    let _ = writeln!(s, "| run | replicas | window | stationary | drifting |\n|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "| run | replicas | window | stationary | drifting |\n|---|---|---|---|---|"
+    );
     for e in &c.runs {
         let _ = writeln!(
             s,
@@ -233,7 +240,11 @@ pub fn markdown(c: &Comparison, data: &[RunData]) -> String {
             e.replicas,
             e.sampling_time,
             if e.stationary { "yes" } else { "**no**" },
-            if e.drifting.is_empty() { "–".to_string() } else { e.drifting.join(", ") }
+            if e.drifting.is_empty() {
+                "–".to_string()
+            } else {
+                e.drifting.join(", ")
+            }
         );
     }
     s.push('\n');

@@ -891,12 +891,27 @@ fn validate_compare(
     // Bounds: a prediction interval from fewer than 4 replicas has t_{0.99865, 2} ≈ 19
     // (no power); above the caps a comparison could not finish on one machine.
     for (key, v, lo, hi, dst) in [
-        ("compare.dem_replicas", c.dem_replicas, 1, 64, &mut spec.dem_replicas),
-        ("compare.matched_replicas", c.matched_replicas, 4, 1000, &mut spec.matched_replicas),
+        (
+            "compare.dem_replicas",
+            c.dem_replicas,
+            1,
+            64,
+            &mut spec.dem_replicas,
+        ),
+        (
+            "compare.matched_replicas",
+            c.matched_replicas,
+            4,
+            1000,
+            &mut spec.matched_replicas,
+        ),
     ] {
         if let Some(v) = v {
             if v < lo || v > hi {
-                return Err(bad(key, format!("must be an integer from {lo} to {hi}, got {v}")));
+                return Err(bad(
+                    key,
+                    format!("must be an integer from {lo} to {hi}, got {v}"),
+                ));
             }
             *dst = v as usize;
         }
