@@ -78,14 +78,6 @@ pub enum EnsembleError {
     Binning { k: usize },
 }
 
-fn mean_pm(v: &[f64]) -> Estimate {
-    match v.len() {
-        0 => Estimate::new(f64::NAN, f64::NAN),
-        1 => Estimate::fallback(v[0]),
-        _ => Estimate::new(stats::mean(v), stats::stderr_of_mean(v)),
-    }
-}
-
 fn bin_of(b: &Binning, z: f64) -> i64 {
     ((z - b.z0) / b.dz).floor() as i64
 }
@@ -146,11 +138,11 @@ pub fn combine(
                     None => dens.push(0.0),
                 }
             }
-            density[s].push(mean_pm(&dens));
+            density[s].push(stats::block_estimate(&dens));
             temperature[s].push(if temp.is_empty() {
                 Estimate::new(0.0, 0.0)
             } else {
-                mean_pm(&temp)
+                stats::block_estimate(&temp)
             });
             samples[s].push(cnt);
         }
@@ -169,7 +161,7 @@ pub fn combine(
             col.push(if v.is_empty() {
                 Estimate::new(0.0, 0.0)
             } else {
-                mean_pm(&v)
+                stats::block_estimate(&v)
             });
         }
     }
@@ -179,7 +171,7 @@ pub fn combine(
             .filter_map(f)
             .filter(|x| x.is_finite())
             .collect();
-        (!v.is_empty()).then(|| mean_pm(&v))
+        (!v.is_empty()).then(|| stats::block_estimate(&v))
     };
     let com: Vec<Estimate> = (0..ns)
         .map(|s| across(&|r| Some(r.com[s].value)).unwrap_or(Estimate::new(f64::NAN, 0.0)))

@@ -21,6 +21,7 @@
 //! samples: τ of the batch series times the batch length is τ of the series whenever τ
 //! exceeds a batch, and an upper bound (≤ batch/2) otherwise, so errors can only grow.
 
+use super::stats::{mean, z_score, Estimate};
 use serde::{Deserialize, Serialize};
 
 /// Series longer than this are analysed as batch means (see the module doc).
@@ -53,14 +54,6 @@ impl Autocorr {
     /// Statistical inefficiency g = 2 τ_int ≥ 1.
     pub fn g(&self) -> f64 {
         (2.0 * self.tau).max(1.0)
-    }
-}
-
-fn mean(x: &[f64]) -> f64 {
-    if x.is_empty() {
-        0.0
-    } else {
-        x.iter().sum::<f64>() / x.len() as f64
     }
 }
 
@@ -277,15 +270,8 @@ pub fn drift_z(x: &[f64], g: f64) -> f64 {
         return 0.0;
     }
     let (a, b) = (&x[..h], &x[x.len() - h..]);
-    let s = (tau_stderr(a, g).powi(2) + tau_stderr(b, g).powi(2)).sqrt();
-    let d = mean(b) - mean(a);
-    if s > 0.0 {
-        d / s
-    } else if d == 0.0 {
-        0.0
-    } else {
-        d.signum() * f64::INFINITY
-    }
+    let half = |y: &[f64]| Estimate::new(mean(y), tau_stderr(y, g));
+    z_score(half(b), half(a))
 }
 
 /// Stationarity analysis of a series sampled every `dt` from time `t_start` (the time
