@@ -69,6 +69,40 @@ fn measure(scene: &Scene, queue: QueueKind, warm: u64, events: u64, reps: usize)
     }
 }
 
+/// A user's whole `run` of `scene` (warm-up, sampling with profiles, g(r) and the
+/// overlap scan, the stationarity analysis, the files written), as collisions per
+/// second of wall time: against the loop's figure of the same scene it shows what the
+/// sampling costs.
+fn measure_run(scene: &Scene, warmup: f64, sampling: f64, reps: usize) -> Point {
+    let mut s = scene.clone();
+    s.run.warmup = warmup;
+    s.run.sampling = sampling;
+    let mut rates = Vec::new();
+    let mut erates = Vec::new();
+    for _ in 0..reps {
+        let dir = tempfile::tempdir().expect("temporary directory");
+        let t = std::time::Instant::now();
+        let v = crate::run::run_to_dir(&s, crate::run::Which::Edmd, dir.path(), Default::default())
+            .expect("bench scene runs");
+        let dt = t.elapsed().as_secs_f64();
+        rates.push(v["collisions"].as_f64().unwrap_or(0.0) / dt);
+        erates.push(v["events_total"].as_f64().unwrap_or(0.0) / dt);
+    }
+    let med = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    Point {
+        case: format!("{}-run", scene.name),
+        n: scene.n_total(),
+        queue: QueueKind::Tree,
+        collisions_per_s: med(&mut rates),
+        events_per_s: med(&mut erates),
+        bytes_per_disk: 0.0,
+        code_path: format!("whole run: warm-up {warmup} + sampling {sampling}, files written"),
+    }
+}
+
 pub fn machine() -> String {
     let m = crate::cost::machine::machine();
     format!("{}; {} cores; single-threaded event loop", m.cpu, m.nproc)
@@ -99,6 +133,9 @@ pub fn run(
         if wanted("fig1b", f.n_total(), q) {
             pts.push(measure(&f, q, 2_000_000, 3_000_000, reps));
         }
+    }
+    if wanted("fig1b-run", f.n_total(), QueueKind::Tree) {
+        pts.push(measure_run(&f, 100.0, 2000.0, reps));
     }
     for &eta in &[0.3, 0.7] {
         let mut n = 1000;

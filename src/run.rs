@@ -298,6 +298,7 @@ pub fn run(
                 json!(o.stats.collisions as f64 / o.wall_seconds.max(1e-9)),
             );
             extra.insert("max_overlap".into(), json!(o.stats.max_overlap));
+            extra.insert("overlap_checks".into(), json!(o.stats.overlap_checks));
             extra.insert("tc_elastic_collisions".into(), json!(o.stats.tc_elastic));
             extra.insert("tc".into(), json!(scene.tc));
             extra.insert("rest_time".into(), json!(scene.rest_time));

@@ -63,6 +63,8 @@ pub struct RunStats {
     pub events: EventCounts,
     pub tc_elastic: u64,
     pub max_overlap: f64,
+    /// Samples at which the overlap was measured (every tenth, see `Sim::sample`).
+    pub overlap_checks: u64,
     pub samples: u64,
     pub sim_time: f64,
 }

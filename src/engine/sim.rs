@@ -26,6 +26,27 @@ use crate::scene::{Scene, Top};
 
 /// Fewest cells along a periodic direction for which the minimum image of every
 /// neighbouring-cell partner is the partner itself.
+/// Samples between two overlap scans (see `Sim::sample`).
+const OVERLAP_EVERY: u64 = 10;
+
+/// `x.rem_euclid(l)` without the libm `fmod` call (1 % of a fig1b run) for the usual
+/// case of a coordinate at most one length outside [0, l): there x − l and x + l are
+/// what `rem_euclid` computes (x % l is exact and equals x, or x − l by Sterbenz's
+/// lemma), so the result is bit for bit the same.
+#[inline(always)]
+fn wrap(x: f64, l: f64) -> f64 {
+    if (0.0..l).contains(&x) {
+        x
+    } else if x >= l && x < 2.0 * l {
+        x - l
+    } else if x < 0.0 && x > -l {
+        // (x = −l itself goes to rem_euclid, which gives −0.)
+        x + l
+    } else {
+        x.rem_euclid(l)
+    }
+}
+
 pub const MIN_PERIODIC_CELLS: usize = 5;
 
 pub const W_PERIODIC: u8 = 0;
@@ -1247,7 +1268,13 @@ impl<
     fn sample(&mut self) {
         self.stats.events.sample += 1;
         self.fill_frame();
-        self.stats.max_overlap = self.stats.max_overlap.max(self.max_overlap());
+        // The overlap scan cost a fourth of a fig1b run's sampling (1.6 of 7.7 G
+        // instructions): every OVERLAP_EVERY-th sample, the first included, is enough
+        // for `max_overlap` as a health figure; `--check N` is the strict test.
+        if self.stats.samples % OVERLAP_EVERY == 0 {
+            self.stats.max_overlap = self.stats.max_overlap.max(self.max_overlap());
+            self.stats.overlap_checks += 1;
+        }
         self.stats.samples += 1;
     }
 
@@ -1262,12 +1289,8 @@ impl<
         f.species.clear();
         for i in 0..self.n {
             let (x, z, vx, vz) = self.at(i, t);
-            f.x.push(x.rem_euclid(self.lx));
-            f.z.push(if W == W_PERIODIC {
-                z.rem_euclid(self.lz)
-            } else {
-                z
-            });
+            f.x.push(wrap(x, self.lx));
+            f.z.push(if W == W_PERIODIC { wrap(z, self.lz) } else { z });
             f.vx.push(vx);
             f.vz.push(vz);
             f.species.push(self.d[i].sp);

@@ -63,6 +63,7 @@ impl Binning {
 
     /// Bin of height `z`; may be negative (below −A) in open boxes. None for a
     /// non-finite height or one absurdly far away (beyond [`MAX_BINS`]).
+    #[inline]
     pub fn index(&self, z: f64) -> Option<i64> {
         if !z.is_finite() {
             return None;
@@ -108,6 +109,7 @@ pub struct Bins<T> {
 
 impl<T: Default + Clone> Bins<T> {
     /// Mutable slot of bin `b`, growing the vector; None only past [`MAX_BINS`].
+    #[inline]
     pub fn slot(&mut self, b: i64) -> Option<&mut T> {
         if self.data.is_empty() {
             self.lo = b;
@@ -321,7 +323,18 @@ impl Observer {
     }
 
     fn validate(&self, f: &Frame) -> Result<(), ObserveError> {
+        // Fast path for the frames that pass (all of them in a healthy run): one sweep
+        // per field, no per-value error bookkeeping; the loop below names the culprit.
         let n = f.x.len();
+        let ns = self.names.len();
+        if [f.species.len(), f.z.len(), f.vx.len(), f.vz.len()] == [n; 4]
+            && f.species.iter().all(|&s| (s as usize) < ns)
+            && [&f.x, &f.z, &f.vx, &f.vz]
+                .iter()
+                .all(|v| v.iter().all(|x| x.is_finite()))
+        {
+            return Ok(());
+        }
         for (field, got) in [
             ("species", f.species.len()),
             ("z", f.z.len()),
@@ -671,8 +684,7 @@ impl Observer {
             if x.len() < 2 {
                 return;
             }
-            let st = series::stationarity(x, t_start, dt);
-            let tau_err = series::whole_series_stderr(x);
+            let (st, tau_err) = series::stationarity_and_whole(x, t_start, dt);
             let be = block_err(x);
             let factor = if be > 0.0 && tau_err > be {
                 tau_err / be

@@ -75,23 +75,34 @@ fn fft(re: &mut [f64], im: &mut [f64], inverse: bool) {
         }
     }
     let sign = if inverse { 1.0 } else { -1.0 };
+    // Each stage's twiddles, made once by the same recurrence every block of the stage
+    // would run (so the values, and the transform, are bit for bit those of the
+    // recurrence in the loop), then read from the table: 40 % fewer flops per butterfly.
+    let mut tw: Vec<(f64, f64)> = Vec::with_capacity(n / 2);
     let mut len = 2;
     while len <= n {
+        let half = len / 2;
         let ang = sign * 2.0 * std::f64::consts::PI / len as f64;
         let (wr, wi) = (ang.cos(), ang.sin());
-        for start in (0..n).step_by(len) {
-            let (mut cr, mut ci) = (1.0, 0.0);
-            for k in 0..len / 2 {
-                let (a, b) = (start + k, start + k + len / 2);
-                let tr = re[b] * cr - im[b] * ci;
-                let ti = re[b] * ci + im[b] * cr;
-                re[b] = re[a] - tr;
-                im[b] = im[a] - ti;
-                re[a] += tr;
-                im[a] += ti;
-                let nr = cr * wr - ci * wi;
-                ci = cr * wi + ci * wr;
-                cr = nr;
+        tw.clear();
+        let (mut cr, mut ci) = (1.0f64, 0.0f64);
+        for _ in 0..half {
+            tw.push((cr, ci));
+            let nr = cr * wr - ci * wi;
+            ci = cr * wi + ci * wr;
+            cr = nr;
+        }
+        for (rc, ic) in re.chunks_exact_mut(len).zip(im.chunks_exact_mut(len)) {
+            let (ra, rb) = rc.split_at_mut(half);
+            let (ia, ib) = ic.split_at_mut(half);
+            for k in 0..half {
+                let (cr, ci) = tw[k];
+                let tr = rb[k] * cr - ib[k] * ci;
+                let ti = rb[k] * ci + ib[k] * cr;
+                rb[k] = ra[k] - tr;
+                ib[k] = ia[k] - ti;
+                ra[k] += tr;
+                ia[k] += ti;
             }
         }
         len <<= 1;
@@ -278,8 +289,16 @@ pub fn drift_z(x: &[f64], g: f64) -> f64 {
 /// of `x[0]`): equilibration by maximum N_eff, τ and the error of the production part,
 /// the drift test.
 pub fn stationarity(x: &[f64], t_start: f64, dt: f64) -> Stationarity {
+    stationarity_and_whole(x, t_start, dt).0
+}
+
+/// [`stationarity`] and [`whole_series_stderr`] of the same series, sharing the
+/// whole-series τ (the first candidate start) instead of computing it twice.
+pub fn stationarity_and_whole(x: &[f64], t_start: f64, dt: f64) -> (Stationarity, f64) {
     let n = x.len();
-    let mut best = (0usize, integrated_autocorr(x));
+    let whole = integrated_autocorr(x);
+    let whole_stderr = tau_stderr(x, whole.g());
+    let mut best = (0usize, whole);
     if n >= 2 * CANDIDATES {
         let mut best_neff = (n as f64) / best.1.g();
         for k in 1..CANDIDATES {
@@ -299,7 +318,7 @@ pub fn stationarity(x: &[f64], t_start: f64, dt: f64) -> Stationarity {
     let span = prod.len() as f64 * dt;
     let tau = a.tau * dt;
     let dz = drift_z(prod, g);
-    Stationarity {
+    let st = Stationarity {
         t0: t_start + t0 as f64 * dt,
         discarded: t0,
         g,
@@ -312,7 +331,8 @@ pub fn stationarity(x: &[f64], t_start: f64, dt: f64) -> Stationarity {
         stationary: dz.abs() <= DRIFT_Z,
         long_enough: a.converged && span >= MIN_SPAN_TAUS * tau,
         span,
-    }
+    };
+    (st, whole_stderr)
 }
 
 /// τ-based standard error of the mean of the whole series `x` (no truncation): the
