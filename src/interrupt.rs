@@ -28,6 +28,17 @@ fn flag() -> &'static Arc<AtomicBool> {
 pub fn install() -> std::io::Result<()> {
     use signal_hook::consts::{SIGINT, SIGTERM};
     for sig in [SIGINT, SIGTERM] {
+        // Before the exit on a second signal: SIGKILL the engines (their sessions), which
+        // would otherwise outlive this process (they do not get the terminal's signal).
+        let f = Arc::clone(flag());
+        // SAFETY: the action only loads atomics and calls kill(2), both async-signal-safe.
+        unsafe {
+            signal_hook::low_level::register(sig, move || {
+                if f.load(Ordering::SeqCst) {
+                    crate::engines::group::kill_all_now();
+                }
+            })?;
+        }
         // Registered first, so it sees the flag as it was before this signal set it.
         signal_hook::flag::register_conditional_shutdown(sig, 130, Arc::clone(flag()))?;
         signal_hook::flag::register(sig, Arc::clone(flag()))?;

@@ -49,7 +49,7 @@ enum Cmd {
         #[arg(long, short)]
         quiet: bool,
         /// Kill a DEM engine that runs longer than this many seconds
-        #[arg(long, value_name = "SECONDS", default_value_t = 6.0 * 3600.0)]
+        #[arg(long, value_name = "SECONDS", default_value_t = 6.0 * 3600.0, value_parser = seconds)]
         timeout: f64,
         /// Run LAMMPS on N MPI ranks (`mpirun -np N lmp`)
         #[arg(long, value_name = "N", default_value_t = 1)]
@@ -85,7 +85,7 @@ enum Cmd {
         #[arg(long, default_value_t = 0)]
         jobs: usize,
         /// Kill a DEM engine that runs longer than this many seconds
-        #[arg(long, value_name = "SECONDS", default_value_t = 3600.0)]
+        #[arg(long, value_name = "SECONDS", default_value_t = 3600.0, value_parser = seconds)]
         timeout: f64,
         /// No progress lines
         #[arg(long, short)]
@@ -131,6 +131,9 @@ enum Cmd {
         json: bool,
         #[arg(long)]
         force: bool,
+        /// Kill a DEM engine that runs longer than this many seconds
+        #[arg(long, value_name = "SECONDS", default_value_t = 6.0 * 3600.0, value_parser = seconds)]
+        timeout: f64,
         #[arg(long, short)]
         quiet: bool,
     },
@@ -183,6 +186,12 @@ enum Cmd {
         /// Override a scene key for every point, after the sweep file's `set`
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
+        /// Kill a point's DEM engine after this many seconds (default: the sweep file's
+        /// dem_timeout, else 6 h)
+        #[arg(long, value_name = "SECONDS", value_parser = seconds)]
+        timeout: Option<f64>,
+        #[command(flatten)]
+        slurm_opts: SlurmArgs,
         #[arg(long, short)]
         quiet: bool,
     },
@@ -204,6 +213,9 @@ enum Cmd {
         /// Run no new points: judge what has finished and rewrite the report
         #[arg(long)]
         report_only: bool,
+        /// Kill a point's DEM engine after this many seconds (default 6 h)
+        #[arg(long, value_name = "SECONDS", value_parser = seconds)]
+        timeout: Option<f64>,
         #[arg(long, short)]
         quiet: bool,
     },
@@ -249,8 +261,82 @@ struct CostArgs {
     /// Rerun even when a complete run of the same scene hash exists in OUT
     #[arg(long)]
     fresh: bool,
+    /// Kill a DEM run after this many seconds (default: 5 × its estimated wall time,
+    /// at least 600 s; 3600 s without an estimate)
+    #[arg(long, value_name = "SECONDS", value_parser = seconds)]
+    timeout: Option<f64>,
     #[arg(long, short)]
     quiet: bool,
+}
+
+/// `sweep --slurm` job settings.
+#[derive(clap::Args)]
+struct SlurmArgs {
+    /// Wall time per array task (#SBATCH --time), e.g. 24:00:00 or 1-12:00:00
+    #[arg(long, value_name = "TIME", requires = "slurm")]
+    time: Option<String>,
+    /// Memory per task's node (#SBATCH --mem), e.g. 4G
+    #[arg(long, value_name = "SIZE", requires = "slurm")]
+    mem: Option<String>,
+    /// Slurm partition (#SBATCH --partition)
+    #[arg(long, requires = "slurm")]
+    partition: Option<String>,
+    /// Slurm account to charge (#SBATCH --account)
+    #[arg(long, requires = "slurm")]
+    account: Option<String>,
+    /// At most N array tasks at once (the array's %N throttle)
+    #[arg(long, value_name = "N", requires = "slurm")]
+    max_parallel: Option<usize>,
+    /// Any further sbatch option, one per use, e.g. --sbatch=--qos=long
+    #[arg(
+        long = "sbatch",
+        value_name = "OPT",
+        requires = "slurm",
+        allow_hyphen_values = true
+    )]
+    sbatch: Vec<String>,
+    /// The nutcracker the tasks run (default: `nutcracker` on the nodes' PATH if it is
+    /// on PATH here, else this binary's path); build it with
+    /// RUSTFLAGS="-C target-cpu=x86-64" for a cluster of mixed CPUs
+    #[arg(long, value_name = "PATH", requires = "slurm")]
+    binary: Option<PathBuf>,
+}
+
+/// A `--timeout` value: positive seconds that fit a Duration.
+fn seconds(s: &str) -> std::result::Result<f64, String> {
+    let t: f64 = s.trim().parse().map_err(|e| format!("{e}"))?;
+    if t > 0.0 && std::time::Duration::try_from_secs_f64(t).is_ok() {
+        Ok(t)
+    } else {
+        Err("must be a positive number of seconds".into())
+    }
+}
+
+fn duration(t: f64) -> std::time::Duration {
+    // Checked by `seconds` when parsed.
+    std::time::Duration::from_secs_f64(t)
+}
+
+use nutcracker::observe::output::shown;
+
+/// Refuse an output directory that cannot be one (an existing regular file, a device
+/// such as /dev/null) before anything runs, rather than after a long run.
+fn check_out_dir(flag: &str, p: &std::path::Path) -> Result<()> {
+    // The first part of the path that exists must be a directory (`file/sub` cannot be
+    // created either).
+    for a in p.ancestors().filter(|a| !a.as_os_str().is_empty()) {
+        if let Ok(m) = std::fs::metadata(a) {
+            if !m.is_dir() {
+                anyhow::bail!(
+                    "{flag} {}: {} exists and is not a directory (results are written into a directory)",
+                    shown(p),
+                    shown(a)
+                );
+            }
+            break;
+        }
+    }
+    Ok(())
 }
 
 fn cost(a: CostArgs) -> Result<()> {
@@ -266,8 +352,10 @@ fn cost(a: CostArgs) -> Result<()> {
         dem_warmup: a.dem_warmup,
         fresh: a.fresh,
         progress: !a.quiet,
+        timeout: a.timeout.map(duration),
         ..Default::default()
     };
+    check_out_dir("--out", &a.out)?;
     if let Some(e) = a.engines {
         o.engines = e
             .iter()
@@ -312,11 +400,28 @@ fn main() {
         std::process::exit(2);
     }
     if let Err(e) = real_main(cli) {
-        eprintln!("nutcracker: error: {e:#}");
+        eprintln!("nutcracker: error: {}", one_message(&e));
         // 130 (as a shell reports Ctrl-C) tells a stopped run from a failed one.
         let interrupted = nutcracker::interrupt::requested();
         std::process::exit(if interrupted { 130 } else { 2 });
     }
+}
+
+/// The error and its causes, each once: a cause whose text its parent's message already
+/// holds (a `thiserror` message that embeds its `#[source]`) is not repeated.
+fn one_message(e: &anyhow::Error) -> String {
+    let mut msg = String::new();
+    for cause in e.chain() {
+        let s = cause.to_string();
+        if s.is_empty() || msg.contains(&s) {
+            continue;
+        }
+        if !msg.is_empty() {
+            msg.push_str(": ");
+        }
+        msg.push_str(&s);
+    }
+    msg
 }
 
 /// Command-line mistakes as one line with exit code 2, like every other error; help and
@@ -363,15 +468,18 @@ fn real_main(cli: Cli) -> Result<()> {
             jobs,
             json,
             force,
+            timeout,
             quiet,
         } => {
             use nutcracker::compare::harness;
+            check_out_dir("--out", &out)?;
             let mut opts = harness::Options {
                 engines,
                 tolerance,
                 fresh,
                 progress: !quiet && !json,
                 force,
+                timeout: duration(timeout),
                 ..Default::default()
             };
             if let Some(j) = jobs {
@@ -427,6 +535,7 @@ fn real_main(cli: Cli) -> Result<()> {
             which
                 .check_mpi_ranks(mpi)
                 .map_err(|m| anyhow::anyhow!("--mpi {mpi}: {m}"))?;
+            check_out_dir("--out", &out)?;
             let queue: QueueKind = queue.parse().map_err(anyhow::Error::msg)?;
             let sc = Scene::load(&scene, &sets)?;
             let opts = run::Options {
@@ -439,8 +548,7 @@ fn real_main(cli: Cli) -> Result<()> {
                 dump_every: dump,
                 force,
                 progress: !quiet,
-                timeout: std::time::Duration::try_from_secs_f64(timeout)
-                    .map_err(|e| anyhow::anyhow!("--timeout {timeout}: {e}"))?,
+                timeout: duration(timeout),
                 mpi_ranks: mpi.max(1),
                 ..Default::default()
             };
@@ -454,7 +562,7 @@ fn real_main(cli: Cli) -> Result<()> {
                 .with_context(|| format!("running {} with {engine}", scene.display()))?;
             if !quiet {
                 print_summary(&s);
-                println!("  outputs in {}", out.display());
+                println!("  outputs in {}", shown(&out));
             }
             Ok(())
         }
@@ -485,9 +593,9 @@ fn real_main(cli: Cli) -> Result<()> {
                 only,
                 jobs: if jobs == 0 { cores } else { jobs },
                 progress: !quiet,
-                timeout: std::time::Duration::try_from_secs_f64(timeout)
-                    .map_err(|e| anyhow::anyhow!("--timeout {timeout}: {e}"))?,
+                timeout: duration(timeout),
             };
+            check_out_dir("--out", &out)?;
             let c = nutcracker::calibrate::run(&scene, &out, &opts)
                 .with_context(|| format!("calibrating {}", scene.display()))?;
             if let Some(p) = c
@@ -590,6 +698,7 @@ fn real_main(cli: Cli) -> Result<()> {
             let e: Engine = engine
                 .parse()
                 .map_err(|_| anyhow::anyhow!("unknown engine `{engine}` (lammps, liggghts)"))?;
+            check_out_dir("--out", &out)?;
             let sc = Scene::load(&scene, &sets)?;
             let deck = engines::generate(e, &sc, &GenOptions { force })?;
             engines::write_deck(&deck, &out)?;
@@ -610,15 +719,20 @@ fn real_main(cli: Cli) -> Result<()> {
             point,
             max_points,
             sets,
+            timeout,
+            slurm_opts,
             quiet,
         } => {
+            check_out_dir("--out", &out)?;
             let opts = nutcracker::sweep::SweepOptions {
                 jobs,
                 point,
                 max_points,
                 progress: !quiet,
                 stop: None,
+                timeout: timeout.map(duration),
             };
+            let slurm = slurm.then(|| slurm_options(slurm_opts, timeout));
             sweep_cmd(&sweep, &out, opts, slurm, &sets)
         }
         Cmd::Reproduce {
@@ -627,8 +741,12 @@ fn real_main(cli: Cli) -> Result<()> {
             jobs,
             claims,
             report_only,
+            timeout,
             quiet,
-        } => reproduce_cmd(&out, quick, jobs, claims, report_only, quiet),
+        } => {
+            check_out_dir("--out", &out)?;
+            reproduce_cmd(&out, quick, jobs, claims, report_only, timeout, quiet)
+        }
         Cmd::Gather { dir } => {
             let (sw, missing) = nutcracker::sweep::gather(&dir)?;
             let n = sw.points.len();
@@ -646,17 +764,46 @@ fn real_main(cli: Cli) -> Result<()> {
     }
 }
 
+/// The job settings; the binary defaults to `nutcracker` from the nodes' PATH when this
+/// machine has one on PATH (a home-directory install, as clusters share), else to this
+/// binary's own path, with a warning: a build directory is often node-local or built for
+/// this CPU only.
+fn slurm_options(a: SlurmArgs, timeout: Option<f64>) -> nutcracker::sweep::SlurmOptions {
+    let binary = match a.binary {
+        Some(b) => b,
+        None if which::which("nutcracker").is_ok() => PathBuf::from("nutcracker"),
+        None => {
+            let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("nutcracker"));
+            eprintln!(
+                "nutcracker: warning: `nutcracker` is not on PATH; the job runs {} (it must exist on every node, built with RUSTFLAGS=\"-C target-cpu=x86-64\"; or give --binary)",
+                shown(&exe)
+            );
+            exe
+        }
+    };
+    nutcracker::sweep::SlurmOptions {
+        binary,
+        time: a.time,
+        mem: a.mem,
+        partition: a.partition,
+        account: a.account,
+        max_parallel: a.max_parallel,
+        extra: a.sbatch,
+        timeout,
+    }
+}
+
 fn sweep_cmd(
     file: &std::path::Path,
     out: &std::path::Path,
     opts: nutcracker::sweep::SweepOptions,
-    slurm: bool,
+    slurm: Option<nutcracker::sweep::SlurmOptions>,
     sets: &[String],
 ) -> Result<()> {
     use nutcracker::sweep;
     let sw = sweep::Sweep::load(file, sets)?;
-    if slurm {
-        let p = sweep::write_slurm(&sw, out)?;
+    if let Some(so) = slurm {
+        let p = sweep::write_slurm(&sw, out, &so)?;
         println!(
             "{}: {} points; submit with `sbatch {}`, then `nutcracker gather {}`",
             sw.name,
@@ -699,6 +846,7 @@ fn reproduce_cmd(
     jobs: usize,
     claims: Option<PathBuf>,
     report_only: bool,
+    timeout: Option<f64>,
     quiet: bool,
 ) -> Result<()> {
     use nutcracker::reproduce;
@@ -718,6 +866,7 @@ fn reproduce_cmd(
             progress: !quiet,
             stop: Some(nutcracker::sweep::exec::install_signal_handlers()?),
             max_points: report_only.then_some(0),
+            timeout: timeout.map(duration),
             ..Default::default()
         },
     };

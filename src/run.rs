@@ -240,11 +240,13 @@ pub fn run(
     let r = &scene.run;
     let expected = (r.sampling / r.interval).round() as usize;
     let mut obs = Observer::new(scene, expected.max(1));
+    // A run killed by SIGKILL (no destructor runs) leaves its temporaries; remove those.
+    crate::observe::output::remove_stale_temps(out);
     let mut dump: Option<(tempfile::NamedTempFile, PathBuf)> = None;
     if opts.dump_every > 0 {
         std::fs::create_dir_all(out)
             .map_err(|e| RunError::Io(format!("{}: {e}", out.display())))?;
-        let f = tempfile::NamedTempFile::new_in(out)
+        let f = crate::observe::output::temp_file_in(out)
             .map_err(|e| RunError::Io(format!("{}: {e}", out.display())))?;
         dump = Some((f, out.join("dump.lammpstrj")));
     }

@@ -626,3 +626,293 @@ fn results_carry_their_provenance() {
         }
     }
 }
+
+/// Processes whose working directory lies under `dir` (an engine runs in its run
+/// directory, so these are the engine's processes however they were started).
+fn procs_under(dir: &Path) -> Vec<(i32, String)> {
+    let dir = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<i32>().ok()) else {
+            continue;
+        };
+        let stat = std::fs::read_to_string(e.path().join("stat")).unwrap_or_default();
+        let zombie = stat
+            .rfind(')')
+            .and_then(|i| stat[i + 1..].split_whitespace().next())
+            .is_some_and(|s| s == "Z" || s == "X");
+        match std::fs::read_link(e.path().join("cwd")) {
+            Ok(cwd) if !zombie && cwd.starts_with(&dir) => out.push((pid, stat)),
+            _ => {}
+        }
+    }
+    out
+}
+
+/// Wait until processes under `dir` are gone, at most `secs`; what is left.
+fn survivors(dir: &Path, secs: f64) -> Vec<(i32, String)> {
+    let t0 = Instant::now();
+    loop {
+        let p = procs_under(dir);
+        if p.is_empty() || t0.elapsed().as_secs_f64() > secs {
+            return p;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn kill_all(p: &[(i32, String)]) {
+    for (pid, _) in p {
+        let _ = Command::new("kill")
+            .args(["-KILL", &pid.to_string()])
+            .status();
+    }
+}
+
+/// Issue 18: a DEM timeout under `--mpi 2` killed `mpirun` and left the two LAMMPS ranks
+/// running with PPID 1. The engine now runs in its own process group, ended as a whole:
+/// when the run has failed, no process is left in its run directory.
+#[test]
+fn no_engine_process_survives_a_dem_timeout_under_mpi_2() {
+    if real_lmp().is_none() || which::which("mpirun").is_err() {
+        if std::env::var_os("CI").is_some() {
+            panic!("CI is set but mpirun or lmp is missing");
+        }
+        eprintln!("skipping: mpirun or lmp is missing");
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let tmpdir = tmp.path().join("tmp");
+    std::fs::create_dir_all(&tmpdir).unwrap();
+    let out = tmp.path().join("out");
+    let mut c = bin();
+    // Far too long to finish (~10⁷ steps); the timeout ends it a few seconds in.
+    c.args([
+        "run",
+        root()
+            .join("tests/scenes/good/compare-small.toml")
+            .to_str()
+            .unwrap(),
+        "--engine",
+        "lammps",
+        "--mpi",
+        "2",
+        "--timeout",
+        "4",
+        "-q",
+        "--set",
+        "run.warmup=0",
+        "--set",
+        "run.sampling=20000",
+        "--out",
+    ])
+    .arg(&out)
+    .env("TMPDIR", &tmpdir)
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped());
+    let child = c.spawn().unwrap();
+    // Both ranks must have been running, or the test proves nothing.
+    let t0 = Instant::now();
+    let mut ranks = 0;
+    while t0.elapsed() < Duration::from_secs(4) {
+        let n = procs_under(&tmpdir)
+            .iter()
+            .filter(|(_, s)| s.contains("(lmp)"))
+            .count();
+        ranks = ranks.max(n);
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let o = wait_or_kill(child, 60.0, "a DEM run past its timeout");
+    let ended = t0.elapsed();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let left = survivors(&tmpdir, 0.5);
+    kill_all(&left);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("timed out"), "{stderr}");
+    assert_eq!(ranks, 2, "expected 2 LAMMPS ranks while running");
+    assert!(left.is_empty(), "survived the timeout: {left:?}");
+    eprintln!(
+        "mpi 2: ended {:.2} s after start (timeout 4 s)",
+        ended.as_secs_f64()
+    );
+    assert!(leftovers(&out).is_empty());
+}
+
+/// A fake engine that forks a grandchild (no MPI) and hangs: the timeout and a signal end
+/// the grandchild too, also one that ignores SIGTERM (SIGKILL after the grace period).
+#[test]
+fn a_forked_grandchild_of_the_engine_does_not_survive() {
+    for (what, trap, sig) in [
+        ("timeout", "", None),
+        ("timeout, SIGTERM ignored", "trap '' TERM;", None),
+        ("SIGTERM to nutcracker", "", Some("TERM")),
+        ("SIGINT to nutcracker", "trap '' TERM;", Some("INT")),
+    ] {
+        let f = fake_setup();
+        let started = f.tmpdir.join("started");
+        fake_lmp(
+            &f.bindir,
+            &format!(
+                "{trap} echo 'LAMMPS (fake)' > log.lammps; ({trap} sleep 300) & touch {}; sleep 300",
+                started.display()
+            ),
+        );
+        let mut c = bin();
+        c.args([
+            "run",
+            f.scene.to_str().unwrap(),
+            "--engine",
+            "lammps",
+            "-q",
+            "--timeout",
+            if sig.is_some() { "60" } else { "1" },
+            "--out",
+        ])
+        .arg(&f.out)
+        .env("PATH", &f.bindir)
+        .env("TMPDIR", &f.tmpdir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+        let child = c.spawn().unwrap();
+        wait_for(&started, 10.0);
+        assert!(started.exists(), "{what}: the fake engine never started");
+        let running = procs_under(&f.tmpdir).len();
+        if let Some(s) = sig {
+            signal(child.id(), s);
+        }
+        let t0 = Instant::now();
+        let o = wait_or_kill(child, 30.0, what);
+        let took = t0.elapsed();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        let left = survivors(&f.tmpdir, 0.5);
+        kill_all(&left);
+        assert!(running >= 2, "{what}: {running} processes while running");
+        assert!(left.is_empty(), "{what}: survived: {left:?}");
+        let want = if sig.is_some() { 130 } else { 2 };
+        assert_eq!(o.status.code(), Some(want), "{what}: {stderr}");
+        eprintln!("{what}: ended in {:.2} s", took.as_secs_f64());
+    }
+}
+
+/// Issue 18: `--out` naming an existing file or /dev/null failed only after the whole
+/// run. Now every command that writes a directory refuses it first, in one line; a
+/// newline in the path is escaped rather than splitting that line.
+#[test]
+fn an_out_that_cannot_be_a_directory_is_refused_before_running() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("a file");
+    std::fs::write(&file, "keep me").unwrap();
+    let newline = tmp.path().join("two\nlines");
+    std::fs::write(&newline, "keep me").unwrap();
+    let under = file.join("sub");
+    let good = root().join("reference/scenes/fig1b.toml");
+    let small = root().join("tests/scenes/good/compare-small.toml");
+    let sweep = tmp.path().join("s.toml");
+    std::fs::write(
+        &sweep,
+        format!(
+            "version = 1\nscene = {:?}\n[grid]\n\"species.B.mass\" = [1.0, 2.0]\n",
+            good.display()
+        ),
+    )
+    .unwrap();
+    for out in [file.as_path(), Path::new("/dev/null"), &newline, &under] {
+        let o = out.to_str().unwrap();
+        let cmds: Vec<Vec<&str>> = vec![
+            vec!["run", good.to_str().unwrap(), "-q", "--out", o],
+            vec!["compare", small.to_str().unwrap(), "-q", "--out", o],
+            vec!["cost", small.to_str().unwrap(), "-q", "--out", o],
+            vec!["sweep", sweep.to_str().unwrap(), "-q", "--out", o],
+            vec!["gen", "lammps", good.to_str().unwrap(), "-o", o],
+            vec!["reproduce", "--quick", "-q", "--out", o],
+        ];
+        for args in cmds {
+            let t0 = Instant::now();
+            let r = nc(&args);
+            let msg = r.stderr.trim_end();
+            assert_eq!(r.code, Some(2), "{args:?}: {msg}");
+            assert_eq!(msg.lines().count(), 1, "{args:?}: {msg}");
+            assert!(msg.contains("is not a directory"), "{args:?}: {msg}");
+            assert!(t0.elapsed() < Duration::from_secs(5), "{args:?} ran first");
+        }
+    }
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "keep me");
+    let r = nc(&[
+        "run",
+        good.to_str().unwrap(),
+        "--out",
+        newline.to_str().unwrap(),
+    ]);
+    assert!(r.stderr.contains("two\\nlines"), "{}", r.stderr);
+}
+
+/// Issue 18: "File exists (os error 17): File exists (os error 17)". An error whose
+/// message already embeds its cause printed that cause a second time.
+#[test]
+fn each_cause_of_an_error_is_printed_once() {
+    let good = root().join("reference/scenes/fig1b.toml");
+    // /proc accepts no new directories: the deck cannot be written.
+    let r = nc(&[
+        "gen",
+        "lammps",
+        good.to_str().unwrap(),
+        "-o",
+        "/proc/nutcracker-no/deck",
+    ]);
+    let msg = r.stderr.trim_end();
+    assert_eq!(r.code, Some(2), "{msg}");
+    assert_eq!(msg.lines().count(), 1, "{msg}");
+    assert_eq!(msg.matches("os error").count(), 1, "{msg}");
+}
+
+/// Issue 18: SIGKILL during `--dump` (no destructor runs) left a hidden temporary file of
+/// the dump in the output directory for ever. The next run there removes temporaries of
+/// processes that are gone.
+#[test]
+fn a_later_run_removes_the_temporaries_of_a_killed_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let mut c = bin();
+    c.args([
+        "run",
+        root().join("reference/scenes/fig1b.toml").to_str().unwrap(),
+        "--set",
+        "run.warmup=0",
+        "--set",
+        "run.sampling=4000",
+        "--dump",
+        "1",
+        "-q",
+        "--out",
+    ])
+    .arg(&out);
+    let mut child = c.spawn().unwrap();
+    wait_for(&out, 10.0);
+    std::thread::sleep(Duration::from_millis(500));
+    signal(child.id(), "KILL");
+    child.wait().unwrap();
+    let temps = |d: &Path| -> Vec<String> {
+        leftovers(d)
+            .into_iter()
+            .filter(|n| n.starts_with('.') && n.ends_with(".tmp"))
+            .collect()
+    };
+    assert_eq!(temps(&out).len(), 1, "{:?}", leftovers(&out));
+    let o = nc(&[
+        "run",
+        root()
+            .join("tests/scenes/good/compare-small.toml")
+            .to_str()
+            .unwrap(),
+        "--set",
+        "run.warmup=0",
+        "--set",
+        "run.sampling=10",
+        "-q",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.code, Some(0), "{}", o.stderr);
+    assert!(temps(&out).is_empty(), "left {:?}", leftovers(&out));
+    assert!(out.join("summary.json").exists());
+}

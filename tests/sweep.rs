@@ -192,7 +192,15 @@ fn sigterm_stops_new_points_and_the_rerun_finishes_the_rest() {
 #[test]
 fn slurm_script_tasks_by_hand_and_gather() {
     let (_d, sweep, out) = tiny(10.0);
-    let (code, stdout, err) = cli(&["sweep", s(&sweep), "--out", s(&out), "--slurm"]);
+    let (code, stdout, err) = cli(&[
+        "sweep",
+        s(&sweep),
+        "--out",
+        s(&out),
+        "--slurm",
+        "--binary",
+        bin(),
+    ]);
     assert_eq!(code, Some(0), "{err}");
     assert!(stdout.contains("4 points"), "{stdout}");
     assert!(done(&out).is_empty(), "--slurm must not run points");
@@ -452,4 +460,179 @@ fn lammps_sweep_points_run_on_mpi_ranks() {
     assert_eq!(code, Some(0), "{err}");
     let script = std::fs::read_to_string(slurm.join("sweep.slurm")).unwrap();
     assert!(script.contains("#SBATCH --ntasks=2"), "{script}");
+}
+
+/// Issue 17: the job script takes the cluster's settings (`--time`, `--mem`,
+/// `--partition`, `--account`, `--max-parallel`, repeated `--sbatch`), a DEM timeout for
+/// the points, and the binary to run; bash accepts it; bad settings are refused with one
+/// line and no script.
+#[test]
+fn slurm_script_carries_the_job_settings() {
+    let (d, sweep, out) = tiny(10.0);
+    let (code, _, err) = cli(&[
+        "sweep",
+        s(&sweep),
+        "--out",
+        s(&out),
+        "--slurm",
+        "--time",
+        "1-00:00:00",
+        "--mem",
+        "4G",
+        "--partition",
+        "long",
+        "--account",
+        "proj-42",
+        "--max-parallel",
+        "3",
+        "--sbatch=--qos=long",
+        "--sbatch",
+        "--mail-type=END",
+        "--timeout",
+        "72000",
+        "--binary",
+        "/opt/nutcracker/bin/nutcracker",
+    ]);
+    assert_eq!(code, Some(0), "{err}");
+    let path = out.join("sweep.slurm");
+    let script = std::fs::read_to_string(&path).unwrap();
+    let sbatch: Vec<&str> = script
+        .lines()
+        .filter(|l| l.starts_with("#SBATCH"))
+        .collect();
+    for want in [
+        "#SBATCH --array=0-3%3",
+        "#SBATCH --ntasks=1",
+        "#SBATCH --time=1-00:00:00",
+        "#SBATCH --mem=4G",
+        "#SBATCH --partition=long",
+        "#SBATCH --account=proj-42",
+        "#SBATCH --qos=long",
+        "#SBATCH --mail-type=END",
+    ] {
+        assert!(sbatch.contains(&want), "no `{want}` in\n{script}");
+    }
+    assert!(
+        script.contains("NUTCRACKER='/opt/nutcracker/bin/nutcracker'"),
+        "{script}"
+    );
+    let task = script.lines().last().unwrap();
+    assert!(task.contains("--timeout 72000"), "{task}");
+    assert!(
+        !script.contains(bin()),
+        "the build's own path is not used: {script}"
+    );
+    let st = Command::new("bash")
+        .args(["-n", s(&path)])
+        .status()
+        .unwrap();
+    assert!(st.success(), "bash -n rejects the script");
+
+    // The sweep file's dem_timeout reaches the points (and the script's header).
+    let keyed = d.path().join("keyed.toml");
+    let text = std::fs::read_to_string(&sweep).unwrap();
+    std::fs::write(
+        &keyed,
+        text.replace("name = \"tiny\"", "name = \"tiny\"\ndem_timeout = 90000"),
+    )
+    .unwrap();
+    let out2 = d.path().join("out2");
+    let (code, _, err) = cli(&[
+        "sweep",
+        s(&keyed),
+        "--out",
+        s(&out2),
+        "--slurm",
+        "--binary",
+        "nutcracker",
+    ]);
+    assert_eq!(code, Some(0), "{err}");
+    let script = std::fs::read_to_string(out2.join("sweep.slurm")).unwrap();
+    assert!(script.contains("DEM timeout 90000 s"), "{script}");
+    assert!(script.contains("NUTCRACKER='nutcracker'"), "{script}");
+
+    // Refused: one line, exit 2, no script.
+    let bad_key = d.path().join("bad.toml");
+    std::fs::write(
+        &bad_key,
+        text.replace("name = \"tiny\"", "name = \"tiny\"\ndem_timeout = -1"),
+    )
+    .unwrap();
+    let cases: Vec<(Vec<&str>, &str, &Path)> = vec![
+        (vec!["--slurm", "--time", "1 day"], "--time", &sweep),
+        (vec!["--slurm", "--time", "12:00:00:00"], "--time", &sweep),
+        (vec!["--slurm", "--mem", "lots"], "--mem", &sweep),
+        (
+            vec!["--slurm", "--partition", "a\nb"],
+            "--partition",
+            &sweep,
+        ),
+        (
+            vec!["--slurm", "--max-parallel", "0"],
+            "--max-parallel",
+            &sweep,
+        ),
+        (vec!["--slurm", "--sbatch", "qos=long"], "--sbatch", &sweep),
+        (vec!["--slurm", "--timeout", "0"], "--timeout", &sweep),
+        (vec!["--time", "1:00:00"], "--slurm", &sweep),
+        (vec!["--slurm"], "dem_timeout", &bad_key),
+    ];
+    for (extra, want, file) in cases {
+        let o = d.path().join("refused");
+        let mut args = vec!["sweep", s(file), "--out", s(&o), "--binary", "nutcracker"];
+        if !extra.contains(&"--slurm") {
+            args.retain(|a| *a != "--binary" && *a != "nutcracker");
+        }
+        args.extend(&extra);
+        let (code, stdout, err) = cli(&args);
+        assert_eq!(code, Some(2), "{extra:?}: {stdout} {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{extra:?}: {err}");
+        assert!(err.contains(want), "{extra:?}: {err}");
+        assert!(!o.join("sweep.slurm").exists(), "{extra:?} wrote a script");
+    }
+}
+
+/// Issue 18: sweep.json held the sweep file relative to the directory `sweep` ran in,
+/// so `gather` from anywhere else failed. It is now absolute.
+#[test]
+fn gather_works_from_another_directory() {
+    let (d, _sweep, _) = tiny(10.0);
+    let st = Command::new(bin())
+        .current_dir(d.path())
+        .args([
+            "sweep",
+            "s.toml",
+            "--out",
+            "out",
+            "--slurm",
+            "--binary",
+            "nutcracker",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("out/sweep.json")).unwrap())
+            .unwrap();
+    let file = m["sweep_file"].as_str().unwrap();
+    assert!(Path::new(file).is_absolute(), "{file}");
+    let elsewhere = tempfile::tempdir().unwrap();
+    let o = Command::new(bin())
+        .current_dir(elsewhere.path())
+        .arg("gather")
+        .arg(d.path().join("out"))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    // Nothing has run: gathered, with every point missing (exit 2), not "cannot read".
+    assert!(
+        stdout.contains("0 of 4 points gathered"),
+        "{stdout} {stderr}"
+    );
+    assert!(stderr.contains("4 point(s) missing"), "{stderr}");
 }

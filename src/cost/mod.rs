@@ -68,6 +68,9 @@ pub struct Options {
     pub sizes: Vec<usize>,
     pub fresh: bool,
     pub progress: bool,
+    /// Kill a DEM run after this long (default: five times its estimated wall time, at
+    /// least 10 min, or 1 h without an estimate).
+    pub timeout: Option<std::time::Duration>,
 }
 
 impl Default for Options {
@@ -86,6 +89,7 @@ impl Default for Options {
             sizes: vec![4, 15],
             fresh: false,
             progress: false,
+            timeout: None,
         }
     }
 }
@@ -427,10 +431,15 @@ impl Ctx<'_> {
         ));
         let c0 = machine::cpu_seconds();
         let t0 = Instant::now();
-        let timeout = e
-            .estimated_wall
-            .map(|w| (5.0 * w).max(600.0))
-            .unwrap_or(3600.0);
+        let timeout = self
+            .opts
+            .timeout
+            .map(|t| t.as_secs_f64())
+            .unwrap_or_else(|| {
+                e.estimated_wall
+                    .map(|w| (5.0 * w).max(600.0))
+                    .unwrap_or(3600.0)
+            });
         let opts = run::Options {
             // The study explores decks beyond gen's limits on purpose (soft kn, few steps).
             force: true,

@@ -4,6 +4,7 @@
 //! consistent run; every failure names the engine, the log and its last lines.
 
 use super::deck::DeckParams;
+use super::group::Group;
 use super::{
     generate_with_state, write_deck, Deck, Engine, EngineError, GenOptions, LogTail, DUMP, INPUT,
     LOG,
@@ -43,6 +44,8 @@ pub struct RunOptions<'a> {
     /// Run the engine as `mpirun -np N` (LAMMPS decomposes the box over the ranks); 1 =
     /// one serial process.
     pub mpi_ranks: u32,
+    /// Between SIGTERM and SIGKILL when the engine's session is ended.
+    pub grace: Duration,
 }
 
 impl Default for RunOptions<'_> {
@@ -55,6 +58,7 @@ impl Default for RunOptions<'_> {
             gen: GenOptions::default(),
             progress: None,
             mpi_ranks: 1,
+            grace: super::group::GRACE,
         }
     }
 }
@@ -220,17 +224,20 @@ pub fn run_deck(deck: &Deck, mut opts: RunOptions) -> Result<RunResult, EngineEr
         .stdin(Stdio::null())
         .stdout(Stdio::from(screen))
         .stderr(Stdio::from(screen2));
+    // Its own session, so that the whole engine (mpirun and its ranks, or any process
+    // the engine forks) can be ended together; see [`super::group`].
+    super::group::own_session(&mut cmd);
     let start = Instant::now();
-    let mut child = cmd.spawn().map_err(io(&binary))?;
+    let mut group = Group::new(cmd.spawn().map_err(io(&binary))?);
     let total = deck.params.total_steps;
     let mut reported = 0usize;
+    let mut polls = 0u64;
     let status = loop {
-        if let Some(st) = child.try_wait().map_err(io(&binary))? {
+        if let Some(st) = group.child().try_wait().map_err(io(&binary))? {
             break st;
         }
         if crate::interrupt::requested() {
-            let _ = child.kill();
-            let _ = child.wait();
+            group.end(opts.grace);
             // Nothing of an interrupted run is worth keeping, unless the caller chose the
             // directory.
             if temp {
@@ -239,8 +246,7 @@ pub fn run_deck(deck: &Deck, mut opts: RunOptions) -> Result<RunResult, EngineEr
             return Err(EngineError::Interrupted { engine });
         }
         if start.elapsed() > opts.timeout {
-            let _ = child.kill();
-            let _ = child.wait();
+            group.end(opts.grace);
             return Err(EngineError::Timeout {
                 engine,
                 seconds: start.elapsed().as_secs_f64(),
@@ -259,9 +265,15 @@ pub fn run_deck(deck: &Deck, mut opts: RunOptions) -> Result<RunResult, EngineEr
             }
             reported = steps.len();
         }
+        // Once a second: /proc is read for it, and it only serves the second-signal path.
+        polls += 1;
+        if polls % 20 == 1 {
+            group.refresh();
+        }
         std::thread::sleep(Duration::from_millis(50));
     };
-    // A Ctrl-C reaches the engine too (same process group) and may end it first.
+    // Helpers the engine left behind go with it.
+    group.end(opts.grace);
     if crate::interrupt::requested() {
         if temp {
             let _ = std::fs::remove_dir_all(&dir);

@@ -30,6 +30,8 @@ pub struct SweepOptions {
     pub progress: bool,
     /// Set by a signal handler: start no new point.
     pub stop: Option<Arc<AtomicBool>>,
+    /// DEM engine timeout per point (overrides the sweep file's `dem_timeout`).
+    pub timeout: Option<std::time::Duration>,
 }
 
 #[derive(Debug, Clone)]
@@ -105,6 +107,7 @@ fn manifest(sweep: &Sweep) -> Value {
         "extra_sets": sweep.extra_sets,
         "engine": sweep.engine.name(),
         "mpi_ranks": sweep.mpi_ranks,
+        "dem_timeout": sweep.dem_timeout,
         "keys": sweep.keys,
         "species": sweep.species,
         "points": sweep.points.iter().map(|p| json!({
@@ -124,7 +127,14 @@ fn io_err(path: &Path, e: impl std::fmt::Display) -> SweepError {
     }
 }
 
-fn run_point(sweep: &Sweep, out: &Path, p: &Point) -> Result<f64, SweepError> {
+/// A point's DEM timeout: `--timeout`, else the sweep's `dem_timeout`, else 6 h.
+pub fn point_timeout(sweep: &Sweep, opts: &SweepOptions) -> std::time::Duration {
+    opts.timeout
+        .or_else(|| sweep.dem_timeout.map(std::time::Duration::from_secs_f64))
+        .unwrap_or(run::Options::default().timeout)
+}
+
+fn run_point(sweep: &Sweep, out: &Path, p: &Point, opts: &SweepOptions) -> Result<f64, SweepError> {
     let dir = point_dir(out, &p.id);
     std::fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
     // A stale result (other scene hash) must not pass for complete if this run dies.
@@ -142,6 +152,7 @@ fn run_point(sweep: &Sweep, out: &Path, p: &Point) -> Result<f64, SweepError> {
     )?;
     let opts = run::Options {
         mpi_ranks: sweep.mpi_ranks,
+        timeout: point_timeout(sweep, opts),
         ..Default::default()
     };
     let s = run::run_to_dir(&p.scene, sweep.engine, &dir, opts)
@@ -218,7 +229,7 @@ pub fn run_sweep(
                 return;
             }
             pb.set_message(p.label());
-            match run_point(sweep, out, p) {
+            match run_point(sweep, out, p, opts) {
                 Ok(_) => ran.lock().expect("lock").push(p.id.clone()),
                 // A point cut short by the signal is not a failure: it wrote nothing and
                 // runs again on resume.
@@ -361,45 +372,170 @@ fn sh(s: &str) -> String {
     format!("'{}'", s.replace('\'', r"'\''"))
 }
 
-/// The Slurm job-array script: one array task per point, each running this binary on
+/// What `sweep --slurm` puts into the job script besides the points.
+#[derive(Debug, Clone, Default)]
+pub struct SlurmOptions {
+    /// The `nutcracker` the tasks run: a name looked up on the node's PATH, or a path.
+    pub binary: PathBuf,
+    /// `#SBATCH --time` (Slurm's formats: `MM`, `HH:MM:SS`, `D-HH:MM`, …).
+    pub time: Option<String>,
+    /// `#SBATCH --mem` (per node, e.g. `4G`).
+    pub mem: Option<String>,
+    pub partition: Option<String>,
+    pub account: Option<String>,
+    /// Array throttle: at most this many tasks at once (`--array=0-N%K`).
+    pub max_parallel: Option<usize>,
+    /// Further sbatch options, one `#SBATCH` line each, e.g. `--qos=long`.
+    pub extra: Vec<String>,
+    /// `--timeout` for every task's DEM engine (default: the sweep's `dem_timeout`).
+    pub timeout: Option<f64>,
+}
+
+/// Whether `t` is one of Slurm's time formats: minutes, MM:SS, HH:MM:SS, D-HH,
+/// D-HH:MM, D-HH:MM:SS, or UNLIMITED.
+fn slurm_time_ok(t: &str) -> bool {
+    if t.eq_ignore_ascii_case("unlimited") || t.eq_ignore_ascii_case("infinite") {
+        return true;
+    }
+    let num = |s: &str| !s.is_empty() && s.len() <= 6 && s.bytes().all(|b| b.is_ascii_digit());
+    let (days, rest) = match t.split_once('-') {
+        Some((d, r)) => (Some(d), r),
+        None => (None, t),
+    };
+    let parts: Vec<&str> = rest.split(':').collect();
+    days.map_or(true, num) && parts.len() <= 3 && parts.iter().all(|p| num(p))
+}
+
+/// A value that goes into a `#SBATCH` line: one printable token (a newline would start
+/// a new script line, a space would end the option).
+fn sbatch_token(what: &str, v: &str) -> Result<(), SweepError> {
+    if v.is_empty() || v.chars().any(|c| c.is_whitespace() || c.is_control()) {
+        return Err(SweepError::Failed(format!(
+            "{what} {v:?}: must be one word without spaces or control characters"
+        )));
+    }
+    Ok(())
+}
+
+impl SlurmOptions {
+    /// Refuse what sbatch would reject or misread, before anything is written.
+    pub fn validate(&self) -> Result<(), SweepError> {
+        let bad = |m: String| Err(SweepError::Failed(m));
+        if let Some(t) = &self.time {
+            sbatch_token("--time", t)?;
+            if !slurm_time_ok(t) {
+                return bad(format!(
+                    "--time {t:?}: not a Slurm time (MINUTES, HH:MM:SS, D-HH:MM:SS, …)"
+                ));
+            }
+        }
+        if let Some(m) = &self.mem {
+            sbatch_token("--mem", m)?;
+            let digits = m.trim_end_matches(|c: char| "KMGTkmgt".contains(c));
+            if digits.is_empty()
+                || !digits.bytes().all(|b| b.is_ascii_digit())
+                || m.len() - digits.len() > 1
+            {
+                return bad(format!(
+                    "--mem {m:?}: expected a size such as 4000 (MB), 4G or 500M"
+                ));
+            }
+        }
+        if let Some(p) = &self.partition {
+            sbatch_token("--partition", p)?;
+        }
+        if let Some(a) = &self.account {
+            sbatch_token("--account", a)?;
+        }
+        if self.max_parallel == Some(0) {
+            return bad("--max-parallel 0: must be at least 1".into());
+        }
+        for x in &self.extra {
+            if !x.starts_with('-') || x.chars().any(|c| c.is_control()) {
+                return bad(format!(
+                    "--sbatch {x:?}: expected one sbatch option such as --qos=long, on one line"
+                ));
+            }
+        }
+        if let Some(t) = self.timeout {
+            if !(t > 0.0 && std::time::Duration::try_from_secs_f64(t).is_ok()) {
+                return bad(format!(
+                    "--timeout {t}: must be a positive number of seconds"
+                ));
+            }
+        }
+        if self.binary.as_os_str().is_empty() {
+            return bad("--binary: empty".into());
+        }
+        Ok(())
+    }
+}
+
+/// The Slurm job-array script: one array task per point, each running `nutcracker` on
 /// the same sweep file into the same directory.
-pub fn slurm_script(sweep: &Sweep, sweep_file: &Path, out: &Path, exe: &Path) -> String {
+pub fn slurm_script(sweep: &Sweep, sweep_file: &Path, out: &Path, o: &SlurmOptions) -> String {
     let n = sweep.points.len();
+    let bin = sh(&o.binary.display().to_string());
     let mut cmd = format!(
-        "{} sweep {} --out {} --point \"$SLURM_ARRAY_TASK_ID\"",
-        sh(&exe.display().to_string()),
+        "\"$NUTCRACKER\" sweep {} --out {} --point \"$SLURM_ARRAY_TASK_ID\"",
         sh(&sweep_file.display().to_string()),
         sh(&out.display().to_string())
     );
     for s in &sweep.extra_sets {
         cmd.push_str(&format!(" --set {}", sh(s)));
     }
+    if let Some(t) = o.timeout {
+        cmd.push_str(&format!(" --timeout {t}"));
+    }
+    let mut sb = vec![
+        format!("--job-name=nutcracker-{}", sweep.name),
+        format!(
+            "--array=0-{}{}",
+            n.saturating_sub(1),
+            o.max_parallel.map(|k| format!("%{k}")).unwrap_or_default()
+        ),
+        format!("--ntasks={}", sweep.mpi_ranks.max(1)),
+        "--cpus-per-task=1".into(),
+        format!("--output={}/slurm-%A_%a.out", out.display()),
+    ];
+    let opt = |name: &str, v: &Option<String>| v.as_ref().map(|v| format!("--{name}={v}"));
+    sb.extend(opt("time", &o.time));
+    sb.extend(opt("mem", &o.mem));
+    sb.extend(opt("partition", &o.partition));
+    sb.extend(opt("account", &o.account));
+    sb.extend(o.extra.iter().cloned());
+    let sbatch: String = sb.iter().map(|l| format!("#SBATCH {l}\n")).collect();
+    let timeout = match o.timeout.or(sweep.dem_timeout) {
+        Some(t) => format!("{t} s"),
+        None => "6 h (set dem_timeout in the sweep file or --timeout)".into(),
+    };
     format!(
         "#!/bin/bash\n\
-         # nutcracker sweep `{name}`: {n} points, one per array task.\n\
+         # nutcracker sweep `{name}`: {n} points, one per array task; DEM timeout {timeout}.\n\
          # Submit with `sbatch {script}`, then merge with `nutcracker gather {dir}`.\n\
-         #SBATCH --job-name=nutcracker-{name}\n\
-         #SBATCH --array=0-{last}\n\
-         #SBATCH --ntasks={ntasks}\n\
-         #SBATCH --cpus-per-task=1\n\
-         #SBATCH --output={dir}/slurm-%A_%a.out\n\
+         # The binary must run on every node: build it portably\n\
+         # (RUSTFLAGS=\"-C target-cpu=x86-64\" cargo install --path .), not with the\n\
+         # repository's default target-cpu=native.\n\
+         {sbatch}\
          set -euo pipefail\n\
+         NUTCRACKER={bin}\n\
+         if ! command -v \"$NUTCRACKER\" > /dev/null; then\n\
+         \x20   echo \"nutcracker: $NUTCRACKER not found on $(hostname) (PATH=$PATH)\" >&2\n\
+         \x20   exit 127\n\
+         fi\n\
          {cmd} --jobs 1 --quiet\n",
         name = sweep.name,
         script = out.join(SLURM).display(),
         dir = out.display(),
-        last = n.saturating_sub(1),
-        ntasks = sweep.mpi_ranks.max(1),
     )
 }
 
 /// Write `DIR/sweep.slurm` (and the manifest, so that `gather` works before any task).
-pub fn write_slurm(sweep: &Sweep, out: &Path) -> Result<PathBuf, SweepError> {
+pub fn write_slurm(sweep: &Sweep, out: &Path, o: &SlurmOptions) -> Result<PathBuf, SweepError> {
+    o.validate()?;
     std::fs::create_dir_all(out).map_err(|e| io_err(out, e))?;
     let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
-    let exe =
-        std::env::current_exe().map_err(|e| SweepError::Failed(format!("current exe: {e}")))?;
-    let script = slurm_script(sweep, &abs(&sweep.file), &abs(out), &exe);
+    let script = slurm_script(sweep, &abs(&sweep.file), &abs(out), o);
     write_json(&out.join(MANIFEST), &manifest(sweep))?;
     let path = out.join(SLURM);
     atomic_write(&path, script.as_bytes())?;

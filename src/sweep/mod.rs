@@ -7,7 +7,7 @@ pub mod derive;
 pub mod exec;
 pub mod spec;
 
-pub use exec::{gather, run_sweep, write_slurm, SweepOptions, SweepOutcome};
+pub use exec::{gather, run_sweep, write_slurm, SlurmOptions, SweepOptions, SweepOutcome};
 pub use spec::{Point, Sweep, SweepError};
 
 use crate::observe::stats::Estimate;

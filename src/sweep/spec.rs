@@ -97,15 +97,19 @@ pub struct Sweep {
     pub engine: crate::run::Which,
     /// `mpi_ranks = N`: LAMMPS points run as `mpirun -np N lmp` (default 1, serial).
     pub mpi_ranks: u32,
+    /// `dem_timeout = SECONDS`: kill a point's DEM engine after this long (default 6 h;
+    /// a full-length LAMMPS point can take ~20 h). `sweep --timeout` overrides it.
+    pub dem_timeout: Option<f64>,
 }
 
-const TOP_KEYS: [&str; 10] = [
+const TOP_KEYS: [&str; 11] = [
     "version",
     "name",
     "description",
     "scene",
     "engine",
     "mpi_ranks",
+    "dem_timeout",
     "replicas",
     "set",
     "grid",
@@ -197,6 +201,18 @@ impl Sweep {
         engine
             .check_mpi_ranks(mpi_ranks)
             .map_err(|m| key_err("mpi_ranks", m))?;
+        let dem_timeout = match root.get("dem_timeout") {
+            None => None,
+            Some(v) => match v.as_float().or_else(|| v.as_integer().map(|i| i as f64)) {
+                Some(t) if t > 0.0 && std::time::Duration::try_from_secs_f64(t).is_ok() => Some(t),
+                _ => {
+                    return Err(key_err(
+                        "dem_timeout",
+                        format!("must be a positive number of seconds, got {v}"),
+                    ))
+                }
+            },
+        };
         let scene_rel = string("scene")?
             .ok_or_else(|| key_err("scene", "missing: the base scene file".into()))?;
         let dir = path.parent().unwrap_or(Path::new("."));
@@ -360,14 +376,16 @@ impl Sweep {
         Ok(Sweep {
             name,
             description,
-            file: path.to_path_buf(),
-            scene_file,
+            // Absolute, so that `gather` and Slurm tasks find them from any directory.
+            file: std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf()),
+            scene_file: std::fs::canonicalize(&scene_file).unwrap_or(scene_file),
             keys,
             species,
             extra_sets: extra_sets.to_vec(),
             points,
             engine,
             mpi_ranks,
+            dem_timeout,
         })
     }
 }
