@@ -97,6 +97,24 @@ fn every_cli_mistake_exits_2_with_one_line() {
         ),
         (run(&["--set", "nonsense"]), "expected KEY=VALUE"),
         (run(&["--timeout=-1"]), "--timeout"),
+        (run(&["--timeout", "0"]), "--timeout"),
+        // Every command that runs an engine takes --timeout, checked alike.
+        (
+            v(&["compare", good, "--out", out, "--timeout", "nan"]),
+            "--timeout",
+        ),
+        (
+            v(&["cost", good, "--out", out, "--timeout=-5"]),
+            "--timeout",
+        ),
+        (
+            v(&["sweep", good, "--out", out, "--timeout", "0"]),
+            "--timeout",
+        ),
+        (
+            v(&["reproduce", "--out", out, "--timeout", "x"]),
+            "--timeout",
+        ),
         (run(&["--dump", "many"]), "--dump"),
         (
             v(&["gen", "abaqus", good, "-o", out]),

@@ -572,3 +572,52 @@ pub fn gather(out: &Path) -> Result<(Sweep, Vec<String>), SweepError> {
     let missing = write_points_csv(&sweep, out)?;
     Ok((sweep, missing))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn point_timeout_flag_then_key_then_six_hours() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(
+            dir.path().join("base.toml"),
+            std::fs::read_to_string(
+                Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenes/good/compare-small.toml"),
+            )
+            .unwrap(),
+        )
+        .unwrap();
+        let load = |extra: &str| {
+            let text = format!("version = 1\nscene = \"base.toml\"\n{extra}");
+            Sweep::from_str(&text, &dir.path().join("s.toml"), &[]).unwrap()
+        };
+        let secs = |sw: &Sweep, o: &SweepOptions| point_timeout(sw, o).as_secs_f64();
+        let none = SweepOptions::default();
+        let flag = SweepOptions {
+            timeout: Some(std::time::Duration::from_secs(60)),
+            ..Default::default()
+        };
+        assert_eq!(secs(&load(""), &none), 6.0 * 3600.0);
+        assert_eq!(secs(&load("dem_timeout = 72000"), &none), 72000.0);
+        assert_eq!(secs(&load("dem_timeout = 72000"), &flag), 60.0);
+    }
+
+    #[test]
+    fn slurm_times() {
+        for t in [
+            "30",
+            "30:00",
+            "20:00:00",
+            "1-00",
+            "1-12:00",
+            "2-00:00:00",
+            "UNLIMITED",
+        ] {
+            assert!(slurm_time_ok(t), "{t}");
+        }
+        for t in ["", "1 day", "1:2:3:4", "a-10", "-10", "10:", "1.5"] {
+            assert!(!slurm_time_ok(t), "{t}");
+        }
+    }
+}
