@@ -250,7 +250,7 @@ pub fn run(
     }
     let mut err: Option<String> = None;
     let mut k = 0usize;
-    let (info, frames_seen) = match which {
+    let (mut info, frames_seen) = match which {
         Which::Edmd => {
             let pb = bar(
                 1000,
@@ -261,7 +261,7 @@ pub fn run(
             let t_end = r.warmup + r.sampling;
             let mut writer = dump
                 .as_mut()
-                .map(|(f, _)| DumpWriter::new(std::io::BufWriter::new(f.as_file_mut())));
+                .map(|(f, _)| DumpWriter::new(std::io::BufWriter::new(f.as_file_mut()), scene));
             let mut on_sample = |f: &crate::observe::Frame| {
                 if let Err(e) = obs.add_frame(f) {
                     err.get_or_insert(e.to_string());
@@ -351,7 +351,7 @@ pub fn run(
             // The first frame is the end of the warm-up; samples follow it, as in the EDMD.
             let mut writer = dump
                 .as_mut()
-                .map(|(f, _)| DumpWriter::new(std::io::BufWriter::new(f.as_file_mut())));
+                .map(|(f, _)| DumpWriter::new(std::io::BufWriter::new(f.as_file_mut()), scene));
             for f in res.frames.iter().skip(1) {
                 obs.add_frame(f)
                     .map_err(|e| RunError::Observe(e.to_string()))?;
@@ -397,6 +397,10 @@ pub fn run(
             .map_err(|e| RunError::Io(format!("{}: {e}", path.display())))?;
         f.persist(&path)
             .map_err(|e| RunError::Io(format!("{}: {e}", path.display())))?;
+        info.extra.insert(
+            "dump".into(),
+            crate::observe::dump::dump_meta(scene, "dump.lammpstrj", opts.dump_every),
+        );
     }
     Ok((obs.finish(), info))
 }

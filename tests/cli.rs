@@ -555,8 +555,8 @@ fn a_collapsing_scene_ends_with_a_stall_error_not_a_hang() {
     assert!(left.is_empty(), "left {left:?}");
 }
 
-/// Every result file names its provenance: summary.json in fields, the CSVs in a first
-/// comment line that CSV readers skip.
+/// Every result names its provenance in summary.json (the `--set` overrides too); the
+/// CSVs are one header line with units, then numbers, as plain CSV readers expect.
 #[test]
 fn results_carry_their_provenance() {
     let tmp = tempfile::tempdir().unwrap();
@@ -574,6 +574,10 @@ fn results_carry_their_provenance() {
             "--engine",
             engine,
             "-q",
+            "--set",
+            "run.blocks=4",
+            "--set",
+            "init.seed=2",
             "--out",
             out.to_str().unwrap(),
         ]);
@@ -591,29 +595,20 @@ fn results_carry_their_provenance() {
             assert!(s["deck"]["kn"].as_f64().unwrap() == 1e5, "{}", s["deck"]);
             assert!(s["deck"]["dt"].as_f64().unwrap() > 0.0);
         }
+        assert_eq!(
+            s["scene"]["sets"],
+            serde_json::json!(["run.blocks=4", "init.seed=2"])
+        );
+        assert!(s["files"]["profiles.csv"]["empty_bins"]
+            .as_str()
+            .unwrap()
+            .contains("NaN"));
         for f in ["profiles.csv", "gr.csv"] {
             let text = std::fs::read_to_string(out.join(f)).unwrap();
-            let first = text.lines().next().unwrap();
-            for want in [
-                "# provenance: ".to_string(),
-                format!("nutcracker {}", env!("CARGO_PKG_VERSION")),
-                format!("hash {hash}"),
-                "seed 2".to_string(),
-                format!("engine {engine} ({version})"),
-            ] {
-                assert!(
-                    first.contains(&want),
-                    "{engine} {f}: `{first}` lacks `{want}`"
-                );
-            }
-            assert_eq!(first.contains("deck {"), engine == "lammps", "{first}");
-            // A reader that skips comments gets the header and numeric rows.
-            let mut r = csv::ReaderBuilder::new()
-                .comment(Some(b'#'))
-                .from_reader(text.as_bytes());
+            let mut r = csv::Reader::from_reader(text.as_bytes());
             let head = r.headers().unwrap().clone();
             assert!(
-                head.get(0) == Some("z") || head.get(0) == Some("r"),
+                head.get(0) == Some("z [sigma_A]") || head.get(0) == Some("r [sigma_A]"),
                 "{head:?}"
             );
             let mut rows = 0;

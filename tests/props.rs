@@ -241,7 +241,7 @@ fn valid_dump() -> (String, Scene) {
     )
     .unwrap();
     let mut f = engine::init::initial_state(&s);
-    let mut w = DumpWriter::new(Vec::new());
+    let mut w = DumpWriter::new(Vec::new(), &s);
     for k in 0..3 {
         f.t = k as f64 * 0.5;
         w.write_frame(k as u64 * 100, &f, &DumpBox::for_scene(&s, &f))

@@ -129,7 +129,9 @@ fn est(v: &Value) -> Option<Estimate> {
     ))
 }
 
-/// Data rows of a CSV that may start with `#` comment lines: (header, rows).
+/// Data rows of a CSV: (header, rows), each column named by its key without the unit
+/// (`z [sigma_A]` → `z`). Files written before the units moved into the header (bare
+/// names after `#` comment lines, `reference/`) read alike; `NaN` marks undefined bins.
 fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), LoadError> {
     let text = std::fs::read_to_string(path).map_err(|e| bad(path, e.to_string()))?;
     let mut lines = text
@@ -137,7 +139,10 @@ fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), LoadError> {
         .enumerate()
         .filter(|(_, l)| !l.starts_with('#') && !l.trim().is_empty());
     let header: Vec<String> = match lines.next() {
-        Some((_, h)) => h.split(',').map(|s| s.trim().to_string()).collect(),
+        Some((_, h)) => h
+            .split(',')
+            .map(|s| crate::observe::output::column_key(s).to_string())
+            .collect(),
         None => return Err(bad(path, "no header line")),
     };
     let mut rows = Vec::new();

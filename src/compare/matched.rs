@@ -130,7 +130,10 @@ pub fn replica_bins(replicas: &[RunData], name: &str, temperature: bool) -> Vec<
             } else {
                 &p.density[i]
             };
-            Some(p.z.iter().zip(v).map(|(z, e)| (key(*z), e.value)).collect())
+            // An undefined T (NaN: too few samples) enters as the 0 ± 0 it was written
+            // as before, so that the correlations stay what they were.
+            let val = |e: &Estimate| if e.value.is_finite() { e.value } else { 0.0 };
+            Some(p.z.iter().zip(v).map(|(z, e)| (key(*z), val(e))).collect())
         })
         .collect()
 }

@@ -72,15 +72,22 @@ pub fn fmt_g9(v: f64) -> String {
 /// Streams frames in LAMMPS dump text format.
 pub struct DumpWriter<W: Write> {
     w: W,
+    /// Radius of each species, for the `radius` column (OVITO sizes disks by it).
+    radii: Vec<f64>,
 }
 
 impl<W: Write> DumpWriter<W> {
-    pub fn new(w: W) -> DumpWriter<W> {
-        DumpWriter { w }
+    pub fn new(w: W, scene: &Scene) -> DumpWriter<W> {
+        DumpWriter {
+            w,
+            radii: scene.species.iter().map(|s| 0.5 * s.diameter).collect(),
+        }
     }
 
-    /// One frame: `ITEM: TIME` (as `dump_modify time yes` writes it), TIMESTEP, NUMBER
-    /// OF ATOMS, BOX BOUNDS, then `id type x y vx vy` with 1-based ids and types.
+    /// One frame: `ITEM: TIME` (simulated time, as `dump_modify time yes` writes it),
+    /// TIMESTEP (`timestep`: the sample index in the EDMD's dumps, see [`dump_meta`]),
+    /// NUMBER OF ATOMS, BOX BOUNDS, then `id type x y vx vy radius` with 1-based ids and
+    /// types (type k = the scene's k-th species).
     pub fn write_frame(&mut self, timestep: u64, f: &Frame, bx: &DumpBox) -> std::io::Result<()> {
         let w = &mut self.w;
         writeln!(w, "ITEM: TIME\n{}", fmt_g9(f.t))?;
@@ -90,17 +97,19 @@ impl<W: Write> DumpWriter<W> {
         for (lo, hi) in [bx.x, bx.y, bx.z] {
             writeln!(w, "{} {}", fmt_g9(lo), fmt_g9(hi))?;
         }
-        writeln!(w, "ITEM: ATOMS id type x y vx vy")?;
+        writeln!(w, "ITEM: ATOMS id type x y vx vy radius")?;
         for k in 0..f.len() {
+            let s = f.species[k] as usize;
             writeln!(
                 w,
-                "{} {} {} {} {} {}",
+                "{} {} {} {} {} {} {}",
                 k + 1,
-                f.species[k] as u32 + 1,
+                s + 1,
                 fmt_g9(f.x[k]),
                 fmt_g9(f.z[k]),
                 fmt_g9(f.vx[k]),
-                fmt_g9(f.vz[k])
+                fmt_g9(f.vz[k]),
+                fmt_g9(self.radii.get(s).copied().unwrap_or(f64::NAN))
             )?;
         }
         Ok(())
@@ -111,9 +120,27 @@ impl<W: Write> DumpWriter<W> {
     }
 }
 
+/// What a dump written by [`DumpWriter`] holds, for `summary.json`: the dump format has
+/// no place for comments, and LAMMPS-format readers refuse unknown text in its items.
+pub fn dump_meta(scene: &Scene, file: &str, every: usize) -> serde_json::Value {
+    let types: serde_json::Map<String, serde_json::Value> = scene
+        .species
+        .iter()
+        .enumerate()
+        .map(|(k, s)| ((k + 1).to_string(), serde_json::json!(s.name)))
+        .collect();
+    serde_json::json!({
+        "file": file,
+        "every": every,
+        "timestep": format!("TIMESTEP = sample index k (every {every}-th sample written); ITEM: TIME = simulated time t, in the scene's time unit"),
+        "columns": "id type x y vx vy radius: x horizontal, y = height z of the scene, radius = d/2 of the disk's species [sigma_A]",
+        "types": types,
+    })
+}
+
 /// Write frames to `path` atomically; timestep = frame index.
 pub fn write_dump(path: &Path, frames: &[Frame], scene: &Scene) -> Result<(), OutputError> {
-    let mut dw = DumpWriter::new(Vec::new());
+    let mut dw = DumpWriter::new(Vec::new(), scene);
     for (k, f) in frames.iter().enumerate() {
         dw.write_frame(k as u64, f, &DumpBox::for_scene(scene, f))
             .map_err(|e| OutputError::io(path, e))?;
@@ -662,7 +689,7 @@ mod tests {
         write_dump(&path, &frames, &scene).unwrap();
         let text = std::fs::read_to_string(&path).unwrap();
         assert!(text.starts_with("ITEM: TIME\n1e-7\nITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n36\nITEM: BOX BOUNDS pp fm pp\n0 20\n-0.1 "));
-        assert!(text.contains("ITEM: ATOMS id type x y vx vy\n1 1 "));
+        assert!(text.contains("ITEM: ATOMS id type x y vx vy radius\n1 1 "));
         let d = parse_dump(&path, &opts()).unwrap();
         assert_eq!(d.timesteps, vec![0, 1, 2]);
         for (a, b) in frames.iter().zip(&d.frames) {
@@ -674,6 +701,40 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn size_mixture_dump_carries_per_disk_radius() {
+        let mut scene = floor_scene(6, 4);
+        scene.species[1].diameter = 2.5;
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let f = frame_with(&scene, 1.0, &mut rng, |_, r| r.gen::<f64>() * 5.0);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("mix.dump");
+        write_dump(&path, std::slice::from_ref(&f), &scene).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let mut lines = text.lines().skip_while(|l| !l.starts_with("ITEM: ATOMS"));
+        let head: Vec<&str> = lines.next().unwrap().split_whitespace().skip(2).collect();
+        let (ty, rad) = (
+            head.iter().position(|&c| c == "type").unwrap(),
+            head.iter().position(|&c| c == "radius").unwrap(),
+        );
+        let mut seen = std::collections::BTreeSet::new();
+        for (k, l) in lines.enumerate() {
+            let v: Vec<&str> = l.split_whitespace().collect();
+            let want = 0.5 * scene.species[f.species[k] as usize].diameter;
+            assert_eq!(v[ty], (f.species[k] + 1).to_string());
+            assert_eq!(v[rad].parse::<f64>().unwrap(), want, "{l}");
+            seen.insert(v[rad].to_string());
+        }
+        assert_eq!(seen.len(), 2, "both sizes appear: {seen:?}");
+        // Still read by the parser (extra columns are fine).
+        assert_eq!(
+            parse_dump(&path, &opts()).unwrap().frames[0].species,
+            f.species
+        );
+        let m = dump_meta(&scene, "mix.dump", 1);
+        assert_eq!(m["types"]["2"], scene.species[1].name.as_str());
     }
 
     #[test]

@@ -11,9 +11,36 @@ use serde::Serialize;
 use std::io::Write;
 use std::path::Path;
 
-/// First line of every profile CSV: units and the temperature definition.
-pub const PROFILE_HEADER_COMMENT: &str = "# z [sigma_A]; n [1/sigma_A^2]; \
-T [m_A (A omega)^2] = m<|v-u|^2>/2, u = mean velocity of the species in the bin over the whole run";
+/// Units of the profile columns, appended to their names (`z [sigma_A]`) so that the
+/// file stays one header line and numbers, which plain CSV readers load as they are.
+pub const Z_UNIT: &str = "sigma_A";
+pub const N_UNIT: &str = "1/sigma_A^2";
+pub const T_UNIT: &str = "m_A (A omega)^2";
+
+/// What `profiles.csv` and `gr.csv` hold, for `summary.json` (the CSVs carry no comments).
+pub fn csv_meta() -> serde_json::Value {
+    serde_json::json!({
+        "profiles.csv": {
+            "columns": "z = bin centre; n_S = number density of species S; T_S = m<|v-u|^2>/2, u = mean velocity of S in the bin over the whole run; T_S_over_T_A = T_S/T_A (first species A); *_err = standard error; units in brackets after each name",
+            "empty_bins": "T_S and T_S_err are NaN where S has fewer than 2 samples in the bin (with one, v - u is 0 by construction); a ratio is NaN where either temperature is; n_S = 0 there is a measured zero",
+            "units": { "z": Z_UNIT, "n": N_UNIT, "T": T_UNIT, "ratio": "1" },
+        },
+        "gr.csv": {
+            "columns": "r = bin centre [sigma_A]; g_S_U = pair correlation of species S and U (dimensionless), 0 in bins no pair reached",
+        },
+    })
+}
+
+/// A column name without its ` [unit]` suffix: `n_A [1/sigma_A^2]` → `n_A`. Readers look
+/// columns up by this key, so files written before the units moved into the names
+/// (bare names after `#` comment lines) read alike.
+pub fn column_key(name: &str) -> &str {
+    let n = name.trim();
+    match n.find(" [") {
+        Some(i) if n.ends_with(']') => &n[..i],
+        _ => n,
+    }
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
@@ -73,17 +100,8 @@ pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), OutputErro
     atomic_write(path, &s)
 }
 
-fn csv_bytes(
-    path: &Path,
-    comment: Option<&str>,
-    rows: Vec<Vec<String>>,
-) -> Result<Vec<u8>, OutputError> {
-    let mut out = Vec::new();
-    if let Some(c) = comment {
-        out.extend_from_slice(c.as_bytes());
-        out.push(b'\n');
-    }
-    let mut w = csv::Writer::from_writer(out);
+fn csv_bytes(path: &Path, rows: Vec<Vec<String>>) -> Result<Vec<u8>, OutputError> {
+    let mut w = csv::Writer::from_writer(Vec::new());
     for r in rows {
         w.write_record(&r).map_err(|e| OutputError::Invalid {
             path: path.display().to_string(),
@@ -96,22 +114,14 @@ fn csv_bytes(
     })
 }
 
-/// Profiles, one row per bin (z = bin centre): `z,n_A,n_A_err,T_A,T_A_err,n_B,…`,
-/// then `T_B_over_T_A,T_B_over_T_A_err,…` for every species after the first.
+/// Profiles, one row per bin (z = bin centre):
+/// `z [sigma_A],n_A [1/sigma_A^2],n_A_err [1/sigma_A^2],T_A [m_A (A omega)^2],T_A_err …`,
+/// then `T_B_over_T_A,T_B_over_T_A_err` for every species after the first. Temperatures
+/// undefined for want of samples are written `NaN` (see [`csv_meta`]).
 pub fn write_profiles_csv(
     path: &Path,
     obs: &Observables,
     scene: &Scene,
-) -> Result<(), OutputError> {
-    write_profiles_csv_with(path, obs, scene, None)
-}
-
-/// [`write_profiles_csv`] with a first comment line, e.g. the run's provenance.
-pub fn write_profiles_csv_with(
-    path: &Path,
-    obs: &Observables,
-    scene: &Scene,
-    first_comment: Option<&str>,
 ) -> Result<(), OutputError> {
     let names: Vec<&str> = scene.species.iter().map(|s| s.name.as_str()).collect();
     if names != obs.species.iter().map(|s| s.as_str()).collect::<Vec<_>>() {
@@ -123,52 +133,45 @@ pub fn write_profiles_csv_with(
             ),
         });
     }
-    let mut header = vec!["z".to_string()];
+    let mut header = vec![format!("z [{Z_UNIT}]")];
     for n in &names {
-        for q in ["n", "T"] {
-            header.push(format!("{q}_{n}"));
-            header.push(format!("{q}_{n}_err"));
+        for (q, u) in [("n", N_UNIT), ("T", T_UNIT)] {
+            header.push(format!("{q}_{n} [{u}]"));
+            header.push(format!("{q}_{n}_err [{u}]"));
         }
     }
     for n in names.iter().skip(1) {
         header.push(format!("T_{n}_over_T_{}", names[0]));
         header.push(format!("T_{n}_over_T_{}_err", names[0]));
     }
+    // The observables keep 0 ± 0 there (JSON has no NaN); the file says "undefined".
+    let defined = |s: usize, b: usize| obs.samples.get(s).and_then(|c| c.get(b)) >= Some(&2);
+    let pair = |e: &crate::observe::stats::Estimate, ok: bool| -> [String; 2] {
+        if ok {
+            [e.value.to_string(), e.stderr.to_string()]
+        } else {
+            ["NaN".into(), "NaN".into()]
+        }
+    };
     let mut rows = vec![header];
     for (b, z) in obs.z.iter().enumerate() {
         let mut r = vec![z.to_string()];
         for s in 0..names.len() {
-            for e in [obs.density[s][b], obs.temperature[s][b]] {
-                r.push(e.value.to_string());
-                r.push(e.stderr.to_string());
-            }
+            r.extend(pair(&obs.density[s][b], true));
+            r.extend(pair(&obs.temperature[s][b], defined(s, b)));
         }
-        for col in &obs.temperature_ratio {
-            r.push(col[b].value.to_string());
-            r.push(col[b].stderr.to_string());
+        for (k, col) in obs.temperature_ratio.iter().enumerate() {
+            r.extend(pair(&col[b], defined(0, b) && defined(k + 1, b)));
         }
         rows.push(r);
     }
-    let comment = match first_comment {
-        Some(c) => format!("{c}\n{PROFILE_HEADER_COMMENT}"),
-        None => PROFILE_HEADER_COMMENT.to_string(),
-    };
-    atomic_write(path, &csv_bytes(path, Some(&comment), rows)?)
+    atomic_write(path, &csv_bytes(path, rows)?)
 }
 
-/// g(r): `r,g_A_A,g_A_B,g_B_B,…` with r the bin centre.
+/// g(r): `r [sigma_A],g_A_A,g_A_B,g_B_B,…` with r the bin centre.
 pub fn write_gr_csv(path: &Path, gr: &Gr) -> Result<(), OutputError> {
-    write_gr_csv_with(path, gr, None)
-}
-
-/// [`write_gr_csv`] with a first comment line, e.g. the run's provenance.
-pub fn write_gr_csv_with(
-    path: &Path,
-    gr: &Gr,
-    first_comment: Option<&str>,
-) -> Result<(), OutputError> {
     let name = |i: usize| gr.species.get(i).cloned().unwrap_or_else(|| i.to_string());
-    let mut header = vec!["r".to_string()];
+    let mut header = vec![format!("r [{Z_UNIT}]")];
     header.extend(
         gr.pairs
             .iter()
@@ -183,7 +186,7 @@ pub fn write_gr_csv_with(
         );
         rows.push(row);
     }
-    atomic_write(path, &csv_bytes(path, first_comment, rows)?)
+    atomic_write(path, &csv_bytes(path, rows)?)
 }
 
 #[cfg(test)]
@@ -240,23 +243,39 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("profiles.csv");
         write_profiles_csv(&p, &o, &scene).unwrap();
-        let text = std::fs::read_to_string(&p).unwrap();
-        let mut lines = text.lines();
-        assert_eq!(lines.next().unwrap(), PROFILE_HEADER_COMMENT);
+        // A reader with default options: one header line, then numbers.
+        let mut r = csv::Reader::from_path(&p).unwrap();
+        let head: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
         assert_eq!(
-            lines.next().unwrap(),
-            "z,n_A,n_A_err,T_A,T_A_err,n_B,n_B_err,T_B,T_B_err,T_B_over_T_A,T_B_over_T_A_err"
+            head.join(","),
+            "z [sigma_A],n_A [1/sigma_A^2],n_A_err [1/sigma_A^2],T_A [m_A (A omega)^2],\
+             T_A_err [m_A (A omega)^2],n_B [1/sigma_A^2],n_B_err [1/sigma_A^2],\
+             T_B [m_A (A omega)^2],T_B_err [m_A (A omega)^2],T_B_over_T_A,T_B_over_T_A_err"
         );
-        let rows: Vec<Vec<f64>> = lines
-            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        let keys: Vec<&str> = head.iter().map(|h| column_key(h)).collect();
+        assert_eq!(keys[..4], ["z", "n_A", "n_A_err", "T_A"]);
+        let rows: Vec<Vec<f64>> = r
+            .records()
+            .map(|l| l.unwrap().iter().map(|v| v.parse().unwrap()).collect())
             .collect();
         assert_eq!(rows.len(), o.n_bins());
         for (b, r) in rows.iter().enumerate() {
             assert_eq!(r.len(), 11);
-            assert!(r.iter().all(|v| v.is_finite()));
             assert_eq!(r[0], o.z[b]);
             assert_eq!(r[5], o.density[1][b].value);
-            assert_eq!(r[10], o.temperature_ratio[0][b].stderr);
+            for (s, col) in [(0, 3), (1, 7)] {
+                if o.samples[s][b] >= 2 {
+                    assert_eq!(r[col], o.temperature[s][b].value);
+                } else {
+                    assert!(r[col].is_nan() && r[col + 1].is_nan(), "bin {b}: {r:?}");
+                }
+            }
+            let both = o.samples[0][b] >= 2 && o.samples[1][b] >= 2;
+            assert_eq!(r[9].is_nan(), !both, "bin {b}");
+            if both {
+                assert_eq!(r[10], o.temperature_ratio[0][b].stderr);
+            }
+            assert!(r[1].is_finite() && r[2].is_finite());
         }
         // Density integral recovered from the file.
         let n_a: f64 = rows.iter().map(|r| r[1] * 0.5 * 20.0).sum();
@@ -271,6 +290,27 @@ mod tests {
     }
 
     #[test]
+    fn empty_bins_are_nan_not_zero() {
+        let (mut o, scene) = observables();
+        // Make the top bin empty for B and a one-sample bin for A.
+        let top = o.n_bins() - 1;
+        o.samples[1][top] = 0;
+        o.samples[0][top] = 1;
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("profiles.csv");
+        write_profiles_csv(&p, &o, &scene).unwrap();
+        let mut r = csv::Reader::from_path(&p).unwrap();
+        let last = r.records().last().unwrap().unwrap();
+        let v: Vec<f64> = last.iter().map(|x| x.parse().unwrap()).collect();
+        assert!(v[3].is_nan() && v[4].is_nan() && v[7].is_nan() && v[8].is_nan());
+        assert!(v[9].is_nan() && v[10].is_nan());
+        assert_eq!(v[1], o.density[0][top].value);
+        assert_eq!(column_key("T_B_err [m_A (A omega)^2]"), "T_B_err");
+        assert_eq!(column_key("T_B_over_T_A"), "T_B_over_T_A");
+        assert_eq!(column_key(" z "), "z");
+    }
+
+    #[test]
     fn gr_csv_and_json() {
         let (o, _) = observables();
         let dir = tempfile::tempdir().unwrap();
@@ -278,7 +318,7 @@ mod tests {
         write_gr_csv(&p, o.gr()).unwrap();
         let text = std::fs::read_to_string(&p).unwrap();
         let mut lines = text.lines();
-        assert_eq!(lines.next().unwrap(), "r,g_A_A,g_A_B,g_B_B");
+        assert_eq!(lines.next().unwrap(), "r [sigma_A],g_A_A,g_A_B,g_B_B");
         assert_eq!(lines.count(), o.gr.r.len());
         let j = dir.path().join("obs.json");
         write_json(&j, &o).unwrap();

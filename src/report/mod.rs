@@ -6,7 +6,7 @@
 pub mod compare;
 pub mod svg;
 
-use crate::observe::output::{write_gr_csv_with, write_json, write_profiles_csv_with, OutputError};
+use crate::observe::output::{write_gr_csv, write_json, write_profiles_csv, OutputError};
 use crate::observe::profiles::Observables;
 use crate::observe::stats::Estimate;
 use crate::scene::Scene;
@@ -66,7 +66,10 @@ pub fn summary(scene: &Scene, obs: &Observables, info: &EngineInfo) -> Value {
         "nutcracker_version": crate::VERSION,
         "engine": info.engine,
         "engine_version": info.engine_version,
-        "scene": { "name": scene.name, "hash": scene.hash, "seed": scene.init.seed },
+        "scene": {
+            "name": scene.name, "hash": scene.hash, "seed": scene.init.seed,
+            "sets": scene.sets,
+        },
         "floor": floor,
         "gravity": scene.gravity,
         "species": species,
@@ -80,6 +83,7 @@ pub fn summary(scene: &Scene, obs: &Observables, info: &EngineInfo) -> Value {
         "stationarity": stationarity,
         "stationary": stationary,
         "error_method": ERROR_METHOD,
+        "files": crate::observe::output::csv_meta(),
     });
     let m = v.as_object_mut().expect("object");
     if !info.extra.contains_key("replicas") {
@@ -94,29 +98,6 @@ pub fn summary(scene: &Scene, obs: &Observables, info: &EngineInfo) -> Value {
     v
 }
 
-/// One comment line naming where a CSV's numbers come from, the same fields as the
-/// summary's: version, scene name, hash and seed, engine and its version, deck
-/// parameters (DEM runs). CSV readers should skip lines starting with `#`.
-pub fn provenance(scene: &Scene, info: &EngineInfo) -> String {
-    let deck = info
-        .extra
-        .get("deck")
-        .map_or_else(|| "none".to_string(), |d| d.to_string());
-    let line = format!(
-        "# provenance: nutcracker {}; scene {} hash {} seed {}; engine {} ({}); deck {deck}",
-        crate::VERSION,
-        scene.name,
-        scene.hash,
-        scene.init.seed,
-        info.engine,
-        info.engine_version
-    );
-    // A comment must stay one line whatever a name holds.
-    line.chars()
-        .map(|c| if c.is_control() { ' ' } else { c })
-        .collect()
-}
-
 /// Write a run's outputs into `dir` (created if needed).
 pub fn write_run(
     dir: &Path,
@@ -125,9 +106,8 @@ pub fn write_run(
     info: &EngineInfo,
 ) -> Result<Value, OutputError> {
     std::fs::create_dir_all(dir).map_err(|e| OutputError::io(dir, e))?;
-    let prov = provenance(scene, info);
-    write_profiles_csv_with(&dir.join("profiles.csv"), obs, scene, Some(&prov))?;
-    write_gr_csv_with(&dir.join("gr.csv"), obs.gr(), Some(&prov))?;
+    write_profiles_csv(&dir.join("profiles.csv"), obs, scene)?;
+    write_gr_csv(&dir.join("gr.csv"), obs.gr())?;
     let s = summary(scene, obs, info);
     write_json(&dir.join("summary.json"), &s)?;
     Ok(s)

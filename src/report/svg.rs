@@ -220,8 +220,11 @@ pub fn line_plot(
     let clip = format!("c{:x}", crate::scene::fnv1a(title.as_bytes()));
     let mut s = frame.open(title, (xlabel, ylabel), &xt, &yt, &clip);
     for se in series {
+        // NaN marks an undefined bin (e.g. T where a species has no samples): left out,
+        // never drawn as 0.
         let idx: Vec<usize> = (0..se.x.len())
             .filter(|&i| se.x[i].is_finite() && se.y[i].is_finite())
+            .filter(|&i| se.err.get(i).is_none_or(|e| e.is_finite()))
             .collect();
         if !se.err.is_empty() {
             let mut poly = String::new();

@@ -368,16 +368,19 @@ pub struct Profiles {
 
 pub fn read_profiles(path: &Path) -> Result<Profiles, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    // `#` lines: files written before the units moved into the header (`reference/`).
     let body: String = text
         .lines()
         .filter(|l| !l.starts_with('#'))
         .collect::<Vec<_>>()
         .join("\n");
     let mut r = csv::Reader::from_reader(body.as_bytes());
-    let head = r
+    let head: Vec<String> = r
         .headers()
         .map_err(|e| format!("{}: {e}", path.display()))?
-        .clone();
+        .iter()
+        .map(|h| crate::observe::output::column_key(h).to_string())
+        .collect();
     let col = |name: &str| head.iter().position(|h| h == name);
     let species: Vec<String> = head
         .iter()
@@ -564,6 +567,8 @@ fn profile_check(
                         .filter(|(z, _)| **z >= *from && **z <= *to)
                         .map(|(_, e)| *e)
                         .collect();
+                // Bins without a defined ratio (NaN: too few samples) have no say.
+                let sel: Vec<Estimate> = sel.into_iter().filter(|e| e.value.is_finite()).collect();
                 let mean = sel.iter().map(|e| e.value).sum::<f64>() / sel.len() as f64;
                 let rel = Estimate::new(
                     s.value * (to - from) / mean,

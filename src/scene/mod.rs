@@ -161,6 +161,9 @@ pub struct Scene {
     /// The raw scene after overrides, for provenance.
     #[serde(skip)]
     pub raw: RawScene,
+    /// The `--set` overrides that made this scene from its file, in the order applied
+    /// (for provenance: the hash says whether two scenes differ, these say how).
+    pub sets: Vec<String>,
 }
 
 impl Scene {
@@ -185,7 +188,9 @@ impl Scene {
             file: self.name.clone(),
             msg: e.to_string(),
         })?;
-        Self::from_str(&text, &self.name, sets)
+        let mut s = Self::from_str(&text, &self.name, sets)?;
+        s.sets = self.sets.iter().chain(sets).cloned().collect();
+        Ok(s)
     }
 
     /// Load a scene file with `--set` overrides (each `KEY=VALUE`).
@@ -214,7 +219,9 @@ impl Scene {
                 set_paths.push((s.as_str(), c));
             }
         }
-        Self::from_value(value, file).map_err(|e| blame_set(e, &set_paths))
+        let mut scene = Self::from_value(value, file).map_err(|e| blame_set(e, &set_paths))?;
+        scene.sets = sets.to_vec();
+        Ok(scene)
     }
 
     /// [`Scene::from_str`]; every error message is one line, whatever the input held.
@@ -827,6 +834,7 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
         compare,
         hash,
         raw,
+        sets: Vec::new(),
     })
 }
 
