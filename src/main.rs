@@ -2,46 +2,130 @@
 //! code 2; the library never panics on bad input.
 
 use anyhow::{Context, Result};
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand, ValueEnum};
 use nutcracker::engine::{QueueKind, SimOptions};
 use nutcracker::engines::{self, Engine, GenOptions};
 use nutcracker::run::{self, Which};
 use nutcracker::scene::Scene;
 use std::path::PathBuf;
 
+/// `--version`: which commit, and for which CPU (a `target-cpu=native` build may not
+/// run on an older one), from build.rs.
+const LONG_VERSION: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (commit ",
+    env!("NUTCRACKER_GIT_COMMIT"),
+    ", ",
+    env!("NUTCRACKER_TARGET"),
+    ", target-cpu ",
+    env!("NUTCRACKER_TARGET_CPU"),
+    ")"
+);
+
+const EXAMPLES: &str = "\
+Examples:
+  nutcracker run reference/scenes/fig1b.toml --out runs/fig1b
+  nutcracker run reference/scenes/fig1b.toml --engine lammps --set dem.kn=1e5 --out runs/lmp
+  nutcracker compare reference/scenes/fig1b.toml --out cmp/fig1b
+  nutcracker reproduce --quick --out repro
+  nutcracker completions bash > ~/.local/share/bash-completion/completions/nutcracker";
+
 #[derive(Parser)]
 #[command(
     name = "nutcracker",
-    version,
-    about = "Inelastic hard disks vs LAMMPS and LIGGGHTS: segregation in vibrated granular mixtures"
+    version = LONG_VERSION,
+    about = "Inelastic hard disks vs LAMMPS and LIGGGHTS: segregation in vibrated granular mixtures",
+    after_help = EXAMPLES
 )]
-struct Cli {
+pub(crate) struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
+}
+
+/// Engines that can run a scene.
+#[derive(Clone, Copy, ValueEnum)]
+enum EngineArg {
+    /// The event-driven hard-disk simulator (this program)
+    Edmd,
+    /// LAMMPS (`lmp` on PATH)
+    #[value(alias = "lmp")]
+    Lammps,
+    /// LIGGGHTS (`liggghts` on PATH)
+    Liggghts,
+}
+
+/// DEM engines that have decks.
+#[derive(Clone, Copy, ValueEnum)]
+enum DemArg {
+    /// LAMMPS (`lmp` on PATH)
+    #[value(alias = "lmp")]
+    Lammps,
+    /// LIGGGHTS (`liggghts` on PATH)
+    Liggghts,
+}
+
+/// DEM engines of a cost study.
+#[derive(Clone, Copy, ValueEnum)]
+enum CostEngineArg {
+    /// LAMMPS (`lmp` on PATH)
+    #[value(alias = "lmp")]
+    Lammps,
+    /// LIGGGHTS (`liggghts` on PATH)
+    Liggghts,
+    /// No DEM engine: the EDMD only
+    None,
+}
+
+/// Event queues of the EDMD (results are the same; speed differs).
+#[derive(Clone, Copy, ValueEnum)]
+enum QueueArg {
+    /// Tournament tree
+    Tree,
+    /// Binary heap
+    Heap,
+}
+
+/// The name clap shows for a value, which the library's parsers take too.
+fn value_name<T: ValueEnum>(v: &T) -> String {
+    v.to_possible_value()
+        .map(|p| p.get_name().to_string())
+        .unwrap_or_default()
 }
 
 #[derive(Subcommand)]
 enum Cmd {
     /// Run a scene with the event-driven simulator or a DEM engine and write its observables.
+    #[command(after_help = "\
+Writes OUT/summary.json (values, errors, provenance, the --set overrides), OUT/profiles.csv,
+OUT/gr.csv, and OUT/dump.lammpstrj with --dump.
+
+Examples:
+  nutcracker run reference/scenes/fig1b.toml --out runs/fig1b
+  nutcracker run reference/scenes/fig1b.toml --set species.B.restitution=0.6 --replicas 8 --out runs/b06
+  nutcracker run reference/scenes/fig1b.toml --engine lammps --mpi 4 --out runs/lmp")]
     Run {
+        /// Scene file (TOML), e.g. reference/scenes/fig1b.toml
         scene: PathBuf,
-        #[arg(long, short)]
+        /// Output directory (created if needed)
+        #[arg(long, short, value_name = "DIR")]
         out: PathBuf,
         /// Override a scene key by its dotted path, e.g. --set species.B.restitution=0.6
+        /// (repeatable; applied in order)
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
-        /// edmd (default), lammps or liggghts
-        #[arg(long, default_value = "edmd")]
-        engine: String,
-        /// Write every EVERY-th sample to DIR/dump.lammpstrj (LAMMPS dump format, for OVITO)
+        /// Engine that runs the scene
+        #[arg(long, value_enum, default_value_t = EngineArg::Edmd)]
+        engine: EngineArg,
+        /// Write every EVERY-th sample to OUT/dump.lammpstrj (LAMMPS dump format, for
+        /// OVITO); 0 = no dump
         #[arg(long, value_name = "EVERY", default_value_t = 0)]
         dump: usize,
-        /// Check all invariants every N events and fail on a violation
+        /// Check all invariants every N events and fail on a violation; 0 = never
         #[arg(long, value_name = "N", default_value_t = 0)]
         check: u64,
-        /// Event queue: tree (default) or heap
-        #[arg(long, default_value = "tree")]
-        queue: String,
+        /// Event queue of the EDMD
+        #[arg(long, value_enum, default_value_t = QueueArg::Tree)]
+        queue: QueueArg,
         /// Generate a DEM deck even if it cannot resolve the floor or the contacts
         #[arg(long)]
         force: bool,
@@ -59,18 +143,21 @@ enum Cmd {
         /// the replicas (Student t, K − 1 degrees of freedom)
         #[arg(long, value_name = "K", default_value_t = 1)]
         replicas: usize,
-        /// Replicas run at once (0 = one per core, divided by --mpi)
+        /// Replicas run at once; 0 = one per core, divided by --mpi
         #[arg(long, value_name = "N", default_value_t = 0)]
         jobs: usize,
     },
     /// Measure the comparison's false-alarm rate and its power: run `compare` over many
     /// seeds, as it is and with errors injected into the DEM runs (restitution, mass of
     /// the second species, floor amplitude); writes calibration.json, power.csv, power.svg.
+    #[command(after_help = "\
+Example:
+  nutcracker calibrate reference/scenes/calib-small.toml --seeds 20 --out calib")]
     Calibrate {
         /// Scene file with a [compare] section naming a DEM engine
         scene: PathBuf,
         /// Output directory (trials under OUT/trials, reused when complete)
-        #[arg(long, short)]
+        #[arg(long, short, value_name = "DIR")]
         out: PathBuf,
         /// Seeds per setting
         #[arg(long, default_value_t = 20)]
@@ -79,10 +166,10 @@ enum Cmd {
         #[arg(long = "seeds-for", value_name = "ID=N")]
         seeds_for: Vec<String>,
         /// Comma-separated setting ids (none, restitution-0.02, mass_B-0.1, …); default all
-        #[arg(long, value_delimiter = ',')]
+        #[arg(long, value_delimiter = ',', value_name = "IDS")]
         only: Vec<String>,
-        /// Comparisons at once (0 = one per core)
-        #[arg(long, default_value_t = 0)]
+        /// Comparisons at once; 0 = one per core
+        #[arg(long, value_name = "N", default_value_t = 0)]
         jobs: usize,
         /// Kill a DEM engine that runs longer than this many seconds
         #[arg(long, value_name = "SECONDS", default_value_t = 3600.0)]
@@ -92,14 +179,18 @@ enum Cmd {
         quiet: bool,
     },
     /// Benchmark the event loop (collisions/s, bytes per disk) and write a CSV.
+    #[command(after_help = "\
+Example:
+  nutcracker bench --only fig1b --reps 5 --out bench.csv")]
     Bench {
-        #[arg(long, short, default_value = "bench.csv")]
+        /// CSV file to write
+        #[arg(long, short, value_name = "FILE", default_value = "bench.csv")]
         out: PathBuf,
         /// Largest N of the periodic elastic cases
-        #[arg(long, default_value_t = 1_000_000)]
+        #[arg(long, value_name = "N", default_value_t = 1_000_000)]
         max_n: usize,
         /// Repetitions per point (the median is reported)
-        #[arg(long, default_value_t = 3)]
+        #[arg(long, value_name = "N", default_value_t = 3)]
         reps: usize,
         /// Only the cases whose label (`fig1b`, `elastic-periodic-0.7/1000000`, `…/heap`)
         /// contains this text; the CSV then holds only them
@@ -108,70 +199,107 @@ enum Cmd {
     },
     /// Run the EDMD, LAMMPS and LIGGGHTS on one scene, compare them and write a report.
     /// Exit code 0: all agree; 1: a discrepancy; 2: an error.
+    #[command(after_help = "\
+Writes OUT/report.html, OUT/report.md, OUT/comparison.json, OUT/comparison-profiles.csv,
+and each engine's run under OUT/runs/.
+
+Examples:
+  nutcracker compare reference/scenes/fig1b.toml --out cmp/fig1b
+  nutcracker compare reference/scenes/fig1b.toml --engines edmd,lammps --tolerance 4 --out cmp/lmp")]
     Compare {
+        /// Scene file (TOML), usually with a [compare] section
         scene: PathBuf,
+        /// Override a scene key by its dotted path (repeatable; applied in order)
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
         /// Comma-separated engines (default: the scene's compare.engines, else all three)
-        #[arg(long, value_delimiter = ',')]
-        engines: Option<Vec<String>>,
-        #[arg(long, short)]
+        #[arg(long, value_enum, value_delimiter = ',')]
+        engines: Option<Vec<EngineArg>>,
+        /// Output directory (created if needed)
+        #[arg(long, short, value_name = "DIR")]
         out: PathBuf,
         /// Rerun engines even when a complete run of the same scene hash exists in OUT
         #[arg(long)]
         fresh: bool,
         /// Discrepancy threshold in standard errors (default: compare.tolerance, else 3)
-        #[arg(long)]
+        #[arg(long, value_name = "SIGMAS")]
         tolerance: Option<f64>,
         /// Runs at once (default: the number of cores)
-        #[arg(long)]
+        #[arg(long, value_name = "N")]
         jobs: Option<usize>,
         /// Print comparison.json on stdout
         #[arg(long)]
         json: bool,
+        /// Generate DEM decks even if they cannot resolve the floor or the contacts
         #[arg(long)]
         force: bool,
+        /// No progress, no summary on stdout
         #[arg(long, short)]
         quiet: bool,
     },
     /// What accuracy costs in time: EDMD errors vs sampling, DEM distance vs kn and dt,
     /// the frontier, a recommended (kn, dt) and the speed headline; writes OUT/cost.html.
+    #[command(after_help = "\
+Writes OUT/cost.html, OUT/cost.md, OUT/cost.json, OUT/cost.csv, and the runs under OUT/runs/.
+
+Example:
+  nutcracker cost reference/scenes/fig1b.toml --budget 600 --accuracy 0.01 --out cost/fig1b")]
     Cost(CostArgs),
     /// Long strict run of the event loop (not for CI): N collisions on a collapse-prone
     /// scene, checking all invariants every K events; reports overlaps and stalls.
+    #[command(after_help = "\
+Example:
+  nutcracker soak --collisions 100000000 --json soak.json")]
     Soak {
         /// Scene (default: reference/scenes/stress-collapse.toml)
         scene: Option<PathBuf>,
-        #[arg(long, default_value_t = 1_000_000_000)]
+        /// Collisions to run before stopping
+        #[arg(long, value_name = "N", default_value_t = 1_000_000_000)]
         collisions: u64,
         /// Strict invariant check every this many events
         #[arg(long, value_name = "K", default_value_t = 10_000_000)]
         check_every: u64,
         /// Also write the report as JSON here
-        #[arg(long)]
+        #[arg(long, value_name = "FILE")]
         json: Option<PathBuf>,
     },
     /// Write the equivalent LAMMPS or LIGGGHTS deck of a scene.
+    #[command(after_help = "\
+Example:
+  nutcracker gen lammps reference/scenes/fig1b.toml --set dem.kn=1e5 -o decks/fig1b")]
     Gen {
-        /// lammps or liggghts
-        engine: String,
+        /// DEM engine whose input deck to write
+        #[arg(value_enum)]
+        engine: DemArg,
+        /// Scene file (TOML)
         scene: PathBuf,
+        /// Override a scene key by its dotted path (repeatable; applied in order)
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
-        #[arg(short = 'o', long)]
+        /// Directory for the deck (in.*, data files)
+        #[arg(short = 'o', long, value_name = "DIR")]
         out: PathBuf,
+        /// Write the deck even if it cannot resolve the floor or the contacts
         #[arg(long)]
         force: bool,
     },
     /// Run a grid of scenes (resumable; in parallel, or as a Slurm job array).
+    #[command(after_help = "\
+Writes OUT/sweep.json (the points), OUT/points/<id>/ (one run each) and OUT/points.csv.
+
+Examples:
+  nutcracker sweep reference/sweeps/fig4-delta.toml --out sw/fig4
+  nutcracker sweep reference/sweeps/fig4-delta.toml --slurm --out sw/fig4 && sbatch sw/fig4/sweep.slurm")]
     Sweep {
+        /// Sweep file (TOML): a scene and the keys to vary
         sweep: PathBuf,
-        #[arg(long, short)]
+        /// Output directory (created if needed; a rerun resumes it)
+        #[arg(long, short, value_name = "DIR")]
         out: PathBuf,
-        /// Points run at once (default: all cores)
-        #[arg(long, short, default_value_t = 0)]
+        /// Points run at once; 0 = one per core
+        #[arg(long, short, value_name = "N", default_value_t = 0)]
         jobs: usize,
-        /// Write DIR/sweep.slurm (a job array, one point per task) instead of running
+        /// Write OUT/sweep.slurm (a job array, one point per task) instead of running
         #[arg(long)]
         slurm: bool,
         /// Run only point I (0-based; what a Slurm array task does)
@@ -183,72 +311,113 @@ enum Cmd {
         /// Override a scene key for every point, after the sweep file's `set`
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
+        /// No progress, no summary on stdout
         #[arg(long, short)]
         quiet: bool,
     },
     /// Merge the points written by Slurm array tasks into DIR/points.csv.
-    Gather { dir: PathBuf },
-    /// Run the paper's claims (reference/paper-claims.toml) and write DIR/report.md.
+    Gather {
+        /// Sweep output directory (the --out of `sweep --slurm`)
+        dir: PathBuf,
+    },
+    /// Run the paper's claims (reference/paper-claims.toml) and judge them: writes
+    /// DIR/report.md, DIR/report.html (with plots), DIR/claims.json, DIR/figures/*.svg,
+    /// and the sweeps behind them under DIR/sweeps/<sweep>--<reading>/.
+    #[command(after_help = "\
+Examples:
+  nutcracker reproduce --quick --out repro          # minutes, baseline reading only
+  nutcracker reproduce --out repro --jobs 8         # the full set (hours)
+  nutcracker reproduce --out repro --report-only    # rejudge what has finished")]
     Reproduce {
-        #[arg(long, short)]
+        /// Output directory (created if needed; a rerun resumes it)
+        #[arg(long, short, value_name = "DIR")]
         out: PathBuf,
         /// Few points' worth of sampling, baseline reading only (minutes, for CI)
         #[arg(long)]
         quick: bool,
-        /// Points run at once (default: all cores)
-        #[arg(long, short, default_value_t = 0)]
+        /// Points run at once; 0 = one per core
+        #[arg(long, short, value_name = "N", default_value_t = 0)]
         jobs: usize,
-        /// The claims file
+        /// The claims file (default: reference/paper-claims.toml)
         #[arg(long, value_name = "FILE")]
         claims: Option<PathBuf>,
         /// Run no new points: judge what has finished and rewrite the report
         #[arg(long)]
         report_only: bool,
+        /// No progress on stderr
         #[arg(long, short)]
         quiet: bool,
+    },
+    /// Print a shell completion script on stdout.
+    #[command(after_help = "\
+Examples:
+  nutcracker completions bash > ~/.local/share/bash-completion/completions/nutcracker
+  nutcracker completions zsh > ~/.zfunc/_nutcracker")]
+    Completions {
+        /// Shell to complete for
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
+    /// Print the man page (roff) on stdout, or write one page per subcommand into DIR.
+    #[command(after_help = "\
+Examples:
+  nutcracker man | man -l -
+  nutcracker man --dir ~/.local/share/man/man1")]
+    Man {
+        /// Write nutcracker.1 and nutcracker-<subcommand>.1 into this directory
+        #[arg(long, value_name = "DIR")]
+        dir: Option<PathBuf>,
     },
 }
 
 #[derive(clap::Args)]
 struct CostArgs {
+    /// Scene file (TOML)
     scene: PathBuf,
-    #[arg(long, short)]
+    /// Output directory (runs are reused from OUT/runs when complete)
+    #[arg(long, short, value_name = "DIR")]
     out: PathBuf,
+    /// Override a scene key by its dotted path (repeatable; applied in order)
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
-    /// Wall seconds the runs may take; longer runs are planned, not run
-    #[arg(long, default_value_t = 1500.0)]
+    /// Wall-clock seconds the runs may take; longer runs are planned, not run
+    #[arg(long, value_name = "SECONDS", default_value_t = 1500.0)]
     budget: f64,
     /// Requested standard error on Z_B/Z_A: recommend (kn, dt) for it
-    #[arg(long)]
+    #[arg(long, value_name = "STDERR")]
     accuracy: Option<f64>,
-    /// Comma-separated DEM engines (default lammps,liggghts; `none` for EDMD only)
-    #[arg(long, value_delimiter = ',')]
-    engines: Option<Vec<String>>,
-    /// EDMD sampling times (prefixes of one run)
-    #[arg(long, value_delimiter = ',')]
+    /// Comma-separated DEM engines (default lammps,liggghts)
+    #[arg(long, value_enum, value_delimiter = ',')]
+    engines: Option<Vec<CostEngineArg>>,
+    /// EDMD sampling times (prefixes of one run), comma-separated
+    #[arg(long, value_delimiter = ',', value_name = "TIMES")]
     samplings: Option<Vec<f64>>,
-    /// DEM stiffnesses
-    #[arg(long, value_delimiter = ',')]
+    /// DEM stiffnesses, comma-separated
+    #[arg(long, value_delimiter = ',', value_name = "KNS")]
     kn: Option<Vec<f64>>,
-    /// DEM steps per contact (at the DEM scene's kn)
-    #[arg(long, value_delimiter = ',')]
+    /// DEM steps per contact (at the DEM scene's kn), comma-separated
+    #[arg(long, value_delimiter = ',', value_name = "STEPS")]
     steps: Option<Vec<f64>>,
-    /// TC model t_c values
-    #[arg(long, value_delimiter = ',')]
+    /// TC model t_c values, comma-separated
+    #[arg(long, value_delimiter = ',', value_name = "TCS")]
     tc: Option<Vec<f64>>,
-    #[arg(long)]
+    /// Sampling time of the TC-model runs (default: a quarter of the scene's
+    /// run.sampling, at least the shortest of --samplings)
+    #[arg(long, value_name = "TIME")]
     tc_sampling: Option<f64>,
-    #[arg(long)]
+    /// Sampling time of the DEM runs (default: run.sampling after compare.dem's overrides)
+    #[arg(long, value_name = "TIME")]
     dem_sampling: Option<f64>,
-    #[arg(long)]
+    /// Warm-up time of the DEM runs (default: run.warmup after compare.dem's overrides)
+    #[arg(long, value_name = "TIME")]
     dem_warmup: Option<f64>,
-    /// Scene multiples for cost vs N (0 = none)
-    #[arg(long, value_delimiter = ',')]
+    /// Scene multiples for cost vs N, comma-separated (0 = none)
+    #[arg(long, value_delimiter = ',', value_name = "KS")]
     sizes: Option<Vec<usize>>,
     /// Rerun even when a complete run of the same scene hash exists in OUT
     #[arg(long)]
     fresh: bool,
+    /// No progress, no summary on stdout
     #[arg(long, short)]
     quiet: bool,
 }
@@ -271,11 +440,8 @@ fn cost(a: CostArgs) -> Result<()> {
     if let Some(e) = a.engines {
         o.engines = e
             .iter()
-            .filter(|e| e.as_str() != "none")
-            .map(|e| {
-                e.parse::<Engine>()
-                    .map_err(|_| anyhow::anyhow!("unknown engine `{e}`"))
-            })
+            .filter(|e| !matches!(e, CostEngineArg::None))
+            .map(|e| value_name(e).parse::<Engine>().map_err(anyhow::Error::msg))
             .collect::<Result<_>>()?;
     }
     if let Some(s) = a.steps {
@@ -297,7 +463,11 @@ fn cost(a: CostArgs) -> Result<()> {
         for r in &c.recommendation {
             println!("{} for accuracy {}: {}", r.engine, r.accuracy, r.gen_args);
         }
-        println!("report: {}", a.out.join("cost.html").display());
+        println!(
+            "report: {} (also cost.md, cost.json, cost.csv; runs in {})",
+            a.out.join("cost.html").display(),
+            a.out.join("runs").display()
+        );
     }
     Ok(())
 }
@@ -353,6 +523,16 @@ fn usage_error(e: clap::Error) -> ! {
 fn real_main(cli: Cli) -> Result<()> {
     match cli.cmd {
         Cmd::Cost(a) => cost(a),
+        Cmd::Completions { shell } => {
+            clap_complete::generate(
+                shell,
+                &mut Cli::command(),
+                "nutcracker",
+                &mut std::io::stdout(),
+            );
+            Ok(())
+        }
+        Cmd::Man { dir } => man(dir),
         Cmd::Compare {
             scene,
             sets,
@@ -367,7 +547,7 @@ fn real_main(cli: Cli) -> Result<()> {
         } => {
             use nutcracker::compare::harness;
             let mut opts = harness::Options {
-                engines,
+                engines: engines.map(|v| v.iter().map(value_name).collect()),
                 tolerance,
                 fresh,
                 progress: !quiet && !json,
@@ -395,7 +575,11 @@ fn real_main(cli: Cli) -> Result<()> {
                 for d in &c.discrepancies {
                     println!("DISCREPANCY [{}] {}: {}", d.kind, d.pair, d.detail);
                 }
-                println!("report: {}", out.join("report.html").display());
+                println!(
+                    "report: {} (also report.md, comparison.json, comparison-profiles.csv; runs in {})",
+                    out.join("report.html").display(),
+                    out.join("runs").display()
+                );
             }
             if !c.agree {
                 std::process::exit(1);
@@ -417,6 +601,7 @@ fn real_main(cli: Cli) -> Result<()> {
             replicas,
             jobs,
         } => {
+            let engine = value_name(&engine);
             let which: Which = engine.parse().map_err(anyhow::Error::msg)?;
             if replicas == 0 || replicas > 10_000 {
                 anyhow::bail!("--replicas {replicas}: must be between 1 and 10000");
@@ -427,7 +612,7 @@ fn real_main(cli: Cli) -> Result<()> {
             which
                 .check_mpi_ranks(mpi)
                 .map_err(|m| anyhow::anyhow!("--mpi {mpi}: {m}"))?;
-            let queue: QueueKind = queue.parse().map_err(anyhow::Error::msg)?;
+            let queue: QueueKind = value_name(&queue).parse().map_err(anyhow::Error::msg)?;
             let sc = Scene::load(&scene, &sets)?;
             let opts = run::Options {
                 sim: SimOptions {
@@ -454,7 +639,16 @@ fn real_main(cli: Cli) -> Result<()> {
                 .with_context(|| format!("running {} with {engine}", scene.display()))?;
             if !quiet {
                 print_summary(&s);
-                println!("  outputs in {}", out.display());
+                let dumped = if dump > 0 { ", dump.lammpstrj" } else { "" };
+                let reps = if replicas > 1 {
+                    "; replicas in replicas/"
+                } else {
+                    ""
+                };
+                println!(
+                    "  written to {}: summary.json, profiles.csv, gr.csv{dumped}{reps}",
+                    out.display()
+                );
             }
             Ok(())
         }
@@ -517,7 +711,10 @@ fn real_main(cli: Cli) -> Result<()> {
                     100.0 * p.detection_rate
                 );
             }
-            println!("written: {}", out.join("calibration.json").display());
+            println!(
+                "written to {}: calibration.json, power.csv, power.svg; trials in trials/",
+                out.display()
+            );
             Ok(())
         }
         Cmd::Bench {
@@ -535,6 +732,7 @@ fn real_main(cli: Cli) -> Result<()> {
             let sc = Scene::load(&fig, &[])?;
             let pts = nutcracker::bench::run(&sc, max_n, reps, only.as_deref(), &out)?;
             println!("{}", nutcracker::bench::machine());
+            println!("written: {}", out.display());
             for p in pts {
                 println!(
                     "{:24} N={:8} {:5?} {:10.3e} coll/s {:10.3e} events/s {:6.1} B/disk",
@@ -574,10 +772,11 @@ fn real_main(cli: Cli) -> Result<()> {
                 }
             })?;
             let text = serde_json::to_string_pretty(&r)?;
+            println!("{text}");
             if let Some(j) = json {
                 nutcracker::observe::atomic_write(&j, format!("{text}\n").as_bytes())?;
+                eprintln!("written: {}", j.display());
             }
-            println!("{text}");
             Ok(())
         }
         Cmd::Gen {
@@ -587,9 +786,7 @@ fn real_main(cli: Cli) -> Result<()> {
             out,
             force,
         } => {
-            let e: Engine = engine
-                .parse()
-                .map_err(|_| anyhow::anyhow!("unknown engine `{engine}` (lammps, liggghts)"))?;
+            let e: Engine = value_name(&engine).parse().map_err(anyhow::Error::msg)?;
             let sc = Scene::load(&scene, &sets)?;
             let deck = engines::generate(e, &sc, &GenOptions { force })?;
             engines::write_deck(&deck, &out)?;
@@ -646,6 +843,25 @@ fn real_main(cli: Cli) -> Result<()> {
     }
 }
 
+/// The man page: the top-level page on stdout, or every page into `dir`.
+fn man(dir: Option<PathBuf>) -> Result<()> {
+    let cmd = Cli::command();
+    match dir {
+        None => {
+            let mut out = Vec::new();
+            clap_mangen::Man::new(cmd).render(&mut out)?;
+            use std::io::Write;
+            std::io::stdout().write_all(&out)?;
+        }
+        Some(d) => {
+            std::fs::create_dir_all(&d).with_context(|| format!("{}", d.display()))?;
+            clap_mangen::generate_to(cmd, &d).with_context(|| format!("{}", d.display()))?;
+            println!("man pages written to {}", d.display());
+        }
+    }
+    Ok(())
+}
+
 fn sweep_cmd(
     file: &std::path::Path,
     out: &std::path::Path,
@@ -681,6 +897,10 @@ fn sweep_cmd(
             o.ran.len(),
             o.missing.len(),
             o.wall_seconds
+        );
+        println!(
+            "written to {}: points.csv, sweep.json; runs in points/",
+            out.display()
         );
     }
     if o.interrupted {
@@ -732,9 +952,10 @@ fn reproduce_cmd(
         );
     }
     println!(
-        "report: {} ({:.0} s)",
+        "report: {} ({:.0} s; also report.html, claims.json, figures/; sweeps in {})",
         out.join("report.md").display(),
-        r.wall_seconds
+        r.wall_seconds,
+        out.join("sweeps").display()
     );
     if r.interrupted {
         anyhow::bail!("reproduction interrupted; rerun the same command to continue");

@@ -8,6 +8,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+// The CLI definition, compiled into this test crate so that it can be walked; the binary
+// keeps it (test = false for the binary, and the definition stays next to its dispatch).
+#[allow(dead_code)]
+#[path = "../src/main.rs"]
+mod bin_main;
+
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
@@ -87,8 +93,11 @@ fn every_cli_mistake_exits_2_with_one_line() {
         ),
         (v(&["run", dir, "--out", out]), "cannot read"),
         (v(&["run", syntax, "--out", out]), "syntax-error.toml"),
-        (run(&["--engine", "fluent"]), "unknown engine `fluent`"),
-        (run(&["--queue", "calendar"]), "calendar"),
+        (
+            run(&["--engine", "fluent"]),
+            "invalid value 'fluent' for '--engine <ENGINE>'; [possible values: edmd, lammps, liggghts]",
+        ),
+        (run(&["--queue", "calendar"]), "[possible values: tree, heap]"),
         (run(&["--set", "box.colour=red"]), "--set box.colour=red"),
         (run(&["--set", "box.width=wide"]), "--set box.width=wide"),
         (
@@ -100,7 +109,7 @@ fn every_cli_mistake_exits_2_with_one_line() {
         (run(&["--dump", "many"]), "--dump"),
         (
             v(&["gen", "abaqus", good, "-o", out]),
-            "unknown engine `abaqus`",
+            "invalid value 'abaqus'",
         ),
         (
             v(&["gen", "lammps", good, "-o", out, "--set", "dem.kn=soft"]),
@@ -620,4 +629,161 @@ fn results_carry_their_provenance() {
             assert!(rows > 0, "{engine} {f}: no rows");
         }
     }
+}
+
+/// Every argument and subcommand says what it is; engines and queues list their values.
+#[test]
+fn every_argument_of_every_subcommand_has_help() {
+    use clap::CommandFactory;
+    fn walk(c: &clap::Command, path: &str, missing: &mut Vec<String>) {
+        for a in c.get_arguments().filter(|a| !a.is_hide_set()) {
+            if a.get_help().is_none() && a.get_long_help().is_none() {
+                missing.push(format!("{path} {}", a.get_id()));
+            }
+        }
+        for s in c.get_subcommands().filter(|s| s.get_name() != "help") {
+            let p = format!("{path} {}", s.get_name());
+            if s.get_about().is_none() {
+                missing.push(format!("{p} (about)"));
+            }
+            walk(s, &p, missing);
+        }
+    }
+    let mut cmd = bin_main::Cli::command();
+    cmd.build();
+    let mut missing = Vec::new();
+    walk(&cmd, "nutcracker", &mut missing);
+    assert!(missing.is_empty(), "no help text: {missing:?}");
+    let run = cmd.find_subcommand("run").unwrap();
+    for (arg, want) in [("engine", "liggghts"), ("queue", "heap")] {
+        let a = run.get_arguments().find(|a| a.get_id() == arg).unwrap();
+        let names: Vec<String> = a
+            .get_possible_values()
+            .iter()
+            .map(|v| v.get_name().to_string())
+            .collect();
+        assert!(names.iter().any(|n| n == want), "{arg}: {names:?}");
+    }
+    // Help shows examples and the sentinels; reproduce names what it writes.
+    let help = nc(&["run", "--help"]).stdout;
+    assert!(
+        help.contains("Examples:") && help.contains("0 = no dump"),
+        "{help}"
+    );
+    let help = nc(&["run", "-h"]).stdout;
+    assert!(
+        help.contains("[possible values: edmd, lammps, liggghts]"),
+        "{help}"
+    );
+    let help = nc(&["reproduce", "--help"]).stdout;
+    for f in [
+        "report.md",
+        "report.html",
+        "claims.json",
+        "figures",
+        "sweeps",
+    ] {
+        assert!(help.contains(f), "reproduce --help lacks {f}: {help}");
+    }
+    assert!(nc(&["cost", "--help"])
+        .stdout
+        .contains("--budget <SECONDS>"));
+}
+
+#[test]
+fn completions_man_page_and_version() {
+    let o = nc(&["completions", "bash"]);
+    assert_eq!(o.code, Some(0), "{}", o.stderr);
+    assert!(
+        o.stdout.contains("_nutcracker()"),
+        "{}",
+        &o.stdout[..o.stdout.len().min(500)]
+    );
+    for sub in ["run", "compare", "sweep", "reproduce", "completions", "man"] {
+        assert!(o.stdout.contains(sub), "completion lacks {sub}");
+    }
+    let o = nc(&["man"]);
+    assert_eq!(o.code, Some(0), "{}", o.stderr);
+    assert!(
+        o.stdout.starts_with(".ie") || o.stdout.contains(".TH nutcracker"),
+        "{}",
+        o.stdout
+    );
+    for sub in ["run", "compare", "sweep", "reproduce", "gather", "cost"] {
+        assert!(o.stdout.contains(sub), "man page lacks {sub}");
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let o = nc(&["man", "--dir", tmp.path().to_str().unwrap()]);
+    assert_eq!(o.code, Some(0), "{}", o.stderr);
+    for page in ["nutcracker.1", "nutcracker-run.1", "nutcracker-reproduce.1"] {
+        let t = std::fs::read_to_string(tmp.path().join(page)).unwrap();
+        assert!(t.contains(".TH"), "{page}");
+    }
+    let v = nc(&["--version"]).stdout;
+    assert!(
+        v.contains(env!("CARGO_PKG_VERSION")) && v.contains("(commit "),
+        "{v}"
+    );
+    assert!(v.contains("target-cpu "), "{v}");
+}
+
+/// `profiles.csv` is one header line and numbers: Rust's csv reader and Python's `csv`
+/// module with default options load it; empty bins are NaN, never a false 0.
+#[test]
+fn profiles_csv_loads_with_plain_readers_and_empty_bins_are_nan() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = root().join("reference/scenes/fig1a.toml");
+    let o = nc(&[
+        "run",
+        scene.to_str().unwrap(),
+        "-q",
+        "--set",
+        "run.warmup=20",
+        "--set",
+        "run.sampling=40",
+        "--set",
+        "run.blocks=4",
+        "--out",
+        tmp.path().to_str().unwrap(),
+    ]);
+    assert_eq!(o.code, Some(0), "{}", o.stderr);
+    let path = tmp.path().join("profiles.csv");
+    let mut r = csv::Reader::from_path(&path).unwrap();
+    let head = r.headers().unwrap().clone();
+    let col = |name: &str| head.iter().position(|h| h == name).unwrap();
+    let (nb, tb, tbe) = (
+        col("n_B [1/sigma_A^2]"),
+        col("T_B [m_A (A omega)^2]"),
+        col("T_B_err [m_A (A omega)^2]"),
+    );
+    let mut empty = 0;
+    for rec in r.records() {
+        let v: Vec<f64> = rec.unwrap().iter().map(|x| x.parse().unwrap()).collect();
+        assert!(v[tb] != 0.0, "a temperature of exactly 0: {v:?}");
+        if v[nb] == 0.0 {
+            empty += 1;
+            assert!(v[tb].is_nan() && v[tbe].is_nan(), "{v:?}");
+        }
+    }
+    assert!(empty > 0, "the scene should leave B's top bins empty");
+    let Ok(py) = which::which("python3") else {
+        eprintln!("python3 not found: Python csv check skipped");
+        return;
+    };
+    let script = r#"
+import csv, math, sys
+rows = list(csv.reader(open(sys.argv[1], newline="")))
+head, body = rows[0], rows[1:]
+vals = [[float(x) for x in r] for r in body]
+assert all(len(r) == len(head) for r in vals)
+n, t = head.index("n_B [1/sigma_A^2]"), head.index("T_B [m_A (A omega)^2]")
+empty = [r for r in vals if r[n] == 0.0]
+assert empty and all(math.isnan(r[t]) for r in empty), empty
+print(len(vals), len(empty))
+"#;
+    let o = Command::new(py)
+        .args(["-c", script, path.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
