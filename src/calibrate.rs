@@ -9,7 +9,7 @@
 
 use crate::compare::harness::{self, Comparison};
 use crate::observe::output::{atomic_write, write_json, OutputError};
-use crate::report::svg::{line_plot, Series, COLORS};
+use crate::plot::{Axis, Label, Panel, Plot, Series, Style, COLORS};
 use crate::scene::{Scene, SceneError};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -420,14 +420,10 @@ pub fn write(out: &Path, c: &Calibration) -> Result<(), OutputError> {
                 pts.push((0.0, f));
             }
             pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-            Series {
-                label: kind.to_string(),
-                color: COLORS[k % COLORS.len()],
-                x: pts.iter().map(|p| p.0).collect(),
-                y: pts.iter().map(|p| p.1).collect(),
-                err: vec![],
-                dashed: false,
-            }
+            Series::new(kind.to_string(), COLORS[k % COLORS.len()], Style::Line).xy(
+                pts.iter().map(|p| p.0).collect(),
+                pts.iter().map(|p| p.1).collect(),
+            )
         })
         .collect();
     let lo = c.power.iter().map(|r| r.seeds).min().unwrap_or(0);
@@ -437,16 +433,21 @@ pub fn write(out: &Path, c: &Calibration) -> Result<(), OutputError> {
     } else {
         format!("{lo}–{hi}")
     };
-    let svg = line_plot(
-        &format!(
+    let svg = Plot::new(
+        format!(
             "{}: detection rate of the report, {seeds} seeds per point",
             c.scene_name
         ),
-        "injected error (restitution: absolute; mass, amplitude: relative)",
-        "fraction of seeds flagged",
-        &series,
-        None,
-    );
+        Axis::linear(Label::dimensionless(
+            "injected error (restitution: absolute; mass, amplitude: relative)",
+        )),
+        Panel::new(
+            Axis::linear(Label::dimensionless("fraction of seeds flagged")),
+            series,
+        ),
+    )
+    .width(720.0)
+    .render();
     atomic_write(&out.join("power.svg"), svg.as_bytes())
 }
 

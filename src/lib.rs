@@ -14,6 +14,7 @@ pub mod engines;
 pub mod interrupt;
 pub mod observe;
 pub mod physics;
+pub mod plot;
 pub mod report;
 pub mod reproduce;
 pub mod run;

@@ -207,6 +207,17 @@ enum Cmd {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Rewrite the HTML and Markdown pages of a finished comparison (DIR/comparison.json
+    /// and comparison-profiles.csv) or cost study (DIR/cost.json); runs nothing. For
+    /// `reproduce`, use `reproduce --report-only`.
+    #[command(hide = true)]
+    Report {
+        /// Directory holding comparison.json or cost.json
+        dir: PathBuf,
+        /// Where the pages go (default: DIR)
+        #[arg(long, short)]
+        out: Option<PathBuf>,
+    },
 }
 
 #[derive(clap::Args)]
@@ -629,6 +640,22 @@ fn real_main(cli: Cli) -> Result<()> {
             report_only,
             quiet,
         } => reproduce_cmd(&out, quick, jobs, claims, report_only, quiet),
+        Cmd::Report { dir, out } => {
+            let out = out.unwrap_or_else(|| dir.clone());
+            if dir.join("comparison.json").exists() {
+                nutcracker::report::compare::rerender(&dir, &out)?;
+            } else {
+                let p = dir.join("cost.json");
+                let text = std::fs::read_to_string(&p)
+                    .map_err(|e| anyhow::anyhow!("{}: {e} (nor comparison.json)", p.display()))?;
+                let c: nutcracker::cost::CostStudy = serde_json::from_str(&text)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+                std::fs::create_dir_all(&out)?;
+                nutcracker::cost::report::write_pages(&out, &c)?;
+            }
+            println!("pages written to {}", out.display());
+            Ok(())
+        }
         Cmd::Gather { dir } => {
             let (sw, missing) = nutcracker::sweep::gather(&dir)?;
             let n = sw.points.len();

@@ -9,6 +9,7 @@ mod cost;
 mod decks;
 mod physics;
 mod props;
+mod reports;
 mod runs;
 mod scenes;
 mod sweep;

@@ -393,9 +393,7 @@ check = { kind = "all_above", quantity = "delta", value = 2.0 }
     assert_eq!(j["rows"].as_array().unwrap().len(), 2);
     assert_eq!(j["points_finished"], 4);
     assert_eq!(j["rows"][1]["verdict"], "not reproduced");
-    assert!(std::fs::read_to_string(out.join("report.html"))
-        .unwrap()
-        .contains("<table>"));
+    crate::reports::check_page(&std::fs::read_to_string(out.join("report.html")).unwrap());
     let csv = std::fs::read_to_string(out.join("sweeps/tiny--baseline/points.csv")).unwrap();
     assert_eq!(csv.lines().count(), 5);
 }

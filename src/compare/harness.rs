@@ -9,7 +9,7 @@ use super::{compare_runs_with, verdict, PairComparison, RunData, Verdict};
 use crate::observe::output::{atomic_write, OutputError};
 use crate::run::{self, Which};
 use crate::scene::{Scene, SceneError};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Instant;
@@ -66,7 +66,7 @@ impl Default for Options {
 }
 
 /// Which scene a run used.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Role {
     /// The scene as given (with the command line's overrides).
@@ -76,7 +76,7 @@ pub enum Role {
     Twin,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RunEntry {
     pub label: String,
     pub engine: String,
@@ -105,7 +105,7 @@ pub struct RunEntry {
     pub floor_energy_deficit: Vec<f64>,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Discrepancy {
     /// "verdict", "scalar", "profile" or "twin".
     pub kind: String,
@@ -116,16 +116,17 @@ pub struct Discrepancy {
 
 /// Minimal detectable difference of one quantity in the matched comparison of the EDMD
 /// with one engine.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Mdd {
     pub quantity: String,
     pub engine: String,
+    #[serde(deserialize_with = "crate::observe::output::nan_if_null")]
     pub abs: f64,
     /// Relative to the EDMD's value (profiles: uniform relative offset).
     pub rel: f64,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Comparison {
     pub nutcracker_version: String,
     pub scene_file: String,

@@ -24,13 +24,13 @@ pub use data::RunData;
 pub use verdict::{verdict, Verdict, VerdictKind};
 
 use crate::observe::stats::{z_score, Estimate};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Bins with less than this fraction of a species' peak density are left out of the
 /// profile tests: their few samples give unreliable block errors.
 pub const MIN_DENSITY_FRACTION: f64 = 0.02;
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ScalarDiff {
     pub name: String,
     pub a: Estimate,
@@ -48,13 +48,16 @@ pub struct ScalarDiff {
     pub mdd_rel: f64,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ProfileDiff {
     pub name: String,
     pub bins: usize,
     pub chi2: f64,
+    #[serde(deserialize_with = "crate::observe::output::nan_if_null")]
     pub z_chi2: f64,
+    #[serde(deserialize_with = "crate::observe::output::nan_if_null")]
     pub max_abs_z: f64,
+    #[serde(deserialize_with = "crate::observe::output::nan_if_null")]
     pub z_of_max: f64,
     pub bins_beyond: usize,
     pub beyond: bool,
@@ -72,7 +75,7 @@ pub struct ProfileDiff {
 }
 
 /// `a` against `b`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PairComparison {
     pub a: String,
     pub b: String,

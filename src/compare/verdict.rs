@@ -3,9 +3,9 @@
 //! coexistence: B accumulates both below and above A's density maximum).
 
 use crate::observe::stats::Estimate;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum VerdictKind {
     BOnTop,
@@ -25,7 +25,7 @@ impl VerdictKind {
     }
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Verdict {
     pub kind: VerdictKind,
     pub label: String,

@@ -2,14 +2,15 @@
 //! straight line used to extrapolate DEM results to infinite stiffness.
 
 use crate::observe::stats::Estimate;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Weighted least squares y = a + b x with weights 1/σ².
-#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 pub struct Line {
     pub intercept: Estimate,
     pub slope: Estimate,
     /// χ² per degree of freedom (NaN with two points: no degrees of freedom).
+    #[serde(deserialize_with = "crate::observe::output::nan_if_null")]
     pub chi2_per_dof: f64,
     pub points: usize,
 }
@@ -50,7 +51,7 @@ pub fn weighted_line(x: &[f64], y: &[Estimate]) -> Option<Line> {
 }
 
 /// The law σ(t) = C / sqrt(t) fitted to the points where it is expected to hold.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SqrtLaw {
     /// C = σ sqrt(t) (geometric mean over the points used).
     pub c: f64,

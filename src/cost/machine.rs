@@ -4,7 +4,7 @@
 //! loaded machine wall time depends on the neighbours, the CPU time of a single-threaded
 //! run does not.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// Linux clock ticks per second of /proc/*/stat times (USER_HZ, 100 on every mainstream
@@ -27,7 +27,7 @@ pub fn cpu_seconds() -> Option<f64> {
     Some(sum / TICKS)
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Machine {
     pub cpu: String,
     pub nproc: usize,

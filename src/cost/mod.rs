@@ -27,7 +27,7 @@ use crate::observe::stats::Estimate;
 use crate::report::EngineInfo;
 use crate::run::{self, Which};
 use crate::scene::{Scene, SceneError};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::{json, Map, Value};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -90,7 +90,7 @@ impl Default for Options {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Study {
     Probe,
@@ -101,7 +101,7 @@ pub enum Study {
     Size,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Status {
     Run,
@@ -117,7 +117,7 @@ impl Status {
 }
 
 /// One named quantity with its (error-calibrated) estimate and its own block error.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Quantity {
     pub name: String,
     pub value: Estimate,
@@ -125,7 +125,7 @@ pub struct Quantity {
 }
 
 /// One run of the study, done or planned.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Entry {
     pub label: String,
     pub study: Study,
@@ -242,7 +242,7 @@ impl Rates {
 }
 
 /// Fits and conclusions of the study.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SamplingLaw {
     pub quantity: String,
     pub law: Option<fit::SqrtLaw>,
@@ -251,7 +251,7 @@ pub struct SamplingLaw {
     pub t_min: f64,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Extrapolation {
     pub method: String,
     pub quantity: String,
@@ -263,7 +263,7 @@ pub struct Extrapolation {
     pub meets: bool,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Recommendation {
     pub engine: String,
     pub accuracy: f64,
@@ -276,7 +276,7 @@ pub struct Recommendation {
     pub how: String,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct FrontierRow {
     pub accuracy: f64,
     pub edmd_sampling: f64,
@@ -286,7 +286,7 @@ pub struct FrontierRow {
     pub dem: Vec<Recommendation>,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Headline {
     pub engine: String,
     pub kn: f64,
@@ -301,7 +301,7 @@ pub struct Headline {
     pub how: String,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CostStudy {
     pub nutcracker_version: String,
     pub git_commit: Option<String>,

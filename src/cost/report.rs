@@ -3,7 +3,9 @@
 
 use super::{CostStudy, Entry, Status, Study};
 use crate::observe::output::{atomic_write, write_json, OutputError};
-use crate::report::svg::{line_plot, loglog_plot, LogSeries, Series, Style, COLORS};
+use crate::plot::{Axis, Label, Panel, Plot, Series, Style, COLORS};
+use crate::report::html;
+use serde::Serialize;
 use std::fmt::Write;
 use std::path::Path;
 
@@ -31,13 +33,62 @@ fn pm(v: f64, e: f64) -> String {
     format!("{} ± {}", g(v), g(e))
 }
 
-fn esc(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
+/// One format for a whole column: whole numbers as such, else three significant digits
+/// of the smallest magnitude for every cell (no "200" beside "2.000").
+fn column(xs: &[f64]) -> Vec<String> {
+    let fin: Vec<f64> = xs.iter().copied().filter(|x| x.is_finite()).collect();
+    let whole = fin
+        .iter()
+        .all(|x| (x - x.round()).abs() < 1e-9 && x.abs() < 1e9);
+    let small = fin
+        .iter()
+        .map(|x| x.abs())
+        .filter(|x| *x > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    let dec = if whole || !small.is_finite() {
+        0
+    } else {
+        (2 - small.log10().floor() as i32).max(0) as usize
+    };
+    xs.iter()
+        .map(|x| {
+            if x.is_finite() {
+                format!("{x:.dec$}")
+            } else {
+                "–".into()
+            }
+        })
+        .collect()
 }
 
-/// A table rendered both as Markdown and as HTML.
+/// A run's label for people: `edmd-tc7.024814731040727e-3` → `edmd-tc7.02e-3` (the
+/// label itself names the run's directory and stays as it is).
+pub fn display_label(l: &str) -> String {
+    let Some(i) = l.rfind("-tc") else {
+        return l.to_string();
+    };
+    match l[i + 3..].parse::<f64>() {
+        Ok(v) if v != 0.0 => format!("{}-tc{}", &l[..i], short_e(v)),
+        _ => l.to_string(),
+    }
+}
+
+/// `--set` overrides with each key once, the last value winning (as the scene reads
+/// them), in order of first appearance.
+pub fn distinct_sets(sets: &[String]) -> Vec<String> {
+    let key = |s: &String| s.split('=').next().unwrap_or("").to_string();
+    let mut out: Vec<String> = vec![];
+    for s in sets {
+        match out.iter().position(|o| key(o) == key(s)) {
+            Some(i) => out[i] = s.clone(),
+            None => out.push(s.clone()),
+        }
+    }
+    out
+}
+
+/// A table rendered both as Markdown and (by the template) as HTML.
+#[derive(Serialize)]
 struct Table {
     head: Vec<String>,
     rows: Vec<Vec<String>>,
@@ -61,22 +112,6 @@ impl Table {
         }
         s
     }
-    fn html(&self) -> String {
-        let mut s = String::from("<table><tr>");
-        for h in &self.head {
-            let _ = write!(s, "<th>{}</th>", esc(h));
-        }
-        s.push_str("</tr>");
-        for r in &self.rows {
-            s.push_str("<tr>");
-            for c in r {
-                let _ = write!(s, "<td>{}</td>", esc(c));
-            }
-            s.push_str("</tr>");
-        }
-        s.push_str("</table>");
-        s
-    }
 }
 
 fn status(e: &Entry) -> String {
@@ -91,13 +126,25 @@ fn status(e: &Entry) -> String {
 fn config(e: &Entry) -> String {
     match (e.kn, e.steps_per_contact, e.tc) {
         (Some(k), Some(s), _) => format!("kn {k:e}, t_c/{s}"),
-        (_, _, Some(tc)) => format!("tc {tc:e}"),
+        (_, _, Some(tc)) => format!("tc {}", short_e(tc)),
         _ => String::new(),
     }
 }
 
+/// A section of the report: a table, a note under it, and what to say instead of an
+/// empty table.
+#[derive(Serialize)]
+struct Section {
+    title: String,
+    table: Table,
+    note: Option<String>,
+    empty: String,
+}
+
+const NO_RUNS: &str = "No run of this study finished within the budget.";
+
 /// Markdown and HTML bodies of the report (sections in the same order).
-fn sections(c: &CostStudy) -> Vec<(String, Table, Option<String>)> {
+fn sections(c: &CostStudy) -> Vec<Section> {
     let rname = super::ratio_name(&c.species);
     let mut out = Vec::new();
 
@@ -124,11 +171,12 @@ fn sections(c: &CostStudy) -> Vec<(String, Table, Option<String>)> {
             format!("{:.0}×", h.per_time_unit_ratio),
         ]);
     }
-    out.push((
-        format!("Speed headline: cost to reach the reference's error on {rname}"),
-        t,
-        c.headline.first().map(|h| h.how.clone()),
-    ));
+    out.push(Section {
+        title: format!("Speed headline: cost to reach the reference's error on {rname}"),
+        table: t,
+        note: c.headline.first().map(|h| h.how.clone()),
+        empty: NO_RUNS.into(),
+    });
 
     // Frontier table.
     let mut head = vec!["ε on ratio".to_string(), "EDMD".to_string()];
@@ -164,14 +212,16 @@ fn sections(c: &CostStudy) -> Vec<(String, Table, Option<String>)> {
         }
         t.rows.push(row);
     }
-    out.push((
-        format!("Frontier: to reach error ε on {rname} you need (CPU seconds)"),
-        t,
-        c.frontier
+    out.push(Section {
+        title: format!("Frontier: to reach error ε on {rname} you need (CPU seconds)"),
+        table: t,
+        note: c
+            .frontier
             .first()
             .and_then(|r| r.dem.first())
             .map(|d| d.how.clone()),
-    ));
+        empty: NO_RUNS.into(),
+    });
 
     // Recommendation.
     let mut t = Table::new(&[
@@ -205,7 +255,12 @@ fn sections(c: &CostStudy) -> Vec<(String, Table, Option<String>)> {
             ),
         ]);
     }
-    out.push(("Recommended (kn, dt) for --accuracy".into(), t, None));
+    out.push(Section {
+        title: "Recommended (kn, dt) for --accuracy".into(),
+        table: t,
+        note: None,
+        empty: "Not computed: `--accuracy` was not given (with `--accuracy ε` the study names the softest (kn, dt) and the sampling time that reach error ε, and the command that generates that deck).".into(),
+    });
 
     // Sampling law.
     let mut t = Table::new(&[
@@ -245,14 +300,15 @@ fn sections(c: &CostStudy) -> Vec<(String, Table, Option<String>)> {
                 .join("; "),
         ]);
     }
-    out.push((
-        "EDMD: standard error against sampling time (the 1/sqrt(t) law)".into(),
-        t,
-        Some(format!(
+    out.push(Section {
+        title: "EDMD: standard error against sampling time (the 1/sqrt(t) law)".into(),
+        table: t,
+        empty: NO_RUNS.into(),
+        note: Some(format!(
             "Block errors of each prefix; C from the prefixes whose blocks are at least the reference's correlation time (t ≥ blocks × plateau block duration). * = more than {:.0}% off the law: below the correlation time the block errors underestimate the true error.",
             100.0 * super::fit::LAW_TOLERANCE
         )),
-    ));
+    });
 
     // Extrapolation.
     let mut t = Table::new(&[
@@ -283,11 +339,12 @@ fn sections(c: &CostStudy) -> Vec<(String, Table, Option<String>)> {
             if x.meets { "yes" } else { "no" }.into(),
         ]);
     }
-    out.push((
-        "DEM extrapolated to kn → ∞".into(),
-        t,
-        Some("Weighted straight-line fit of each quantity against x = sqrt(kn_base/kn) (∝ the contact time), at the base steps per contact; the intercept is kn → ∞. Meets: |z| ≤ 3 against the EDMD reference.".into()),
-    ));
+    out.push(Section {
+        title: "DEM extrapolated to kn → ∞".into(),
+        table: t,
+        empty: "No fit: fewer than two DEM stiffnesses finished per engine.".into(),
+        note: Some("Weighted straight-line fit of each quantity against x = sqrt(kn_base/kn) (∝ the contact time), at the base steps per contact; the intercept is kn → ∞. Meets: |z| ≤ 3 against the EDMD reference.".into()),
+    });
 
     // Every run.
     let mut t = Table::new(&[
@@ -296,7 +353,7 @@ fn sections(c: &CostStudy) -> Vec<(String, Table, Option<String>)> {
         "method",
         "config",
         "N",
-        "sampling",
+        "sampling [σ_A/(Aω)]",
         "CPU s",
         "wall s",
         "Z ratio",
@@ -305,7 +362,8 @@ fn sections(c: &CostStudy) -> Vec<(String, Table, Option<String>)> {
         "coll/CPU s",
         "status",
     ]);
-    for e in &c.entries {
+    let sampling = column(&c.entries.iter().map(|e| e.sampling).collect::<Vec<_>>());
+    for (e, sampling) in c.entries.iter().zip(sampling) {
         let q = e
             .quantity(&rname)
             .map(|q| pm(q.value.value, q.value.stderr));
@@ -315,12 +373,12 @@ fn sections(c: &CostStudy) -> Vec<(String, Table, Option<String>)> {
             .first()
             .map(|q| pm(q.value.value, q.value.stderr));
         t.rows.push(vec![
-            e.label.clone(),
+            display_label(&e.label),
             format!("{:?}", e.study).to_lowercase(),
             e.method.clone(),
             config(e),
             e.n.to_string(),
-            g(e.sampling),
+            sampling,
             e.cpu_seconds
                 .map(g)
                 .or(e.estimated_cpu.map(|x| format!("(est. {})", g(x))))
@@ -333,9 +391,35 @@ fn sections(c: &CostStudy) -> Vec<(String, Table, Option<String>)> {
             status(e),
         ]);
     }
-    out.push(("Every run".into(), t, None));
+    out.push(Section {
+        title: "Every run".into(),
+        table: t,
+        note: None,
+        empty: "No runs.".into(),
+    });
     out
 }
+
+/// A number in short scientific notation: 7.024814731040727e-3 → 7.02e-3, 1e-5 → 1e-5.
+fn short_e(v: f64) -> String {
+    if v == 0.0 {
+        return "0".into();
+    }
+    let s = format!("{v:.2e}");
+    let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
+    format!("{}e{e}", m.trim_end_matches('0').trim_end_matches('.'))
+}
+
+/// The blocks per run (`run.blocks` of the DEM scene, 10 when not set): the error of a
+/// block standard error is σ/√(2(B − 1)).
+fn blocks_of(c: &CostStudy) -> f64 {
+    distinct_sets(&c.dem_sets)
+        .iter()
+        .find_map(|s| s.strip_prefix("run.blocks=")?.parse::<f64>().ok())
+        .unwrap_or(10.0)
+}
+
+const TIME: &str = "σ_A/(Aω)";
 
 fn plots(c: &CostStudy) -> Vec<String> {
     let rname = super::ratio_name(&c.species);
@@ -345,6 +429,7 @@ fn plots(c: &CostStudy) -> Vec<String> {
         .iter()
         .filter(|e| e.study == Study::Sampling && e.status.done())
         .collect();
+    let rel_err = 1.0 / (2.0 * (blocks_of(c) - 1.0)).max(1.0).sqrt();
     // σ against sampling time.
     let mut series = Vec::new();
     for (k, l) in c.laws.iter().enumerate() {
@@ -359,48 +444,34 @@ fn plots(c: &CostStudy) -> Vec<String> {
             })
             .collect();
         let color = COLORS[k % COLORS.len()];
-        series.push(LogSeries {
-            label: l.quantity.clone(),
-            color,
-            x: pre.iter().map(|e| e.sampling).collect(),
-            y: ys,
-            err: vec![],
-            style: Style::Points,
-        });
+        let xs: Vec<f64> = pre.iter().map(|e| e.sampling).collect();
+        series.push(
+            Series::new(l.quantity.clone(), color, Style::Points)
+                .points(xs.iter().zip(&ys).map(|(x, y)| (*x, *y, y * rel_err))),
+        );
         if let Some(law) = &l.law {
-            let xs: Vec<f64> = pre.iter().map(|e| e.sampling).collect();
-            series.push(LogSeries {
-                label: format!("{:.3}/sqrt(t)", law.c),
-                color,
-                y: xs.iter().map(|t| law.c / t.sqrt()).collect(),
-                x: xs,
-                err: vec![],
-                style: Style::Dashed,
-            });
+            series.push(
+                Series::new(format!("{:.3}/sqrt(t)", law.c), color, Style::Dashed)
+                    .xy(xs.clone(), xs.iter().map(|t| law.c / t.sqrt()).collect()),
+            );
         }
     }
-    v.push(loglog_plot(
-        "EDMD: standard error vs sampling time",
-        "sampling time",
-        "standard error (profile: median relative)",
-        &series,
-    ));
+    v.push(
+        Plot::new(
+            "EDMD: standard error vs sampling time (n_A: median relative)",
+            Axis::log(Label::unit("sampling time t", TIME)),
+            Panel::new(Axis::log(Label::dimensionless("standard error")), series),
+        )
+        .width(575.0)
+        .render(),
+    );
     // Frontier.
-    let mut series = Vec::new();
-    series.push(LogSeries {
-        label: "EDMD (prefixes)".into(),
-        color: COLORS[0],
-        x: pre
-            .iter()
-            .map(|e| e.cpu_seconds.unwrap_or(f64::NAN))
-            .collect(),
-        y: pre
-            .iter()
-            .map(|e| e.quantity(&rname).map_or(f64::NAN, |q| q.value.stderr))
-            .collect(),
-        err: vec![],
-        style: Style::Line,
-    });
+    let mut series = vec![
+        Series::new("EDMD (prefixes)", COLORS[0], Style::Points).points(pre.iter().map(|e| {
+            let y = e.quantity(&rname).map_or(f64::NAN, |q| q.value.stderr);
+            (e.cpu_seconds.unwrap_or(f64::NAN), y, y * rel_err)
+        })),
+    ];
     for (k, m) in ["lammps", "liggghts"].iter().enumerate() {
         let runs: Vec<&Entry> = c
             .entries
@@ -412,65 +483,77 @@ fn plots(c: &CostStudy) -> Vec<String> {
         if runs.is_empty() {
             continue;
         }
-        series.push(LogSeries {
-            label: format!("{m} runs"),
-            color: COLORS[1 + k],
-            x: runs
-                .iter()
-                .map(|e| e.cpu_seconds.unwrap_or(f64::NAN))
-                .collect(),
-            y: runs
-                .iter()
-                .map(|e| e.quantity(&rname).map_or(f64::NAN, |q| q.value.stderr))
-                .collect(),
-            err: vec![],
-            style: Style::Points,
-        });
+        series.push(
+            Series::new(format!("{m} runs"), COLORS[1 + k], Style::Points).points(runs.iter().map(
+                |e| {
+                    let y = e.quantity(&rname).map_or(f64::NAN, |q| q.value.stderr);
+                    (e.cpu_seconds.unwrap_or(f64::NAN), y, y * rel_err)
+                },
+            )),
+        );
     }
     // The frontier rows as lines: cost against ε per method.
     let eps: Vec<f64> = c.frontier.iter().map(|r| r.accuracy).collect();
     if !eps.is_empty() {
-        series.push(LogSeries {
-            label: "EDMD C/sqrt(t)".into(),
-            color: COLORS[0],
-            x: c.frontier.iter().map(|r| r.edmd_cpu).collect(),
-            y: eps.clone(),
-            err: vec![],
-            style: Style::Dashed,
-        });
+        series.push(
+            Series::new("EDMD C/sqrt(t)", COLORS[0], Style::Dashed)
+                .xy(c.frontier.iter().map(|r| r.edmd_cpu).collect(), eps.clone()),
+        );
         let engines: Vec<String> = c.frontier[0].dem.iter().map(|d| d.engine.clone()).collect();
         for (k, name) in engines.iter().enumerate() {
-            series.push(LogSeries {
-                label: format!("{name} recommended"),
-                color: COLORS[1 + k % 5],
-                x: c.frontier
-                    .iter()
-                    .map(|r| {
-                        r.dem
-                            .iter()
-                            .find(|d| d.engine == *name)
-                            .and_then(|d| d.cpu_seconds)
-                            .unwrap_or(f64::NAN)
-                    })
-                    .collect(),
-                y: eps.clone(),
-                err: vec![],
-                style: Style::Dashed,
-            });
+            series.push(
+                Series::new(
+                    format!("{name} recommended"),
+                    COLORS[1 + k % 5],
+                    Style::Dashed,
+                )
+                .xy(
+                    c.frontier
+                        .iter()
+                        .map(|r| {
+                            r.dem
+                                .iter()
+                                .find(|d| d.engine == *name)
+                                .and_then(|d| d.cpu_seconds)
+                                .unwrap_or(f64::NAN)
+                        })
+                        .collect(),
+                    eps.clone(),
+                ),
+            );
         }
     }
-    v.push(loglog_plot(
-        &format!("Frontier: error on {rname} vs cost"),
-        "CPU seconds",
-        &format!("standard error of {rname}"),
-        &series,
-    ));
+    v.push(
+        Plot::new(
+            format!("Frontier: error on {rname} vs cost"),
+            Axis::log(Label::unit("CPU time", "s")),
+            Panel::new(
+                Axis::log(Label::dimensionless(&format!("σ({rname})"))),
+                series,
+            ),
+        )
+        .width(575.0)
+        .render(),
+    );
     // Distance against t_c.
+    let z_unit = |q: &str| {
+        if q.starts_with("Z_") && !q.contains('/') {
+            Label::unit(&format!("{q}(DEM) − {q}(EDMD)"), "σ_A")
+        } else {
+            Label::dimensionless(&format!("{q}(DEM) − {q}(EDMD)"))
+        }
+    };
     for q in [
         rname.clone(),
         format!("Z_{}", c.species.first().cloned().unwrap_or_default()),
     ] {
         let mut series = Vec::new();
+        let kn0 = c
+            .entries
+            .iter()
+            .find(|e| e.study == Study::Probe && e.kn.is_some())
+            .and_then(|e| e.kn)
+            .unwrap_or(1.0);
         for (k, m) in ["lammps", "liggghts"].iter().enumerate() {
             let mut runs: Vec<&Entry> = c
                 .entries
@@ -478,12 +561,6 @@ fn plots(c: &CostStudy) -> Vec<String> {
                 .filter(|e| e.method == *m && e.study == Study::Kn && e.status.done())
                 .collect();
             runs.sort_by(|a, b| b.kn.unwrap_or(0.0).total_cmp(&a.kn.unwrap_or(0.0)));
-            let kn0 = c
-                .entries
-                .iter()
-                .find(|e| e.study == Study::Probe && e.kn.is_some())
-                .and_then(|e| e.kn)
-                .unwrap_or(1.0);
             let pts: Vec<(f64, f64, f64)> = runs
                 .iter()
                 .filter_map(|e| {
@@ -494,35 +571,30 @@ fn plots(c: &CostStudy) -> Vec<String> {
             if pts.is_empty() {
                 continue;
             }
-            series.push(Series {
-                label: m.to_string(),
-                color: COLORS[1 + k],
-                x: pts.iter().map(|p| p.0).collect(),
-                y: pts.iter().map(|p| p.1).collect(),
-                err: pts.iter().map(|p| p.2).collect(),
-                dashed: false,
-            });
+            series.push(Series::new(m.to_string(), COLORS[1 + k], Style::Points).points(pts));
         }
         if !series.is_empty() {
             let xmax = series
                 .iter()
                 .flat_map(|s| s.x.iter().copied())
                 .fold(0.0, f64::max);
-            series.push(Series {
-                label: "EDMD".into(),
-                color: COLORS[0],
-                x: vec![0.0, xmax],
-                y: vec![0.0, 0.0],
-                err: vec![],
-                dashed: true,
+            let mut panel = Panel::new(Axis::linear(z_unit(&q)), series);
+            panel.marks.push(crate::plot::Mark::HLine {
+                y: 0.0,
+                label: "EDMD (no difference)".into(),
             });
-            v.push(line_plot(
-                &format!("DEM − EDMD: {q} vs contact time"),
-                "t_c / t_c(base kn) = sqrt(kn_base / kn)",
-                &format!("{q} distance"),
-                &series,
-                Some((0.0, xmax * 1.05)),
-            ));
+            v.push(
+                Plot::new(
+                    format!("DEM − EDMD: {q} vs contact time"),
+                    Axis::linear(Label::dimensionless(
+                        "t_c / t_c(base kn) = sqrt(kn_base / kn)",
+                    ))
+                    .range(0.0, xmax * 1.08),
+                    panel,
+                )
+                .width(575.0)
+                .render(),
+            );
         }
     }
     // Cost per time unit against N.
@@ -540,21 +612,23 @@ fn plots(c: &CostStudy) -> Vec<String> {
         if pts.is_empty() {
             continue;
         }
-        series.push(LogSeries {
-            label: m.to_string(),
-            color: COLORS[k],
-            x: pts.iter().map(|p| p.0).collect(),
-            y: pts.iter().map(|p| p.1).collect(),
-            err: vec![],
-            style: Style::Line,
-        });
+        series.push(Series::new(m.to_string(), COLORS[k], Style::Line).xy(
+            pts.iter().map(|p| p.0).collect(),
+            pts.iter().map(|p| p.1).collect(),
+        ));
     }
-    v.push(loglog_plot(
-        "Cost per simulated time unit vs N (base kn, dt)",
-        "N",
-        "CPU seconds per time unit",
-        &series,
-    ));
+    v.push(
+        Plot::new(
+            "Cost per simulated time unit vs N (base kn, dt)",
+            Axis::log(Label::dimensionless("N (disks)")),
+            Panel::new(
+                Axis::log(Label::unit("CPU time", &format!("s per {TIME}"))),
+                series,
+            ),
+        )
+        .width(575.0)
+        .render(),
+    );
     v
 }
 
@@ -570,14 +644,25 @@ fn provenance(c: &CostStudy) -> Vec<(String, String)> {
             "scene".into(),
             format!("{} ({}), hash {}", c.scene_name, c.scene_file, c.scene_hash),
         ),
-        ("command --set".into(), c.command_sets.join(" ")),
+        (
+            "command --set".into(),
+            if c.command_sets.is_empty() {
+                "none".into()
+            } else {
+                c.command_sets.join(" ")
+            },
+        ),
         (
             "EDMD reference".into(),
             format!("{} (hash {})", c.reference_sets.join(" "), c.reference_hash),
         ),
         (
             "DEM scene".into(),
-            format!("{} (hash {})", c.dem_sets.join(" "), c.dem_hash),
+            format!(
+                "{} (hash {})",
+                distinct_sets(&c.dem_sets).join(" "),
+                c.dem_hash
+            ),
         ),
         (
             "machine".into(),
@@ -664,6 +749,20 @@ pub fn write(dir: &Path, c: &CostStudy) -> Result<(), OutputError> {
     std::fs::create_dir_all(dir).map_err(|e| OutputError::io(dir, e))?;
     write_json(&dir.join("cost.json"), c)?;
     atomic_write(&dir.join("cost.csv"), csv(c).as_bytes())?;
+    write_pages(dir, c)
+}
+
+#[derive(Serialize)]
+struct Page {
+    name: String,
+    provenance: Vec<(String, String)>,
+    plots: Vec<String>,
+    sections: Vec<Section>,
+    notes: Vec<String>,
+}
+
+/// Write cost.md and cost.html (the pages only: what a re-render from cost.json needs).
+pub fn write_pages(dir: &Path, c: &CostStudy) -> Result<(), OutputError> {
     let secs = sections(c);
     let prov = provenance(c);
     let mut md = format!("# What accuracy costs: {}\n\n", c.scene_name);
@@ -671,9 +770,14 @@ pub fn write(dir: &Path, c: &CostStudy) -> Result<(), OutputError> {
         let _ = writeln!(md, "- {k}: {v}");
     }
     md.push('\n');
-    for (title, t, note) in &secs {
-        let _ = write!(md, "## {title}\n\n{}\n", t.md());
-        if let Some(n) = note {
+    for sec in &secs {
+        let _ = write!(md, "## {}\n\n", sec.title);
+        if sec.table.rows.is_empty() {
+            let _ = write!(md, "{}\n\n", sec.empty);
+            continue;
+        }
+        let _ = write!(md, "{}\n", sec.table.md());
+        if let Some(n) = &sec.note {
             let _ = write!(md, "{n}\n\n");
         }
     }
@@ -682,28 +786,16 @@ pub fn write(dir: &Path, c: &CostStudy) -> Result<(), OutputError> {
         let _ = writeln!(md, "- {n}");
     }
     atomic_write(&dir.join("cost.md"), md.as_bytes())?;
-    let mut h = format!(
-        "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>cost: {}</title><style>body{{font-family:sans-serif;max-width:1100px;margin:auto}}table{{border-collapse:collapse;font-size:13px;margin:8px 0}}td,th{{border:1px solid #bbb;padding:3px 6px}}th{{background:#eee}}</style></head><body><h1>What accuracy costs: {}</h1><ul>",
-        esc(&c.scene_name),
-        esc(&c.scene_name)
-    );
-    for (k, v) in &prov {
-        let _ = write!(h, "<li>{}: {}</li>", esc(k), esc(v));
-    }
-    h.push_str("</ul>");
-    for p in plots(c) {
-        h.push_str(&p);
-    }
-    for (title, t, note) in &secs {
-        let _ = write!(h, "<h2>{}</h2>{}", esc(title), t.html());
-        if let Some(n) = note {
-            let _ = write!(h, "<p>{}</p>", esc(n));
-        }
-    }
-    h.push_str("<h2>Notes</h2><ul>");
-    for n in &c.notes {
-        let _ = write!(h, "<li>{}</li>", esc(n));
-    }
-    h.push_str("</ul></body></html>\n");
-    atomic_write(&dir.join("cost.html"), h.as_bytes())
+    let page = html::render(
+        "cost",
+        include_str!("../report/templates/cost.html"),
+        Page {
+            name: c.scene_name.clone(),
+            provenance: prov,
+            plots: plots(c),
+            sections: secs,
+            notes: c.notes.clone(),
+        },
+    )?;
+    atomic_write(&dir.join("cost.html"), page.as_bytes())
 }

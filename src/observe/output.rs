@@ -293,3 +293,9 @@ mod tests {
         assert!((a.value - b.value).abs() <= 1e-15 && (a.stderr - b.stderr).abs() <= 1e-15);
     }
 }
+
+/// Deserialize an `f64` that JSON wrote as `null` (serde_json writes NaN so) back to NaN:
+/// `#[serde(deserialize_with = "crate::observe::output::nan_if_null")]`.
+pub fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(<Option<f64> as serde::Deserialize>::deserialize(d)?.unwrap_or(f64::NAN))
+}

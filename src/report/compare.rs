@@ -2,11 +2,13 @@
 //! `report.md` (the same tables for terminals and pull requests), `comparison.json` and
 //! `comparison-profiles.csv`. Discrepancies come first.
 
-use super::svg::{line_plot, Series, COLORS};
+use super::html::{self, blocks, Block};
 use crate::compare::harness::{Comparison, Role};
-use crate::compare::{PairComparison, RunData};
+use crate::compare::{PairComparison, RunData, MIN_DENSITY_FRACTION};
 use crate::observe::output::{atomic_write, write_json, OutputError};
 use crate::observe::stats::Estimate;
+use crate::plot::{Axis, Label, Panel, Plot, Series, Style, COLORS};
+use serde::Serialize;
 use std::fmt::Write;
 use std::path::Path;
 
@@ -20,13 +22,6 @@ fn ci(e: &Estimate) -> String {
         e.value - 1.96 * e.stderr,
         e.value + 1.96 * e.stderr
     )
-}
-
-fn esc(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
 }
 
 /// Rows of the results table: (quantity, per-run estimate).
@@ -462,298 +457,279 @@ pub fn markdown(c: &Comparison, data: &[RunData]) -> String {
     s
 }
 
+/// A temperature bin is drawn when it rests on enough samples: at least
+/// [`MIN_T_SAMPLES`] effective samples N_eff = (T/σ_T)² (the kinetic energy of one disk
+/// in 2D is exponentially distributed, relative spread 1, so σ_T/T = 1/√N_eff), i.e. a
+/// relative error ≤ 20 %. Bins without an error (one sample, or empty: NaN) are left out.
+pub const MIN_T_SAMPLES: f64 = 25.0;
+
+/// `t` if it rests on enough samples (see [`MIN_T_SAMPLES`]), NaN otherwise.
+pub fn mask_few_samples(t: Estimate) -> Estimate {
+    let ok = t.value.is_finite()
+        && t.stderr.is_finite()
+        && t.stderr > 0.0
+        && (t.value / t.stderr).powi(2) >= MIN_T_SAMPLES;
+    if ok {
+        t
+    } else {
+        Estimate::new(f64::NAN, f64::NAN)
+    }
+}
+
+/// The highest bin centre where some run holds at least [`MIN_DENSITY_FRACTION`] of a
+/// species' peak density (the bins the profile tests use): the x axis ends there.
+fn data_top(data: &[RunData]) -> f64 {
+    let mut top = 0.0f64;
+    for d in data {
+        for col in &d.profiles.density {
+            let peak = col
+                .iter()
+                .map(|e| e.value)
+                .filter(|v| v.is_finite())
+                .fold(0.0, f64::max);
+            for (z, e) in d.profiles.z.iter().zip(col) {
+                if e.value >= MIN_DENSITY_FRACTION * peak && peak > 0.0 {
+                    top = top.max(*z);
+                }
+            }
+        }
+    }
+    top
+}
+
+/// The pairs whose per-bin deviates go in the residual panels: the matched comparisons
+/// with the EDMD (the verdict), else the steady-state pairs, else the twin check.
+fn residual_pairs(c: &Comparison) -> Vec<&PairComparison> {
+    let edmd_first = |p: &&PairComparison| p.a.starts_with("edmd");
+    let m: Vec<&PairComparison> = c.matched.iter().filter(edmd_first).collect();
+    if !m.is_empty() {
+        return m;
+    }
+    if !c.pairs.is_empty() {
+        return c.pairs.iter().collect();
+    }
+    c.twin_check.iter().collect()
+}
+
 fn profile_plots(c: &Comparison, data: &[RunData]) -> Vec<String> {
     let mut plots = Vec::new();
-    let top = data
-        .iter()
-        .flat_map(|d| {
-            let peak = d
-                .profiles
-                .density
-                .iter()
-                .flatten()
-                .map(|e| e.value)
-                .fold(0.0, f64::max);
-            d.profiles
-                .z
-                .iter()
-                .zip(0..)
-                .filter(move |(_, i)| {
-                    d.profiles
-                        .density
-                        .iter()
-                        .any(|p| p[*i].value > 0.005 * peak)
-                })
-                .map(|(z, _)| *z)
-        })
-        .fold(0.0, f64::max);
-    let xr = Some((0.0, top.max(1.0)));
+    let top = data_top(data);
+    let z_axis = || {
+        let a = Axis::linear(Label::unit("z", "σ_A"));
+        if top > 0.0 {
+            a.range(0.0, top * 1.04)
+        } else {
+            a
+        }
+    };
+    let color = |label: &str| {
+        c.runs
+            .iter()
+            .position(|e| e.label == label)
+            .map_or("#000", |k| COLORS[k % COLORS.len()])
+    };
     let series = |f: &dyn Fn(&RunData) -> Option<Vec<Estimate>>| -> Vec<Series> {
         data.iter()
             .zip(&c.runs)
-            .enumerate()
-            .filter_map(|(k, (d, e))| {
+            .filter_map(|(d, e)| {
                 let p = f(d)?;
-                Some(Series {
-                    label: e.label.clone(),
-                    color: COLORS[k % COLORS.len()],
-                    x: d.profiles.z.clone(),
-                    y: p.iter().map(|e| e.value).collect(),
-                    err: p.iter().map(|e| e.stderr).collect(),
-                    dashed: e.role == Role::Scene && e.engine == "edmd" && !c.twin_sets.is_empty(),
-                })
+                // The EDMD on the original scene is dashed, drawn over the twin's line.
+                let dashed = e.role == Role::Scene && e.engine == "edmd" && !c.twin_sets.is_empty();
+                Some(
+                    Series::new(
+                        e.label.clone(),
+                        color(&e.label),
+                        if dashed { Style::Dashed } else { Style::Line },
+                    )
+                    .points(
+                        d.profiles
+                            .z
+                            .iter()
+                            .zip(&p)
+                            .map(|(z, e)| (*z, e.value, e.stderr)),
+                    ),
+                )
             })
             .collect()
     };
+    let pairs = residual_pairs(c);
+    // (DEM − EDMD)/σ per tested bin, one marker series per pair.
+    let residual = |name: &str| -> Option<Panel> {
+        let series: Vec<Series> = pairs
+            .iter()
+            .filter_map(|p| {
+                let d = p.profiles.iter().find(|x| x.name == name)?;
+                Some(
+                    Series::new(format!("{} − {}", p.b, p.a), color(&p.b), Style::Points).xy(
+                        d.per_bin.iter().map(|b| b.0).collect(),
+                        d.per_bin.iter().map(|b| -b.1).collect(),
+                    ),
+                )
+            })
+            .filter(|s| !s.x.is_empty())
+            .collect();
+        if series.is_empty() {
+            return None;
+        }
+        let mut p = Panel::new(Axis::linear(Label::unit("per-bin z", "σ")), series);
+        p.shade = Some((-c.tolerance, c.tolerance));
+        p.height = 110.0;
+        Some(p)
+    };
+    let t_unit = "m_A (Aω)²";
+    let mut push = |title: String, y: Label, s: Vec<Series>, res: Option<Panel>| {
+        let mut plot = Plot::new(title, z_axis(), Panel::new(Axis::linear(y), s)).width(575.0);
+        if let Some(r) = res {
+            plot = plot.under(r);
+        }
+        plots.push(plot.render());
+    };
     for (s, n) in c.species.iter().enumerate() {
-        plots.push(line_plot(
-            &format!("density of {n}"),
-            "z [σ_A]",
-            &format!("n_{n} [1/σ_A²]"),
-            &series(&|d| d.profiles.density.get(s).cloned()),
-            xr,
-        ));
+        push(
+            format!("density of {n}"),
+            Label::unit(&format!("n_{n}"), "1/σ_A²"),
+            series(&|d| d.profiles.density.get(s).cloned()),
+            residual(&format!("n_{n}(z)")),
+        );
     }
     for (s, n) in c.species.iter().enumerate() {
-        // Temperatures only where the species is present.
-        plots.push(line_plot(
-            &format!("temperature of {n}"),
-            "z [σ_A]",
-            &format!("T_{n}"),
-            &series(&|d| {
-                let peak = d.profiles.density[s]
-                    .iter()
-                    .map(|e| e.value)
-                    .fold(0.0, f64::max);
-                Some(
-                    d.profiles.temperature[s]
-                        .iter()
-                        .zip(&d.profiles.density[s])
-                        .map(|(t, n)| {
-                            if n.value > 0.02 * peak {
-                                *t
-                            } else {
-                                Estimate::new(f64::NAN, 0.0)
-                            }
-                        })
-                        .collect(),
-                )
+        push(
+            format!("temperature of {n}"),
+            Label::unit(&format!("T_{n}"), t_unit),
+            series(&|d| {
+                d.profiles
+                    .temperature
+                    .get(s)
+                    .map(|t| t.iter().map(|t| mask_few_samples(*t)).collect())
             }),
-            xr,
-        ));
+            residual(&format!("T_{n}(z)")),
+        );
     }
     if c.species.len() >= 2 {
-        plots.push(line_plot(
-            &format!("T_{}/T_{}", c.species[1], c.species[0]),
-            "z [σ_A]",
-            "temperature ratio",
-            &series(&|d| {
-                let peak = d.profiles.density[1]
-                    .iter()
-                    .map(|e| e.value)
-                    .fold(0.0, f64::max);
-                d.profiles.temperature_ratio.first().map(|r| {
-                    r.iter()
-                        .zip(&d.profiles.density[1])
-                        .map(|(t, n)| {
-                            if n.value > 0.02 * peak {
-                                *t
-                            } else {
-                                Estimate::new(f64::NAN, 0.0)
-                            }
-                        })
-                        .collect()
-                })
+        push(
+            format!("T_{}/T_{}", c.species[1], c.species[0]),
+            Label::dimensionless(&format!("T_{}/T_{}", c.species[1], c.species[0])),
+            series(&|d| {
+                d.profiles
+                    .temperature_ratio
+                    .first()
+                    .map(|r| r.iter().map(|t| mask_few_samples(*t)).collect())
             }),
-            xr,
-        ));
+            None,
+        );
     }
     // g(r) of the first pair column.
     let gr: Vec<Series> = data
         .iter()
         .zip(&c.runs)
-        .enumerate()
-        .filter(|(_, (d, _))| !d.gr.g.is_empty())
-        .map(|(k, (d, e))| Series {
-            label: format!("{} {}", e.label, d.gr.names[0]),
-            color: COLORS[k % COLORS.len()],
-            x: d.gr.r.clone(),
-            y: d.gr.g[0].clone(),
-            err: vec![],
-            dashed: false,
+        .filter(|(d, _)| !d.gr.g.is_empty())
+        .map(|(d, e)| {
+            Series::new(
+                format!("{} {}", e.label, d.gr.names[0]),
+                color(&e.label),
+                Style::Line,
+            )
+            .xy(d.gr.r.clone(), d.gr.g[0].clone())
         })
         .collect();
     if !gr.is_empty() {
-        plots.push(line_plot(
-            "pair correlation g(r)",
-            "r [σ_A]",
-            "g(r)",
-            &gr,
-            None,
-        ));
+        plots.push(
+            Plot::new(
+                "pair correlation g(r)",
+                Axis::linear(Label::unit("r", "σ_A")),
+                Panel::new(Axis::linear(Label::dimensionless("g(r)")), gr),
+            )
+            .width(575.0)
+            .render(),
+        );
     }
     plots
 }
 
-fn md_table_to_html(md: &str) -> String {
-    // The Markdown tables and lists above, rendered without a Markdown library.
-    let mut out = String::new();
-    let mut in_table = false;
-    let mut in_list = false;
-    let inline = |t: &str| {
-        let t = esc(t);
-        let mut r = String::new();
-        let mut bold = false;
-        let mut code = false;
-        let mut it = t.chars().peekable();
-        while let Some(ch) = it.next() {
-            if ch == '*' && it.peek() == Some(&'*') {
-                it.next();
-                r.push_str(if bold { "</b>" } else { "<b>" });
-                bold = !bold;
-            } else if ch == '`' {
-                r.push_str(if code { "</code>" } else { "<code>" });
-                code = !code;
-            } else {
-                r.push(ch);
-            }
-        }
-        r
-    };
-    for line in md.lines() {
-        let l = line.trim();
-        if l.starts_with('|') {
-            if l.starts_with("|---") {
-                continue;
-            }
-            let cells: Vec<&str> = l.trim_matches('|').split('|').map(str::trim).collect();
-            if !in_table {
-                out.push_str("<table><tr>");
-                for c in &cells {
-                    let _ = write!(out, "<th>{}</th>", inline(c));
-                }
-                out.push_str("</tr>\n");
-                in_table = true;
-            } else {
-                let bad = cells.iter().any(|c| c.contains("**beyond**"));
-                out.push_str(if bad { "<tr class=\"bad\">" } else { "<tr>" });
-                for c in &cells {
-                    let _ = write!(out, "<td>{}</td>", inline(c));
-                }
-                out.push_str("</tr>\n");
-            }
-            continue;
-        }
-        if in_table {
-            out.push_str("</table>\n");
-            in_table = false;
-        }
-        if let Some(item) = l.strip_prefix("- ") {
-            if !in_list {
-                out.push_str("<ul>");
-                in_list = true;
-            }
-            let _ = write!(out, "<li>{}</li>", inline(item));
-            continue;
-        }
-        if in_list {
-            out.push_str("</ul>\n");
-            in_list = false;
-        }
-        if let Some(h) = l.strip_prefix("### ") {
-            let _ = writeln!(out, "<h3>{}</h3>", inline(h));
-        } else if let Some(h) = l.strip_prefix("## ") {
-            let _ = writeln!(out, "<h2>{}</h2>", inline(h));
-        } else if l.starts_with("# ") {
-            // The page has its own title.
-        } else if !l.is_empty() {
-            let _ = writeln!(out, "<p>{}</p>", inline(l));
-        }
-    }
-    if in_table {
-        out.push_str("</table>\n");
-    }
-    if in_list {
-        out.push_str("</ul>\n");
-    }
-    out
+#[derive(Serialize)]
+struct Page<'a> {
+    name: &'a str,
+    file: &'a str,
+    hash: &'a str,
+    version: &'a str,
+    n_runs: usize,
+    engine_wall: String,
+    reused: usize,
+    wall: String,
+    cls: &'static str,
+    banner: String,
+    before: Vec<Block>,
+    plots_note: String,
+    plots: Vec<String>,
+    after: Vec<Block>,
+    scene: &'a str,
 }
 
-/// The HTML report: a banner, the Markdown report's sections as HTML, the plots after the
-/// results table.
-pub fn html(c: &Comparison, data: &[RunData], scene_text: &str) -> String {
+/// The HTML report: a banner, the Markdown report's sections, the plots (each profile
+/// with a residual panel) after the results table.
+pub fn html(c: &Comparison, data: &[RunData], scene_text: &str) -> Result<String, OutputError> {
     let md = markdown(c, data);
-    let mut body = md_table_to_html(&md);
-    // The banner says it already.
-    if let Some(i) = body.find("<p><b>") {
-        if let Some(j) = body[i..].find("</p>\n") {
-            body.replace_range(i..i + j + 5, "");
-        }
-    }
-    let plots = profile_plots(c, data);
-    let mut figs = String::new();
-    figs.push_str("<h2>Profiles</h2><p>Bands: ±1 standard error.");
-    if !c.twin_sets.is_empty() {
-        figs.push_str(" Dashed: the EDMD on the original scene; the others ran the twin.");
-    }
-    figs.push_str("</p><div class=\"plots\">");
-    for p in plots {
-        let _ = write!(figs, "<div class=\"plot\">{p}</div>");
-    }
-    figs.push_str("</div>");
-    // Plots go right after the results table.
-    let body = match body
-        .find("<h2>Twin check")
-        .or_else(|| body.find("<h2>Matched protocol"))
-        .or_else(|| body.find("<h2>Steady state"))
+    let mut all = blocks(&md);
+    // The banner says the headline already.
+    if let Some(i) = all
+        .iter()
+        .position(|b| matches!(b, Block::P { text } if text.first().is_some_and(|s| s.bold)))
     {
-        Some(i) => format!("{}{}{}", &body[..i], figs, &body[i..]),
-        None => format!("{body}{figs}"),
-    };
-    let (cls, banner) = if c.agree {
-        ("ok", esc(&c.headline))
-    } else {
-        ("bad", {
-            let (count, rest) = discrepancy_phrase(c);
-            if c.stationary {
-                format!("{count} {rest}. {}", esc(&c.headline))
-            } else {
-                esc(&c.headline)
-            }
+        all.remove(i);
+    }
+    let split = all
+        .iter()
+        .position(|b| {
+            matches!(b, Block::H2 { text } if text.first().is_some_and(|s| {
+                ["Twin check", "Matched protocol", "Steady state"].iter().any(|h| s.text.starts_with(h))
+            }))
         })
+        .unwrap_or(all.len());
+    let after = all.split_off(split);
+    let mut note = format!(
+        "Bands: ±1 standard error. Temperatures only in bins with at least {MIN_T_SAMPLES:.0} effective samples (T/σ_T ≥ {:.0}). Residual panels: (DEM − EDMD)/σ in each tested bin, grey: ±{} σ.",
+        MIN_T_SAMPLES.sqrt(),
+        c.tolerance
+    );
+    if !c.twin_sets.is_empty() {
+        note.push_str(" Dashed: the EDMD on the original scene; the others ran the twin.");
+    }
+    if data.iter().all(|d| d.gr.g.is_empty()) {
+        note.push_str(" No g(r): the runs' gr.csv were not available.");
+    }
+    let (cls, banner) = if c.agree {
+        ("ok", c.headline.clone())
+    } else {
+        let (count, rest) = discrepancy_phrase(c);
+        (
+            "bad",
+            if c.stationary {
+                format!("{count} {rest}. {}", c.headline)
+            } else {
+                c.headline.clone()
+            },
+        )
     };
-    format!(
-        r#"<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>nutcracker compare: {name}</title>
-<style>
-body {{ font-family: sans-serif; max-width: 1180px; margin: 1.5em auto; padding: 0 1em; color: #222; }}
-h1 {{ margin-bottom: 0.2em; }} h2 {{ border-bottom: 1px solid #ccc; padding-bottom: 0.2em; margin-top: 1.4em; }}
-.banner {{ padding: 0.7em 1em; border-radius: 6px; font-size: 1.2em; font-weight: bold; }}
-.banner.ok {{ background: #e3f5e1; color: #1d5e1a; border: 1px solid #9bd296; }}
-.banner.bad {{ background: #fbe4e4; color: #8a1c1c; border: 1px solid #e4a0a0; }}
-table {{ border-collapse: collapse; margin: 0.6em 0; font-size: 0.88em; }}
-th, td {{ border: 1px solid #ccc; padding: 3px 7px; text-align: left; vertical-align: top; }}
-th {{ background: #f2f2f2; }} tr.bad td {{ background: #fdeeee; }}
-.plots {{ display: flex; flex-wrap: wrap; gap: 8px; }} .plot {{ border: 1px solid #eee; }}
-pre {{ background: #f7f7f7; padding: 0.6em; overflow-x: auto; font-size: 0.85em; }}
-code {{ background: #f3f3f3; padding: 0 3px; }}
-</style></head><body>
-<h1>nutcracker compare: {name}</h1>
-<p>Scene <code>{file}</code> · hash {hash} · nutcracker {ver} · {n} runs, {engine_wall:.0} s of engine wall time ({reused} reused) · this comparison {wall:.0} s</p>
-<div class="banner {cls}">{banner}</div>
-{body}
-<h2>Scene</h2><pre>{scene}</pre>
-</body></html>
-"#,
-        name = esc(&c.scene_name),
-        file = esc(&c.scene_file),
-        hash = c.scene_hash,
-        ver = c.nutcracker_version,
-        n = c.runs.len(),
-        wall = c.wall_seconds,
-        engine_wall = c.runs.iter().map(|r| r.wall_seconds).sum::<f64>(),
-        reused = c.runs.iter().filter(|r| r.reused).count(),
-        scene = esc(scene_text),
+    html::render(
+        "report",
+        include_str!("templates/compare.html"),
+        Page {
+            name: &c.scene_name,
+            file: &c.scene_file,
+            hash: &c.scene_hash,
+            version: &c.nutcracker_version,
+            n_runs: c.runs.len(),
+            engine_wall: format!("{:.0}", c.runs.iter().map(|r| r.wall_seconds).sum::<f64>()),
+            reused: c.runs.iter().filter(|r| r.reused).count(),
+            wall: format!("{:.0}", c.wall_seconds),
+            cls,
+            banner,
+            before: all,
+            plots_note: note,
+            plots: profile_plots(c, data),
+            after,
+            scene: scene_text,
+        },
     )
 }
 
@@ -810,7 +786,7 @@ pub fn write(
     atomic_write(&out.join("report.md"), markdown(c, data).as_bytes())?;
     atomic_write(
         &out.join("report.html"),
-        html(c, data, scene_text).as_bytes(),
+        html(c, data, scene_text)?.as_bytes(),
     )?;
     write_json(&out.join("comparison.json"), c)
 }
@@ -822,4 +798,147 @@ fn discrepancy_phrase(c: &Comparison) -> (String, String) {
         format!("{n} discrepanc{}", if n == 1 { "y" } else { "ies" }),
         format!("beyond {} standard errors", c.tolerance),
     )
+}
+
+/// What a re-render of a comparison from its checked-in files could not do.
+#[derive(Debug, thiserror::Error)]
+pub enum RerenderError {
+    #[error("{path}: {msg}")]
+    Read { path: String, msg: String },
+    #[error(transparent)]
+    Output(#[from] OutputError),
+}
+
+/// Write `report.md` and `report.html` into `out` again from a comparison's
+/// `comparison.json` and `comparison-profiles.csv` in `dir`, without the run
+/// directories: no engine runs, no physics number changes. What those two files do not
+/// hold is missing or derived: no g(r); T_B/T_A from T_B and T_A with independent errors;
+/// each run's scalars from the first pair table that lists the run (steady state, twin
+/// check, protocol check, matched), as in the results table of the original report.
+pub fn rerender(dir: &Path, out: &Path) -> Result<(), RerenderError> {
+    let read = |name: &str| {
+        let p = dir.join(name);
+        std::fs::read_to_string(&p).map_err(|e| RerenderError::Read {
+            path: p.display().to_string(),
+            msg: e.to_string(),
+        })
+    };
+    let bad = |name: &str, msg: String| RerenderError::Read {
+        path: dir.join(name).display().to_string(),
+        msg,
+    };
+    let c: Comparison = serde_json::from_str(&read("comparison.json")?)
+        .map_err(|e| bad("comparison.json", e.to_string()))?;
+    let csv = read("comparison-profiles.csv")?;
+    let mut lines = csv
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty());
+    let header: Vec<&str> = lines
+        .next()
+        .ok_or_else(|| bad("comparison-profiles.csv", "no header".into()))?
+        .split(',')
+        .collect();
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| {
+            l.split(',')
+                .map(|x| x.trim().parse().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect();
+    let col = |name: &str| header.iter().position(|h| *h == name);
+    let mut tables: Vec<&PairComparison> = c.pairs.iter().collect();
+    tables.extend(c.twin_check.iter());
+    tables.extend(c.protocol_check.iter());
+    tables.extend(c.matched.iter());
+    let scalar = |label: &str, name: &str| {
+        tables.iter().find_map(|p| {
+            let x = p.scalars.iter().find(|x| x.name == name)?;
+            if p.a == label {
+                Some(x.a)
+            } else if p.b == label {
+                Some(x.b)
+            } else {
+                None
+            }
+        })
+    };
+    let nan = Estimate::new(f64::NAN, f64::NAN);
+    let mut data = vec![];
+    for e in &c.runs {
+        let mut prof = crate::compare::data::Profiles::default();
+        let est = |r: &[f64], v: Option<usize>, s: Option<usize>| match (v, s) {
+            (Some(v), Some(s)) => Estimate::new(r[v], r[s]),
+            _ => nan,
+        };
+        for r in &rows {
+            prof.z.push(r[0]);
+        }
+        for n in &c.species {
+            let l = &e.label;
+            let (nv, ns) = (col(&format!("{l}:n_{n}")), col(&format!("{l}:n_{n}_err")));
+            let (tv, ts) = (col(&format!("{l}:T_{n}")), col(&format!("{l}:T_{n}_err")));
+            prof.density
+                .push(rows.iter().map(|r| est(r, nv, ns)).collect());
+            prof.temperature
+                .push(rows.iter().map(|r| est(r, tv, ts)).collect());
+        }
+        for s in 1..c.species.len() {
+            let (a, b) = (&prof.temperature[0], &prof.temperature[s]);
+            prof.temperature_ratio.push(
+                a.iter()
+                    .zip(b)
+                    .map(|(a, b)| {
+                        let r = b.value / a.value;
+                        let e = ((b.stderr / a.value).powi(2)
+                            + (b.value * a.stderr / (a.value * a.value)).powi(2))
+                        .sqrt();
+                        Estimate::new(r, e)
+                    })
+                    .collect(),
+            );
+        }
+        let sp = |f: &dyn Fn(&str) -> String| -> Vec<Estimate> {
+            c.species
+                .iter()
+                .map(|n| scalar(&e.label, &f(n)).unwrap_or(nan))
+                .collect()
+        };
+        data.push(RunData {
+            dir: dir.join(&e.dir),
+            engine: e.engine.clone(),
+            engine_version: e.engine_version.clone(),
+            scene_name: c.scene_name.clone(),
+            scene_hash: e.scene_hash.clone(),
+            seed: 0,
+            wall_seconds: e.wall_seconds,
+            sampling_time: e.sampling_time,
+            n_samples: 0,
+            n_blocks: 0,
+            species: c.species.clone(),
+            z_cm: sp(&|n| format!("Z_{n}")),
+            plateau: vec![None; c.species.len()],
+            mean_temperature: sp(&|n| format!("T_{n} (mean)")),
+            z_ratio: c
+                .species
+                .get(1)
+                .and_then(|b| scalar(&e.label, &format!("Z_{b}/Z_{}", c.species[0]))),
+            delta: scalar(&e.label, "δ"),
+            profiles: prof,
+            gr: Default::default(),
+            deck: e.deck.clone(),
+            error_inflation: e.error_inflation.clone(),
+            replicas: e.replicas,
+            dof: f64::NAN,
+            stationarity: vec![],
+        });
+    }
+    let scene_text = std::fs::read_to_string(&c.scene_file)
+        .unwrap_or_else(|_| format!("({} not found from here)", c.scene_file));
+    std::fs::create_dir_all(out).map_err(|e| OutputError::io(out, e))?;
+    atomic_write(&out.join("report.md"), markdown(&c, &data).as_bytes())?;
+    atomic_write(
+        &out.join("report.html"),
+        html(&c, &data, &scene_text)?.as_bytes(),
+    )?;
+    Ok(())
 }

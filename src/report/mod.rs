@@ -4,7 +4,7 @@
 //! complete result.
 
 pub mod compare;
-pub mod svg;
+pub mod html;
 
 use crate::observe::output::{write_gr_csv_with, write_json, write_profiles_csv_with, OutputError};
 use crate::observe::profiles::Observables;

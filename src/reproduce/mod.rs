@@ -5,14 +5,16 @@
 //! sweep, so an interrupted reproduction continues where it stopped.
 
 pub mod claims;
-pub mod svg;
 
 use crate::observe::output::{atomic_write, write_json};
 use crate::observe::stats::Estimate;
+use crate::plot::{Axis, Label, Mark, Panel, Plot, Series, Style, COLORS};
+use crate::report::html;
 use crate::sweep::derive;
 use crate::sweep::exec::{collect, PointResult};
 use crate::sweep::{run_sweep, Sweep, SweepError, SweepOptions};
-use claims::{short_key, Claim, ClaimsFile, Evaluation, Outcome};
+use claims::{short_key, Check, Claim, ClaimsFile, Evaluation, Outcome};
+use serde::Serialize;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
@@ -221,17 +223,100 @@ fn md_escape(s: &str) -> String {
     s.replace('|', "\\|")
 }
 
+#[derive(Serialize)]
 struct Figure {
     name: String,
+    /// The sweep whose claims the figure illustrates.
+    sweep: String,
     caption: String,
     svg: String,
 }
 
-fn z_curves(pts: &[PointResult], x: &str, group: &[&str]) -> Vec<svg::Curve> {
-    [(0usize, "Z_A"), (1, "Z_B")]
+/// What a figure shows, for the paper's values that belong on it.
+#[derive(Clone, Copy, PartialEq)]
+enum Shows<'a> {
+    /// Z_A and Z_B (or δ when `delta`) against the scene key `along`.
+    Scalar {
+        along: &'a str,
+        delta: bool,
+    },
+    Density,
+    Temperature,
+}
+
+/// The paper's values of the sweep's claims, as marks on a figure that shows them.
+fn paper_marks(cf: &ClaimsFile, sweep: &str, shows: Shows) -> Vec<Mark> {
+    let mut m = vec![];
+    for c in cf.claim.iter().filter(|c| c.sweep == sweep) {
+        match (&c.check, shows) {
+            (
+                Check::Crossing { along, value, .. },
+                Shows::Scalar {
+                    along: a,
+                    delta: false,
+                },
+            ) if along == a => m.push(Mark::VLine {
+                x: *value,
+                label: format!("paper: Z_A = Z_B at {value}"),
+            }),
+            (
+                Check::CrossingExists {
+                    along,
+                    below: Some(b),
+                    ..
+                },
+                Shows::Scalar {
+                    along: a,
+                    delta: false,
+                },
+            ) if along == a => m.push(Mark::VLine {
+                x: *b,
+                label: format!("paper: crossing below {b}"),
+            }),
+            (
+                Check::Min {
+                    quantity, value, ..
+                },
+                Shows::Scalar { delta: true, .. },
+            ) if *quantity == claims::Quantity::Delta => m.push(Mark::HLine {
+                y: *value,
+                label: format!("paper: min δ ≈ {value}"),
+            }),
+            (
+                Check::AllAbove { quantity, value } | Check::AllBelow { quantity, value },
+                Shows::Scalar { delta: true, .. },
+            ) if *quantity == claims::Quantity::Delta && *value != 0.0 => m.push(Mark::HLine {
+                y: *value,
+                label: format!("paper: bound δ = {value}"),
+            }),
+            (Check::DensityPeak { z, n, .. }, Shows::Density) => m.push(Mark::Point {
+                x: *z,
+                y: *n,
+                label: format!("paper: peak n ≈ {n} at z ≈ {z}"),
+            }),
+            (Check::DensityBelow { value, from }, Shows::Density) => m.push(Mark::HLine {
+                y: *value,
+                label: format!("paper: n < {value} for z > {from}"),
+            }),
+            (Check::TemperatureSlope { from, .. }, Shows::Temperature) => m.push(Mark::VLine {
+                x: *from,
+                label: format!("paper: T_A rises above z = {from}"),
+            }),
+            _ => {}
+        }
+    }
+    m
+}
+
+fn z_curves(pts: &[PointResult], x: &str, group: &[&str]) -> Vec<Series> {
+    let mut v: Vec<Series> = [(0usize, "Z_A"), (1, "Z_B")]
         .into_iter()
         .flat_map(|(k, name)| quantity_curves(pts, x, group, name, |p| p.z.get(k).copied()))
-        .collect()
+        .collect();
+    for (k, s) in v.iter_mut().enumerate() {
+        s.color = COLORS[k % COLORS.len()];
+    }
+    v
 }
 
 fn quantity_curves(
@@ -240,32 +325,39 @@ fn quantity_curves(
     group: &[&str],
     name: &str,
     q: impl Fn(&PointResult) -> Option<Estimate>,
-) -> Vec<svg::Curve> {
+) -> Vec<Series> {
     derive::series(pts, x, group, q)
         .into_iter()
-        .map(|s| svg::Curve {
-            label: format!(
-                "{name} {}",
-                group
-                    .iter()
-                    .zip(&s.group)
-                    .map(|(g, v)| format!("{}={v}", short_key(g)))
-                    .collect::<Vec<_>>()
-                    .join(",")
-            ),
-            pts: s
-                .x
-                .iter()
-                .zip(&s.y)
-                .map(|(x, y)| (*x, y.value, y.stderr))
-                .collect(),
-            dashed: false,
-            markers: true,
+        .enumerate()
+        .map(|(k, s)| {
+            // Points with error bars joined by a thin line: sweep results.
+            Series::new(
+                format!(
+                    "{name} {}",
+                    group
+                        .iter()
+                        .zip(&s.group)
+                        .map(|(g, v)| format!("{}={v}", short_key(g)))
+                        .collect::<Vec<_>>()
+                        .join(",")
+                ),
+                COLORS[k % COLORS.len()],
+                Style::Points,
+            )
+            .points(s.x.iter().zip(&s.y).map(|(x, y)| (*x, y.value, y.stderr)))
         })
         .collect()
 }
 
-fn profile_figures(job: &Job, pts: &[PointResult], sw: &Sweep) -> Vec<Figure> {
+/// A sweep figure: points with ±1σ bars, the paper's values as black marks.
+fn scalar_plot(title: &str, x: Label, y: Label, series: Vec<Series>, marks: Vec<Mark>) -> String {
+    let mut p = Panel::new(Axis::linear(y), series);
+    p.marks = marks;
+    p.height = 260.0;
+    Plot::new(title, Axis::linear(x), p).width(720.0).render()
+}
+
+fn profile_figures(cf: &ClaimsFile, job: &Job, pts: &[PointResult], sw: &Sweep) -> Vec<Figure> {
     let mut figs = Vec::new();
     for p in pts {
         let Ok(pr) = claims::read_profiles(&p.dir.join("profiles.csv")) else {
@@ -279,29 +371,24 @@ fn profile_figures(job: &Job, pts: &[PointResult], sw: &Sweep) -> Vec<Figure> {
             .scene;
         let (na, nb) = (sc.species[0].count as f64, sc.species[1].count as f64);
         // The paper rescales n_B by N_A/N_B so that unsegregated profiles coincide.
-        let n = |k: usize, scale: f64, label: &str, dashed: bool| svg::Curve {
-            label: label.into(),
-            pts: pr
-                .z
-                .iter()
-                .zip(&pr.n[k])
-                .map(|(z, e)| (*z, e.value * scale, 0.0))
-                .collect(),
-            dashed,
-            markers: false,
+        let n = |k: usize, scale: f64, label: &str, style: Style| {
+            Series::new(label, COLORS[k], style).points(
+                pr.z.iter()
+                    .zip(&pr.n[k])
+                    .map(|(z, e)| (*z, e.value * scale, e.stderr * scale)),
+            )
         };
-        let t = |k: usize, label: &str, dashed: bool| svg::Curve {
-            label: label.into(),
-            pts: pr
-                .z
-                .iter()
-                .zip(&pr.t[k])
-                .zip(&pr.n[k])
-                .filter(|(_, nn)| nn.value >= 0.005)
-                .map(|((z, e), _)| (*z, e.value, 0.0))
-                .collect(),
-            dashed,
-            markers: false,
+        let t = |k: usize, label: &str, style: Style| {
+            Series::new(label, COLORS[k], style).points(
+                pr.z.iter().zip(&pr.t[k]).zip(&pr.n[k]).map(|((z, e), nn)| {
+                    let e = crate::report::compare::mask_few_samples(*e);
+                    if nn.value >= 0.005 {
+                        (*z, e.value, e.stderr)
+                    } else {
+                        (*z, f64::NAN, f64::NAN)
+                    }
+                }),
+            )
         };
         let lab = if p.keys.is_empty() {
             String::new()
@@ -316,30 +403,40 @@ fn profile_figures(job: &Job, pts: &[PointResult], sw: &Sweep) -> Vec<Figure> {
             )
         };
         let tag = format!("{}--{}-{}", job.sweep, job.reading, p.id);
+        let z = || Label::unit("z", "σ_A");
         figs.push(Figure {
             name: format!("{tag}-density.svg"),
+            sweep: job.sweep.clone(),
             caption: format!(
                 "Density profiles, {}{lab}, reading {}",
                 job.sweep, job.reading
             ),
-            svg: svg::plot(
+            svg: scalar_plot(
                 &format!("{}{lab}", job.sweep),
-                "z [σ_A]",
-                "n [1/σ_A²]",
-                &[n(0, 1.0, "n_A", false), n(1, na / nb, "n_B N_A/N_B", true)],
+                z(),
+                Label::unit("n", "1/σ_A²"),
+                vec![
+                    n(0, 1.0, "n_A", Style::Line),
+                    n(1, na / nb, "n_B N_A/N_B", Style::Dashed),
+                ],
+                paper_marks(cf, &job.sweep, Shows::Density),
             ),
         });
         figs.push(Figure {
             name: format!("{tag}-temperature.svg"),
+            sweep: job.sweep.clone(),
             caption: format!(
-                "Temperature profiles (bins with n ≥ 0.005), {}{lab}, reading {}",
-                job.sweep, job.reading
+                "Temperature profiles (bins with n ≥ 0.005 and T/σ_T ≥ {:.0}), {}{lab}, reading {}",
+                crate::report::compare::MIN_T_SAMPLES.sqrt(),
+                job.sweep,
+                job.reading
             ),
-            svg: svg::plot(
+            svg: scalar_plot(
                 &format!("{}{lab}", job.sweep),
-                "z [σ_A]",
-                "T",
-                &[t(0, "T_A", false), t(1, "T_B", true)],
+                z(),
+                Label::unit("T", "m_A (Aω)²"),
+                vec![t(0, "T_A", Style::Line), t(1, "T_B", Style::Dashed)],
+                paper_marks(cf, &job.sweep, Shows::Temperature),
             ),
         });
     }
@@ -347,7 +444,7 @@ fn profile_figures(job: &Job, pts: &[PointResult], sw: &Sweep) -> Vec<Figure> {
 }
 
 /// The plots in the manner of the paper's figures, for every sweep that ran.
-fn figures(jobs: &[Job]) -> Vec<Figure> {
+fn figures(cf: &ClaimsFile, jobs: &[Job]) -> Vec<Figure> {
     let mut figs = Vec::new();
     for j in jobs {
         let Some(sw) = &j.loaded else { continue };
@@ -356,31 +453,53 @@ fn figures(jobs: &[Job]) -> Vec<Figure> {
             continue;
         }
         let tag = format!("{}--{}", j.sweep, j.reading);
-        let mut add =
-            |suffix: &str, caption: String, title: &str, xl: &str, yl: &str, c: Vec<svg::Curve>| {
-                figs.push(Figure {
-                    name: format!("{tag}-{suffix}.svg"),
-                    caption,
-                    svg: svg::plot(title, xl, yl, &c),
-                })
+        let mut add = |suffix: &str,
+                       caption: String,
+                       title: &str,
+                       along: &str,
+                       xl: Label,
+                       delta: bool,
+                       c: Vec<Series>| {
+            let yl = if delta {
+                Label::dimensionless("δ")
+            } else {
+                Label::unit("Z", "σ_A")
             };
+            figs.push(Figure {
+                name: format!("{tag}-{suffix}.svg"),
+                sweep: j.sweep.clone(),
+                caption,
+                svg: scalar_plot(
+                    title,
+                    xl,
+                    yl,
+                    c,
+                    paper_marks(cf, &j.sweep, Shows::Scalar { along, delta }),
+                ),
+            })
+        };
         let ab = "species.B.restitution";
+        let mass = "species.B.mass";
+        let alpha_b = || Label::dimensionless("α_B");
+        let mass_l = || Label::dimensionless("m_B/m_A");
         match j.sweep.as_str() {
             "fig4-delta" => add(
                 "delta",
                 format!("δ vs α_B for several N_B (paper Fig. 4), reading {}", j.reading),
                 "δ vs α_B (α_A = 1)",
-                "α_B",
-                "δ",
+                ab,
+                alpha_b(),
+                true,
                 quantity_curves(&pts, ab, &["species.B.count"], "δ", |p| p.delta),
             ),
             "fig5-mass-elastic-a" => add(
                 "z",
                 format!("Z_A, Z_B vs m_B at α_A = 1 (paper Fig. 5 top), reading {}", j.reading),
                 "Z vs m_B/m_A (α_A = 1)",
-                "m_B/m_A",
-                "Z",
-                z_curves(&pts, "species.B.mass", &[ab]),
+                mass,
+                mass_l(),
+                false,
+                z_curves(&pts, mass, &[ab]),
             ),
             "fig6-mass-alpha-a-0.9" => add(
                 "z",
@@ -389,9 +508,10 @@ fn figures(jobs: &[Job]) -> Vec<Figure> {
                     j.reading
                 ),
                 "Z vs m_B/m_A (α_A = 0.9, α_B = 1)",
-                "m_B/m_A",
-                "Z",
-                z_curves(&pts, "species.B.mass", &[]),
+                mass,
+                mass_l(),
+                false,
+                z_curves(&pts, mass, &[]),
             ),
             "fig9-rbne-bne" => {
                 add(
@@ -401,16 +521,18 @@ fn figures(jobs: &[Job]) -> Vec<Figure> {
                         j.reading
                     ),
                     "Z vs α_B (σ_B = 1.5, α_A = 0.9)",
-                    "α_B",
-                    "Z",
+                    ab,
+                    alpha_b(),
+                    false,
                     z_curves(&pts, ab, &[]),
                 );
                 add(
                     "delta",
                     format!("δ vs α_B, σ_B = 1.5, α_A = 0.9, reading {}", j.reading),
                     "δ vs α_B (σ_B = 1.5, α_A = 0.9)",
-                    "α_B",
-                    "δ",
+                    ab,
+                    alpha_b(),
+                    true,
                     quantity_curves(&pts, ab, &[], "δ", |p| p.delta),
                 );
                 let sel: Vec<PointResult> = pts
@@ -418,29 +540,66 @@ fn figures(jobs: &[Job]) -> Vec<Figure> {
                     .filter(|p| p.num(ab).is_some_and(|a| (a - 0.3).abs() < 1e-9))
                     .cloned()
                     .collect();
-                figs.extend(profile_figures(j, &sel, sw));
+                figs.extend(profile_figures(cf, j, &sel, sw));
             }
             "fig10-size" => add(
                 "z",
                 format!("Z_A, Z_B vs σ_B at m_B = 1, α_A = 1 (paper Fig. 10), reading {}", j.reading),
                 "Z vs σ_B/σ_A (m_B = 1, α_A = 1)",
-                "σ_B/σ_A",
-                "Z",
+                "species.B.diameter",
+                Label::dimensionless("σ_B/σ_A"),
+                false,
                 z_curves(&pts, "species.B.diameter", &[ab]),
             ),
             "fig8-rbne-elastic-a" => add(
                 "z",
                 format!("Z_A, Z_B vs α_B, σ_B = 2, neutrally buoyant, α_A = 1 (paper Fig. 8), reading {}", j.reading),
                 "Z vs α_B (σ_B = 2, m_B = 4, α_A = 1)",
-                "α_B",
-                "Z",
+                ab,
+                alpha_b(),
+                false,
                 z_curves(&pts, ab, &[]),
             ),
-            "fig1a" | "fig1b" => figs.extend(profile_figures(j, &pts, sw)),
+            "fig1a" | "fig1b" => figs.extend(profile_figures(cf, j, &pts, sw)),
             _ => {}
         }
     }
     figs
+}
+
+#[derive(Serialize)]
+struct HtmlRow {
+    id: String,
+    text: String,
+    source: String,
+    paper: String,
+    ours: String,
+    verdict: String,
+    class: &'static str,
+    reading: String,
+    note: String,
+}
+
+/// One sweep's claims with the figures that show them.
+#[derive(Serialize)]
+struct Group {
+    sweep: String,
+    rows: Vec<HtmlRow>,
+    figures: Vec<Figure>,
+}
+
+#[derive(Serialize)]
+struct Page {
+    version: &'static str,
+    commit: String,
+    dirty: bool,
+    date: String,
+    mode: &'static str,
+    n_done: usize,
+    n_points: usize,
+    compute: String,
+    counts: [usize; 3],
+    groups: Vec<Group>,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -511,11 +670,16 @@ fn write_report(
             opts.sweep.jobs.to_string()
         }
     ));
+    // A report-only invocation runs no point: its own wall time says nothing.
+    let invocation = if opts.sweep.max_points == Some(0) {
+        "report only, no point run".to_string()
+    } else {
+        format!("this invocation's wall time: {wall:.0} s")
+    };
     md.push_str(&format!(
-        "- Points: {n_done} of {n_points} finished{}; compute (sum of the points' wall times): {:.0} s; this invocation's wall time: {:.0} s.\n",
+        "- Points: {n_done} of {n_points} finished{}; compute (sum of the points' wall times): {:.0} s; {invocation}.\n",
         if interrupted { " (interrupted: rerun the same command to continue)" } else { "" },
         compute,
-        wall
     ));
     md.push_str(&format!(
         "- Verdicts: {} reproduced, {} not reproduced, {} inconclusive (of {} claim × reading rows).\n",
@@ -582,7 +746,7 @@ fn write_report(
         md.push('\n');
     }
     md.push_str("\nEach sweep's `points.csv` (keys, seed, Z_i ± err, Z_B/Z_A ± err, δ ± err, verdict, wall time) is in `sweeps/<sweep>--<reading>/`.\n");
-    let figs = figures(jobs);
+    let figs = figures(cf, jobs);
     if !figs.is_empty() {
         md.push_str("\n## Figures\n\n");
         for f in &figs {
@@ -597,50 +761,64 @@ fn write_report(
     }
     atomic_write(&out.join("report.md"), md.as_bytes())?;
 
-    let mut html = String::from("<!doctype html><html><head><meta charset=\"utf-8\"><title>nutcracker: Brito &amp; Soto (2009) reproduction</title><style>body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:3px 6px;font-size:13px;vertical-align:top}.reproduced{background:#dfd}.not{background:#fdd}.inconclusive{background:#ffd}</style></head><body>\n");
-    html.push_str(&format!(
-        "<h1>Brito &amp; Soto (2009): claims checked by nutcracker</h1><p>nutcracker {}, commit {}{}, {date}; mode {}; {n_done} of {n_points} points; compute {:.0} s; wall {:.0} s.</p>\n",
-        crate::VERSION,
-        commit,
-        if dirty { " (dirty)" } else { "" },
-        if opts.quick { "quick" } else { "full" },
-        compute,
-        wall
-    ));
-    html.push_str("<table><tr><th>claim</th><th>paper</th><th>ours</th><th>verdict</th><th>reading</th><th>sweep</th><th>notes</th></tr>\n");
-    let esc = |s: &str| {
-        s.replace('&', "&amp;")
-            .replace('<', "&lt;")
-            .replace('>', "&gt;")
-    };
+    // Each sweep's claims, then the figures that show them.
+    let mut groups: Vec<Group> = vec![];
     for r in rows {
         let class = match r.eval.outcome {
             Outcome::Reproduced => "reproduced",
             Outcome::NotReproduced => "not",
             Outcome::Inconclusive => "inconclusive",
         };
-        html.push_str(&format!(
-            "<tr><td><b>{}</b>: {} ({})</td><td>{}</td><td>{}</td><td class=\"{class}\">{}</td><td>{}</td><td>{}</td><td>{}</td></tr>\n",
-            esc(&r.claim.id),
-            esc(&r.claim.text),
-            esc(&r.claim.source),
-            esc(&r.claim.paper),
-            esc(&r.eval.ours),
-            r.eval.outcome,
-            esc(&r.reading),
-            esc(&r.claim.sweep),
-            esc(&r.eval.note)
-        ));
+        let row = HtmlRow {
+            id: r.claim.id.clone(),
+            text: r.claim.text.clone(),
+            source: r.claim.source.clone(),
+            paper: r.claim.paper.clone(),
+            ours: r.eval.ours.clone(),
+            verdict: r.eval.outcome.to_string(),
+            class,
+            reading: r.reading.clone(),
+            note: r.eval.note.clone(),
+        };
+        match groups.iter_mut().find(|g| g.sweep == r.claim.sweep) {
+            Some(g) => g.rows.push(row),
+            None => groups.push(Group {
+                sweep: r.claim.sweep.clone(),
+                rows: vec![row],
+                figures: vec![],
+            }),
+        }
     }
-    html.push_str("</table>\n");
-    for f in &figs {
-        html.push_str(&format!(
-            "<figure>{}<figcaption>{}</figcaption></figure>\n",
-            f.svg,
-            esc(&f.caption)
-        ));
+    for f in figs {
+        match groups.iter_mut().find(|g| g.sweep == f.sweep) {
+            Some(g) => g.figures.push(f),
+            None => groups.push(Group {
+                sweep: f.sweep.clone(),
+                rows: vec![],
+                figures: vec![f],
+            }),
+        }
     }
-    html.push_str("</body></html>\n");
+    let html = html::render(
+        "report",
+        include_str!("../report/templates/reproduce.html"),
+        Page {
+            version: crate::VERSION,
+            commit: commit.clone(),
+            dirty,
+            date: date.clone(),
+            mode: if opts.quick { "quick" } else { "full" },
+            n_done,
+            n_points,
+            compute: format!("{compute:.0}"),
+            counts: [
+                count(Outcome::Reproduced),
+                count(Outcome::NotReproduced),
+                count(Outcome::Inconclusive),
+            ],
+            groups,
+        },
+    )?;
     atomic_write(&out.join("report.html"), html.as_bytes())?;
 
     write_json(
