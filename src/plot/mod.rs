@@ -56,6 +56,14 @@ pub enum Style {
     Line,
     Dashed,
     Points,
+    /// Points with bars joined by a thin line (a sweep's curve).
+    Joined,
+}
+
+impl Style {
+    fn markers(self) -> bool {
+        matches!(self, Style::Points | Style::Joined)
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -385,7 +393,23 @@ fn dash(style: Style) -> &'static str {
 
 /// Render a plot as one `<svg>` element.
 pub fn render(p: &Plot) -> String {
-    let legend_w = 170.0;
+    // The legend column fits its longest entry (about 6.2 px a character at 11 px).
+    let longest = p
+        .panels
+        .iter()
+        .flat_map(|q| {
+            q.series
+                .iter()
+                .map(|s| s.label.chars().count())
+                .chain(q.marks.iter().map(|m| match m {
+                    Mark::HLine { label, .. }
+                    | Mark::VLine { label, .. }
+                    | Mark::Point { label, .. } => label.chars().count(),
+                }))
+        })
+        .max()
+        .unwrap_or(0);
+    let legend_w = (36.0 + 6.2 * longest as f64).clamp(120.0, 0.42 * p.width);
     let (ml, mt, gap, mb) = (66.0, 30.0, 12.0, 46.0);
     let w = p.width;
     let x1p = w - legend_w;
@@ -540,7 +564,7 @@ pub fn render(p: &Plot) -> String {
         }
         // Bands first, then solid lines, dashed lines over them, points on top: a dashed
         // line drawn last stays visible where it coincides with a solid one.
-        for se in q.series.iter().filter(|se| se.style != Style::Points) {
+        for se in q.series.iter().filter(|se| !se.style.markers()) {
             for seg in segments(se, &xs, &ys) {
                 if seg.iter().all(|&i| err_of(se, i) == 0.0) {
                     continue;
@@ -566,14 +590,14 @@ pub fn render(p: &Plot) -> String {
                 );
             }
         }
-        for style in [Style::Line, Style::Dashed] {
+        for style in [Style::Joined, Style::Line, Style::Dashed] {
             for se in q.series.iter().filter(|se| se.style == style) {
                 for seg in segments(se, &xs, &ys) {
                     let pts: String = seg
                         .iter()
                         .map(|&i| format!("{:.1},{:.1} ", xs.at(se.x[i]), ys.at(se.y[i])))
                         .collect();
-                    if seg.len() == 1 {
+                    if seg.len() == 1 && style != Style::Joined {
                         let i = seg[0];
                         let _ = write!(
                             s,
@@ -588,13 +612,17 @@ pub fn render(p: &Plot) -> String {
                         s,
                         r#"<polyline points="{pts}" fill="none" stroke="{}" stroke-width="{}"{}/>"#,
                         se.color,
-                        if style == Style::Dashed { 2.2 } else { 1.6 },
+                        match style {
+                            Style::Dashed => 2.2,
+                            Style::Joined => 1.0,
+                            _ => 1.6,
+                        },
                         dash(style)
                     );
                 }
             }
         }
-        for se in q.series.iter().filter(|se| se.style == Style::Points) {
+        for se in q.series.iter().filter(|se| se.style.markers()) {
             for seg in segments(se, &xs, &ys) {
                 for i in seg {
                     let (x, y) = (xs.at(se.x[i]), ys.at(se.y[i]));
@@ -675,8 +703,15 @@ pub fn render(p: &Plot) -> String {
     let mut ly = mt + 10.0;
     marks_legend.dedup();
     for (label, color, style) in &legend {
+        if *style == Style::Joined {
+            let _ = write!(
+                s,
+                r#"<line x1="{lx:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="{color}" stroke-width="1"/>"#,
+                lx + 18.0
+            );
+        }
         match style {
-            Style::Points => {
+            Style::Points | Style::Joined => {
                 let _ = write!(
                     s,
                     r#"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{color}" stroke-width="1.2"/><circle cx="{:.1}" cy="{ly:.1}" r="3.2" fill="{color}"/>"#,

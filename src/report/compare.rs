@@ -476,6 +476,25 @@ pub fn mask_few_samples(t: Estimate) -> Estimate {
     }
 }
 
+const NAN: Estimate = Estimate {
+    value: f64::NAN,
+    stderr: f64::NAN,
+};
+
+/// The bins the profile tests use: at least [`MIN_DENSITY_FRACTION`] of the species'
+/// peak density. Temperatures are drawn only there (and where [`mask_few_samples`]
+/// keeps them): above, a handful of disks make the bands reach below zero.
+fn tested_bins(n: &[Estimate]) -> Vec<bool> {
+    let peak = n
+        .iter()
+        .map(|e| e.value)
+        .filter(|v| v.is_finite())
+        .fold(0.0, f64::max);
+    n.iter()
+        .map(|e| peak > 0.0 && e.value >= MIN_DENSITY_FRACTION * peak)
+        .collect()
+}
+
 /// The highest bin centre where some run holds at least [`MIN_DENSITY_FRACTION`] of a
 /// species' peak density (the bins the profile tests use): the x axis ends there.
 fn data_top(data: &[RunData]) -> f64 {
@@ -597,10 +616,14 @@ fn profile_plots(c: &Comparison, data: &[RunData]) -> Vec<String> {
             format!("temperature of {n}"),
             Label::unit(&format!("T_{n}"), t_unit),
             series(&|d| {
-                d.profiles
-                    .temperature
-                    .get(s)
-                    .map(|t| t.iter().map(|t| mask_few_samples(*t)).collect())
+                let t = d.profiles.temperature.get(s)?;
+                let tested = tested_bins(&d.profiles.density[s]);
+                Some(
+                    t.iter()
+                        .zip(tested)
+                        .map(|(t, ok)| if ok { mask_few_samples(*t) } else { NAN })
+                        .collect(),
+                )
             }),
             residual(&format!("T_{n}(z)")),
         );
@@ -610,10 +633,17 @@ fn profile_plots(c: &Comparison, data: &[RunData]) -> Vec<String> {
             format!("T_{}/T_{}", c.species[1], c.species[0]),
             Label::dimensionless(&format!("T_{}/T_{}", c.species[1], c.species[0])),
             series(&|d| {
-                d.profiles
-                    .temperature_ratio
-                    .first()
-                    .map(|r| r.iter().map(|t| mask_few_samples(*t)).collect())
+                let r = d.profiles.temperature_ratio.first()?;
+                let (a, b) = (
+                    tested_bins(&d.profiles.density[0]),
+                    tested_bins(&d.profiles.density[1]),
+                );
+                Some(
+                    r.iter()
+                        .zip(a.into_iter().zip(b))
+                        .map(|(t, (a, b))| if a && b { mask_few_samples(*t) } else { NAN })
+                        .collect(),
+                )
             }),
             None,
         );
@@ -687,7 +717,8 @@ pub fn html(c: &Comparison, data: &[RunData], scene_text: &str) -> Result<String
         .unwrap_or(all.len());
     let after = all.split_off(split);
     let mut note = format!(
-        "Bands: ±1 standard error. Temperatures only in bins with at least {MIN_T_SAMPLES:.0} effective samples (T/σ_T ≥ {:.0}). Residual panels: (DEM − EDMD)/σ in each tested bin, grey: ±{} σ.",
+        "Bands: ±1 standard error. Temperatures only in the tested bins (≥ {:.0} % of the species' peak density) with at least {MIN_T_SAMPLES:.0} effective samples (T/σ_T ≥ {:.0}). Residual panels: (DEM − EDMD)/σ in each tested bin, grey: ±{} σ.",
+        100.0 * MIN_DENSITY_FRACTION,
         MIN_T_SAMPLES.sqrt(),
         c.tolerance
     );

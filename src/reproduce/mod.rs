@@ -330,7 +330,6 @@ fn quantity_curves(
         .into_iter()
         .enumerate()
         .map(|(k, s)| {
-            // Points with error bars joined by a thin line: sweep results.
             Series::new(
                 format!(
                     "{name} {}",
@@ -342,7 +341,7 @@ fn quantity_curves(
                         .join(",")
                 ),
                 COLORS[k % COLORS.len()],
-                Style::Points,
+                Style::Joined,
             )
             .points(s.x.iter().zip(&s.y).map(|(x, y)| (*x, y.value, y.stderr)))
         })
@@ -350,11 +349,11 @@ fn quantity_curves(
 }
 
 /// A sweep figure: points with ±1σ bars, the paper's values as black marks.
-fn scalar_plot(title: &str, x: Label, y: Label, series: Vec<Series>, marks: Vec<Mark>) -> String {
+fn scalar_plot(title: &str, x: Axis, y: Label, series: Vec<Series>, marks: Vec<Mark>) -> String {
     let mut p = Panel::new(Axis::linear(y), series);
     p.marks = marks;
     p.height = 260.0;
-    Plot::new(title, Axis::linear(x), p).width(720.0).render()
+    Plot::new(title, x, p).width(720.0).render()
 }
 
 fn profile_figures(cf: &ClaimsFile, job: &Job, pts: &[PointResult], sw: &Sweep) -> Vec<Figure> {
@@ -403,7 +402,29 @@ fn profile_figures(cf: &ClaimsFile, job: &Job, pts: &[PointResult], sw: &Sweep) 
             )
         };
         let tag = format!("{}--{}-{}", job.sweep, job.reading, p.id);
-        let z = || Label::unit("z", "σ_A");
+        // The z axis ends where the densities fall below 2 % of their peaks.
+        let top =
+            pr.n.iter()
+                .flat_map(|col| {
+                    let peak = col
+                        .iter()
+                        .map(|e| e.value)
+                        .filter(|v| v.is_finite())
+                        .fold(0.0, f64::max);
+                    pr.z.iter()
+                        .zip(col)
+                        .filter(move |(_, e)| peak > 0.0 && e.value >= 0.02 * peak)
+                        .map(|(z, _)| *z)
+                })
+                .fold(0.0, f64::max);
+        let z = || {
+            let a = Axis::linear(Label::unit("z", "σ_A"));
+            if top > 0.0 {
+                a.range(0.0, 1.04 * top)
+            } else {
+                a
+            }
+        };
         figs.push(Figure {
             name: format!("{tag}-density.svg"),
             sweep: job.sweep.clone(),
@@ -471,7 +492,7 @@ fn figures(cf: &ClaimsFile, jobs: &[Job]) -> Vec<Figure> {
                 caption,
                 svg: scalar_plot(
                     title,
-                    xl,
+                    Axis::linear(xl),
                     yl,
                     c,
                     paper_marks(cf, &j.sweep, Shows::Scalar { along, delta }),
