@@ -776,7 +776,7 @@ pub fn write_pages(dir: &Path, c: &CostStudy) -> Result<(), OutputError> {
             let _ = write!(md, "{}\n\n", sec.empty);
             continue;
         }
-        let _ = write!(md, "{}\n", sec.table.md());
+        let _ = writeln!(md, "{}", sec.table.md());
         if let Some(n) = &sec.note {
             let _ = write!(md, "{n}\n\n");
         }
