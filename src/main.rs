@@ -429,6 +429,17 @@ fn real_main(cli: Cli) -> Result<()> {
                 .map_err(|m| anyhow::anyhow!("--mpi {mpi}: {m}"))?;
             let queue: QueueKind = queue.parse().map_err(anyhow::Error::msg)?;
             let sc = Scene::load(&scene, &sets)?;
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            // Memory (and dump size) estimated before anything is allocated.
+            sc.check_demand(
+                &nutcracker::scene::limits::Demand {
+                    dem: which != Which::Edmd,
+                    dump_every: dump,
+                    replicas,
+                    jobs: if jobs == 0 { cores } else { jobs },
+                },
+                force,
+            )?;
             let opts = run::Options {
                 sim: SimOptions {
                     queue,
@@ -444,7 +455,6 @@ fn real_main(cli: Cli) -> Result<()> {
                 mpi_ranks: mpi.max(1),
                 ..Default::default()
             };
-            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
             let jobs = if jobs == 0 {
                 (cores / mpi.max(1) as usize).max(1)
             } else {
@@ -532,6 +542,9 @@ fn real_main(cli: Cli) -> Result<()> {
             } else {
                 PathBuf::from("reference/scenes/fig1b.toml")
             };
+            if reps == 0 {
+                anyhow::bail!("--reps 0: must be at least 1 (the median of no runs is undefined)");
+            }
             let sc = Scene::load(&fig, &[])?;
             let pts = nutcracker::bench::run(&sc, max_n, reps, only.as_deref(), &out)?;
             println!("{}", nutcracker::bench::machine());

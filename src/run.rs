@@ -161,6 +161,16 @@ pub fn run_replicas_to_dir(
         return run_to_dir(scene, which, out, opts);
     }
     let start = std::time::Instant::now();
+    // Seeds are TOML integers (i64) in a scene: refuse rather than fail to parse one.
+    if scene.init.seed.saturating_add(k as u64 - 1) > crate::scene::MAX_SEED {
+        return Err(RunError::Io(format!(
+            "--replicas {k}: seeds init.seed = {} to init.seed + {} exceed {} (scene seeds \
+             are 64-bit signed TOML integers)",
+            scene.init.seed,
+            k - 1,
+            crate::scene::MAX_SEED
+        )));
+    }
     let seeds = replica_seeds(scene, k);
     let scenes: Vec<Scene> = seeds
         .iter()

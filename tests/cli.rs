@@ -73,7 +73,18 @@ fn every_cli_mistake_exits_2_with_one_line() {
     let run = |extra: &[&str]| -> Vec<String> {
         let mut v: Vec<String> = ["run", good, "--out", out, "-q"]
             .iter()
-            .chain(["--set", "run.warmup=0", "--set", "run.sampling=0"].iter())
+            // (run.sampling = 0 is refused since issue 18: the shortest valid run.)
+            .chain(
+                [
+                    "--set",
+                    "run.warmup=0",
+                    "--set",
+                    "run.sampling=1",
+                    "--set",
+                    "run.interval=0.05",
+                ]
+                .iter(),
+            )
             .map(|s| s.to_string())
             .collect();
         v.extend(extra.iter().map(|s| s.to_string()));

@@ -196,7 +196,9 @@ fn cli_reports_bad_input_in_one_line_with_exit_code_2() {
         "--set",
         "run.warmup=0",
         "--set",
-        "run.sampling=0",
+        "run.sampling=1",
+        "--set",
+        "run.interval=0.05",
         "--quiet",
     ];
     let run = |extra: &[&str]| -> Vec<String> {
@@ -259,6 +261,125 @@ fn cli_reports_bad_input_in_one_line_with_exit_code_2() {
         }
         if !p.is_empty() {
             problems.push(format!("{what}: {}\n    stderr: {stderr:?}", p.join("; ")));
+        }
+    }
+    assert!(
+        !Path::new(out).join("summary.json").exists(),
+        "a refused run wrote output"
+    );
+    assert!(problems.is_empty(), "\n  {}", problems.join("\n  "));
+}
+
+/// The size bounds of issue 18 leave every good and hard test scene valid.
+#[test]
+fn good_and_hard_scenes_load() {
+    let mut problems = Vec::new();
+    for dir in ["tests/scenes/good", "tests/scenes/hard"] {
+        for f in tomls(dir) {
+            if let Err(e) = Scene::load(&f, &[]) {
+                problems.push(e.to_string());
+            }
+        }
+    }
+    assert!(problems.is_empty(), "\n  {}", problems.join("\n  "));
+}
+
+/// Issue 18: inputs that crashed (exit 101/134) or allocated tens of GB are refused at
+/// set-up, exit 2, one line naming the key, within seconds and without output.
+#[test]
+fn oversized_and_crashing_inputs_are_refused_at_set_up() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let out = out.to_str().unwrap();
+    let good = fig1b();
+    let good = good.to_str().unwrap();
+    let calib = root().join("reference/scenes/calib-small.toml");
+    let calib = calib.to_str().unwrap();
+    let v = |a: &[&str]| a.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let cases: Vec<(Vec<String>, &[&str])> = vec![
+        // Memory estimate: 1e8 wide is ~20 GiB of cells and g(r) grid.
+        (
+            v(&["run", good, "--out", out, "-q", "--set", "box.width=1e8"]),
+            &["key `box.width`", "GiB of memory", "--force"],
+        ),
+        (
+            v(&[
+                "run",
+                good,
+                "--out",
+                out,
+                "-q",
+                "--set",
+                "species.A.count=30000000",
+                "--set",
+                "box.width=1e5",
+                "--set",
+                "run.sampling=1",
+                "--set",
+                "run.warmup=0",
+                "--set",
+                "run.interval=0.05",
+            ]),
+            &["key `species[0].count`", "GiB of memory"],
+        ),
+        (
+            v(&["gen", "lammps", good, "-o", out, "--set", "box.width=1.02"]),
+            &["init.spacing", "does not fit box.width"],
+        ),
+        (
+            v(&[
+                "gen",
+                "lammps",
+                calib,
+                "-o",
+                out,
+                "--set",
+                "init.spacing=13",
+            ]),
+            &["--set init.spacing=13", "does not fit box.width = 12"],
+        ),
+        (
+            v(&[
+                "gen",
+                "lammps",
+                good,
+                "-o",
+                out,
+                "--set",
+                "dem.restitution_offset=nan",
+            ]),
+            &["dem.restitution_offset", "got NaN"],
+        ),
+        (v(&["bench", "--reps", "0", "--out", out]), &["--reps 0"]),
+        (
+            v(&[
+                "run",
+                good,
+                "--out",
+                out,
+                "-q",
+                "--replicas",
+                "2",
+                "--set",
+                "init.seed=9223372036854775807",
+            ]),
+            &["--replicas 2", "exceed 9223372036854775807"],
+        ),
+    ];
+    let mut problems = Vec::new();
+    for (args, wants) in &cases {
+        let argv: Vec<&str> = args.iter().map(String::as_str).collect();
+        let t0 = std::time::Instant::now();
+        let (code, _, stderr) = cli(&argv);
+        let what = format!("nutcracker {}", argv.join(" "));
+        let msg = stderr.trim_end();
+        if code != Some(2) || msg.lines().count() != 1 || msg.contains("panicked") {
+            problems.push(format!("{what}: exit {code:?}, stderr {stderr:?}"));
+        } else if let Some(w) = wants.iter().find(|w| !msg.contains(*w)) {
+            problems.push(format!("{what}: stderr lacks `{w}`: {msg}"));
+        }
+        if t0.elapsed().as_secs() > 20 {
+            problems.push(format!("{what}: took {:?}", t0.elapsed()));
         }
     }
     assert!(

@@ -209,6 +209,8 @@ pub struct Deck {
     pub params: DeckParams,
     /// Number of disks (atoms) the deck starts with.
     pub n_atoms: usize,
+    /// Number of species: atom types 1..=n_species.
+    pub n_species: usize,
     /// Box width (x is periodic on [0, width)); parsed x is wrapped into it.
     pub width: f64,
 }
@@ -254,6 +256,7 @@ pub fn generate_with_state(
         files,
         params,
         n_atoms: state.len(),
+        n_species: scene.species.len(),
         width: scene.width,
     })
 }

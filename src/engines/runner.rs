@@ -531,7 +531,15 @@ pub fn frames_from_dump(text: &str, deck: &Deck) -> Result<Vec<Frame>, DumpProbl
                     a + 1
                 )));
             }
-            fr.species.push((r[ct] as i64 - 1).max(0) as u8);
+            // Types are 1..=N_species; anything else is an error, not a species mod 256.
+            let ty = r[ct];
+            if !(ty >= 1.0 && ty <= deck.n_species as f64 && ty.fract() == 0.0) {
+                return Err(DumpProblem::Truncated(format!(
+                    "frame at step {step}: atom {} has type {ty}, expected 1 to {}",
+                    r[ci], deck.n_species
+                )));
+            }
+            fr.species.push((ty as usize - 1) as u8);
             // Atoms are remapped into the box only at re-neighbouring: wrap x.
             fr.x.push(r[cx].rem_euclid(deck.width));
             fr.z.push(r[cy]);
@@ -693,6 +701,17 @@ mod tests {
             frames_from_dump(&nan, &d),
             Err(DumpProblem::NaN(_))
         ));
+        // Issue 18: atom type 257 was read as species 0 (mod 256); any type outside
+        // 1..=N_species is refused, as is a fractional one.
+        let first = frame(p.warmup_steps, d.n_atoms, false);
+        for ty in ["257", "0", "3", "1.5"] {
+            let bad = first.replacen("\n1 1 1 1 ", &format!("\n1 {ty} 1 1 "), 1);
+            assert_ne!(bad, first);
+            match frames_from_dump(&good.replacen(&first, &bad, 1), &d) {
+                Err(DumpProblem::Truncated(m)) => assert!(m.contains("type"), "{m}"),
+                other => panic!("type {ty}: {other:?}"),
+            }
+        }
 
         // Through a fake engine: a complete log but a dump one frame short.
         let bin = tempfile::tempdir().unwrap();

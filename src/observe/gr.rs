@@ -152,8 +152,9 @@ impl GrAccumulator {
             None => {
                 let lo = f.z.iter().cloned().fold(f64::INFINITY, f64::min);
                 let hi = f.z.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-                // Cap the number of rows so a disk far away cannot blow up the grid.
-                let rows = (((hi - lo) / rmax).floor() as usize + 1).min(4 * n + 1);
+                // Cap the number of rows so a disk far away cannot blow up the grid; in f64,
+                // as (hi − lo)/r_max for a disk at 1e300 saturates usize and the + 1 wraps.
+                let rows = (((hi - lo) / rmax).floor().min(4.0 * n as f64) as usize) + 1;
                 (lo, rows, ((hi - lo) / rows as f64).max(rmax))
             }
         };
@@ -347,6 +348,32 @@ mod tests {
         let g = &o.gr.g[0];
         let m = g.iter().sum::<f64>() / g.len() as f64;
         assert!((m - 1.0).abs() < 0.03, "{m}");
+    }
+
+    /// Issue 18: one absurd but finite height (a DEM dump's y = 1e300) overflowed the
+    /// row count (usize saturation + 1) and indexed out of bounds; the other pairs must
+    /// still be counted.
+    #[test]
+    fn a_disk_at_1e300_does_not_break_the_grid() {
+        use super::super::testutil::{floor_scene, frame_with};
+        use super::GrAccumulator;
+        let scene = floor_scene(20, 2);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut f = frame_with(&scene, 0.0, &mut rng, |_, _| 1.0);
+        let binning = super::super::profiles::Binning::new(&scene);
+        let mut near = GrAccumulator::new(&scene);
+        near.add_frame(&f, &binning);
+        for z in [1e300, -1e300, f64::MAX] {
+            f.z[0] = z;
+            let mut acc = GrAccumulator::new(&scene);
+            acc.add_frame(&f, &binning);
+            let total: f64 = acc.hist.iter().flatten().sum();
+            let before: f64 = near.hist.iter().flatten().sum();
+            assert!(
+                total <= before && total > 0.0,
+                "z = {z}: {total} vs {before}"
+            );
+        }
     }
 
     /// Pair counts of the cell grid equal a brute-force O(N²) count, with and

@@ -82,6 +82,17 @@ pub fn summary(scene: &Scene, obs: &Observables, info: &EngineInfo) -> Value {
         "error_method": ERROR_METHOD,
     });
     let m = v.as_object_mut().expect("object");
+    // Disk-samples the profiles could not hold (beyond MAX_BINS bins): never dropped
+    // silently. Absent when none, so ordinary summaries are unchanged.
+    if obs.out_of_range > 0 {
+        m.insert(
+            "profile_samples_out_of_range".into(),
+            json!({
+                "count": obs.out_of_range,
+                "note": "disk-samples above or below the profiles' bin range (run.bin_width too small for the bed, or a disk far away); profiles, Z and delta omit them",
+            }),
+        );
+    }
     if !info.extra.contains_key("replicas") {
         m.insert(
             "replicas".into(),

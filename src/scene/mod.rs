@@ -2,6 +2,7 @@
 //! a validated [`Scene`]. Every error names the key path (e.g. `species[1].mass`) and,
 //! where it comes from a file, the file.
 
+pub mod limits;
 pub mod raw;
 
 use raw::RawScene;
@@ -176,6 +177,20 @@ impl Scene {
     /// Pair restitution with the DEM test offset applied (clamped to (0, 1]).
     pub fn dem_restitution(&self, i: usize, j: usize) -> f64 {
         (self.pair_restitution[i][j] + self.dem.restitution_offset).clamp(1e-6, 1.0)
+    }
+
+    /// Refuse a run whose memory (or dump) estimate exceeds the limits of
+    /// [`limits::check_demand`]; one line naming the key and the estimate.
+    pub fn check_demand(
+        &self,
+        d: &limits::Demand,
+        force: bool,
+    ) -> Result<limits::Estimate, SceneError> {
+        limits::check_demand(self, d, force).map_err(|(key, msg)| SceneError::Key {
+            file: self.name.clone(),
+            key,
+            msg,
+        })
     }
 
     /// This scene with further `--set` overrides on top (e.g. another seed for a
@@ -385,6 +400,9 @@ fn apply_set_at(root: &mut toml::Value, arg: &str) -> Result<(String, Option<Str
     Ok((path, created))
 }
 
+/// Largest seed: scene files hold seeds as TOML integers, which are 64-bit signed.
+pub const MAX_SEED: u64 = i64::MAX as u64;
+
 /// Most disks a scene may hold (about 10 GB of event-loop state).
 pub const MAX_DISKS: i64 = 100_000_000;
 
@@ -418,10 +436,22 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
         }
     };
     let rest = |key: &str, v: f64| -> Result<f64, SceneError> {
-        if v.is_finite() && v > 0.0 && v <= 1.0 {
-            Ok(v)
-        } else {
+        if !(v.is_finite() && v > 0.0 && v <= 1.0) {
             Err(bad(key, format!("restitution must lie in (0, 1], got {v}")))
+        } else if v < limits::MIN_RESTITUTION {
+            Err(bad(
+                key,
+                format!(
+                    "restitution {} is below {:e}: the DEM decks cannot damp a contact that hard \
+                     (they clamp at {:e}) and the event-driven rebounds stall in an inelastic \
+                     collapse (Zeno)",
+                    limits::sci(v),
+                    limits::MIN_RESTITUTION,
+                    limits::MIN_RESTITUTION
+                ),
+            ))
+        } else {
+            Ok(v)
         }
     };
 
@@ -601,6 +631,7 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
             restitution: rest(&k("restitution"), s.restitution)?,
         });
     }
+    check_species_sizes(&species, &bad)?;
     let ns = species.len();
     let mut pr = vec![vec![0.0; ns]; ns];
     for i in 0..ns {
@@ -728,7 +759,16 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
     let run = Run {
         warmup,
         auto_warmup,
-        sampling: nonneg("run.sampling", r.sampling)?,
+        sampling: {
+            let s = nonneg("run.sampling", r.sampling)?;
+            if s == 0.0 {
+                return Err(bad(
+                    "run.sampling",
+                    "must be positive: a run without samples has no profiles to report".into(),
+                ));
+            }
+            s
+        },
         interval: pos("run.interval", r.interval)?,
         bin_width: pos("run.bin_width", r.bin_width.unwrap_or(0.5 * sigma_min))?,
         blocks: match r.blocks.unwrap_or(20) {
@@ -756,8 +796,27 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
     let dem = Dem {
         kn: pos("dem.kn", d.kn.unwrap_or(1e6))?,
         steps_per_contact: pos("dem.steps_per_contact", d.steps_per_contact.unwrap_or(50.0))?,
-        restitution_offset: d.restitution_offset.unwrap_or(0.0),
+        restitution_offset: {
+            let o = d.restitution_offset.unwrap_or(0.0);
+            if !(o.is_finite() && o.abs() <= 1.0) {
+                return Err(bad(
+                    "dem.restitution_offset",
+                    format!("must be a number from -1 to 1 (it shifts a restitution in (0, 1]), got {o}"),
+                ));
+            }
+            o
+        },
     };
+    if !(1.0..=1e6).contains(&dem.steps_per_contact) {
+        return Err(bad(
+            "dem.steps_per_contact",
+            format!(
+                "must lie in [1, 1e6]: fewer than one step cannot resolve a contact, more make a \
+                 DEM run unfinishable; got {}",
+                dem.steps_per_contact
+            ),
+        ));
+    }
 
     // Capacity of the initial region: a lattice of spacing `spacing`·σ_max.
     let n: usize = species.iter().map(|s| s.count).sum();
@@ -766,6 +825,18 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
         return Err(bad(
             "box.width",
             format!("width {width} must exceed the largest diameter {smax}"),
+        ));
+    }
+    // The initial lattice needs at least one column (else `initial_state` divides by 0).
+    if init.spacing * smax > width {
+        let key = limits::odd(&[("init.spacing", init.spacing), ("box.width", width / smax)]);
+        return Err(bad(
+            key,
+            format!(
+                "a lattice row of spacing init.spacing · σ_max = {} does not fit box.width = {width}: \
+                 no column for the initial disks",
+                init.spacing * smax
+            ),
         ));
     }
     let (region_h, what) = match (top, init.height) {
@@ -811,7 +882,7 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
     hashed.compare = None;
     let canon = serde_json::to_string(&hashed).expect("raw scene serialises");
     let hash = format!("{:016x}", fnv1a(canon.as_bytes()));
-    Ok(Scene {
+    let scene = Scene {
         name: raw.name.clone().unwrap_or_else(|| "scene".into()),
         width,
         top,
@@ -827,7 +898,76 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
         compare,
         hash,
         raw,
-    })
+    };
+    limits::check(&scene).map_err(|(key, msg)| bad(&key, msg))?;
+    Ok(scene)
+}
+
+/// Diameters whose squares are normal doubles and whose ratio the cell grid handles;
+/// masses within a ratio double precision resolves.
+fn check_species_sizes(
+    species: &[Species],
+    bad: &dyn Fn(&str, String) -> SceneError,
+) -> Result<(), SceneError> {
+    let (lo, hi) = limits::DIAMETER_RANGE;
+    for (i, s) in species.iter().enumerate() {
+        if !(lo..=hi).contains(&s.diameter) {
+            return Err(bad(
+                &format!("species[{i}].diameter"),
+                format!(
+                    "{} is outside [{lo:e}, {hi:e}]: collision times solve |Δr|² = σ², and σ² \
+                     must neither underflow nor overflow a double",
+                    limits::sci(s.diameter)
+                ),
+            ));
+        }
+    }
+    let arg = |f: &dyn Fn(&Species) -> f64, max: bool| {
+        (0..species.len())
+            .max_by(|&a, &b| {
+                let o = f(&species[a]).total_cmp(&f(&species[b]));
+                if max {
+                    o
+                } else {
+                    o.reverse()
+                }
+            })
+            .unwrap_or(0)
+    };
+    for (what, f, limit, why) in [
+        (
+            "diameter",
+            (&|s: &Species| s.diameter) as &dyn Fn(&Species) -> f64,
+            limits::MAX_DIAMETER_RATIO,
+            "cells are as wide as the largest disk, so one holds up to (σ_max/σ_min)² small disks, \
+             all scanned at every event",
+        ),
+        (
+            "mass",
+            &|s: &Species| s.mass,
+            limits::MAX_MASS_RATIO,
+            "a collision would change the heavy disk's velocity by less than 1e-6 of the light \
+             one's, and energy sums would mix scales a double cannot add",
+        ),
+    ] {
+        let (a, b) = (arg(f, true), arg(f, false));
+        let ratio = f(&species[a]) / f(&species[b]);
+        if !(ratio <= limit) {
+            let ka = format!("species[{a}].{what}");
+            let kb = format!("species[{b}].{what}");
+            let key = limits::odd(&[(&ka, f(&species[a])), (&kb, f(&species[b]))]);
+            return Err(bad(
+                key,
+                format!(
+                    "{} / {} = {} exceeds {limit:e}: {why}",
+                    limits::sci(f(&species[a])),
+                    limits::sci(f(&species[b])),
+                    limits::sci(ratio)
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn validate_compare(

@@ -302,6 +302,44 @@ impl Sweep {
             Some(_) => return Err(key_err("zip", "must be an array of tables [[zip]]".into())),
         }
 
+        // Replicas renumber init.seed: a swept seed would make replicas of one point
+        // the same runs as other points, counted as independent.
+        if replicas > 1 {
+            if let Some(k) = keys.iter().find(|k| k.as_str() == "init.seed") {
+                let at = axes_key(&root, k);
+                return Err(key_err(
+                    &at,
+                    format!(
+                        "init.seed is swept and replicas = {replicas} renumbers it too: points \
+                         would repeat each other's runs and count as independent (sweep the \
+                         seed or use replicas, not both)"
+                    ),
+                ));
+            }
+        }
+        // Points are built eagerly, each with its scene: bound their number first (in
+        // f64, as a product of axis lengths can overflow).
+        let n_points = axes.iter().map(|a| a.len() as f64).product::<f64>() * replicas as f64;
+        if !(n_points <= crate::scene::limits::MAX_SWEEP_POINTS) {
+            let key = if replicas as f64 > n_points.sqrt() {
+                "replicas"
+            } else if root.contains_key("grid") {
+                "grid"
+            } else {
+                "zip"
+            };
+            return Err(key_err(
+                key,
+                format!(
+                    "the sweep has {} points (about {} of memory for their scenes); at most {}",
+                    crate::scene::limits::sci(n_points),
+                    crate::scene::limits::bytes(
+                        n_points * crate::scene::limits::BYTES_PER_SWEEP_POINT
+                    ),
+                    crate::scene::limits::MAX_SWEEP_POINTS
+                ),
+            ));
+        }
         let scene_name = scene_file.display().to_string();
         let base = Scene::from_str(&scene_text, &scene_name, &sets)
             .map_err(|e| key_err("scene", e.to_string()))?;
@@ -342,10 +380,37 @@ impl Sweep {
                     msg,
                 };
                 let s0 = at_seed.as_ref().map_err(|e| perr(e.to_string()))?;
-                let seed = s0.init.seed + r;
+                // Seeds are TOML integers (i64): refuse rather than fail to parse one.
+                let seed = s0
+                    .init
+                    .seed
+                    .checked_add(r)
+                    .filter(|&s| s <= crate::scene::MAX_SEED)
+                    .ok_or_else(|| {
+                        key_err(
+                            "replicas",
+                            format!(
+                                "seeds init.seed = {} to init.seed + {} exceed {} (scene seeds are \
+                                 64-bit signed TOML integers)",
+                                s0.init.seed,
+                                replicas - 1,
+                                crate::scene::MAX_SEED
+                            ),
+                        )
+                    })?;
                 let mut fsets = psets.clone();
                 fsets.push(format!("init.seed={seed}"));
                 let scene = Scene::from_str(&scene_text, &scene_name, &fsets)
+                    .map_err(|e| perr(e.to_string()))?;
+                // Memory estimated before any point runs (sweeps have no --force).
+                scene
+                    .check_demand(
+                        &crate::scene::limits::Demand {
+                            dem: engine != crate::run::Which::Edmd,
+                            ..Default::default()
+                        },
+                        false,
+                    )
                     .map_err(|e| perr(e.to_string()))?;
                 points.push(Point {
                     index,
@@ -370,6 +435,26 @@ impl Sweep {
             mpi_ranks,
         })
     }
+}
+
+/// Where a swept key was given: `grid.KEY` or the zip group holding it.
+fn axes_key(root: &toml::Table, k: &str) -> String {
+    if root
+        .get("grid")
+        .and_then(|g| g.as_table())
+        .is_some_and(|g| g.contains_key(k))
+    {
+        return format!("grid.{k}");
+    }
+    if let Some(toml::Value::Array(groups)) = root.get("zip") {
+        if let Some(g) = groups
+            .iter()
+            .position(|g| g.as_table().is_some_and(|t| t.contains_key(k)))
+        {
+            return format!("zip[{g}].{k}");
+        }
+    }
+    k.to_string()
 }
 
 /// The values of one swept key: a non-empty list of scalars or `{from, to, steps}`.
