@@ -555,3 +555,54 @@ pub fn machine_memory() -> Option<f64> {
     let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb * 1024.0)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn reference(name: &str) -> Scene {
+        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("reference/scenes")
+            .join(format!("{name}.toml"));
+        Scene::load(&p, &[]).unwrap()
+    }
+
+    #[test]
+    fn odd_names_the_most_extreme_value() {
+        assert_eq!(odd(&[("a", 50.0), ("b", 1e8)]), "b");
+        assert_eq!(odd(&[("a", 5e-324), ("b", 1e8)]), "a");
+        assert_eq!(odd(&[("a", 0.0), ("b", 1e300)]), "a");
+        assert_eq!(odd(&[("a", 20.0), ("b", 0.4)]), "a");
+    }
+
+    /// The bounds leave the reference scenes far inside: work at least 100 times under
+    /// MAX_WORK, memory under 100 MiB, and a memory estimate that grows with the key
+    /// it names.
+    #[test]
+    fn reference_scenes_sit_well_inside_the_bounds() {
+        for name in [
+            "fig1a",
+            "fig1b",
+            "stress-large",
+            "stress-settle",
+            "calib-small",
+        ] {
+            let s = reference(name);
+            let tau = time_scales(&s)
+                .iter()
+                .map(|t| t.0)
+                .fold(f64::INFINITY, f64::min);
+            let work = s.n_total() as f64 * duration(&s).0 / tau;
+            assert!(work < MAX_WORK / 100.0, "{name}: work {work:e}");
+            let e = estimate(&s, &Demand::default());
+            assert!(e.total() < 100.0 * 1024.0 * 1024.0, "{name}: {e:?}");
+            assert!(check_demand(&s, &Demand::default(), false).is_ok());
+        }
+        let s = reference("fig1b")
+            .with_sets(&["box.width=1e8".into()])
+            .unwrap();
+        let (key, msg) = check_demand(&s, &Demand::default(), false).unwrap_err();
+        assert_eq!(key, "box.width", "{msg}");
+        assert!(estimate(&s, &Demand::default()).total() > 10.0 * GIB);
+    }
+}
