@@ -86,6 +86,17 @@ pub fn summary(scene: &Scene, obs: &Observables, info: &EngineInfo) -> Value {
         "files": crate::observe::output::csv_meta(),
     });
     let m = v.as_object_mut().expect("object");
+    // Disk-samples the profiles could not hold (beyond MAX_BINS bins): never dropped
+    // silently. Absent when none, so ordinary summaries are unchanged.
+    if obs.out_of_range > 0 {
+        m.insert(
+            "profile_samples_out_of_range".into(),
+            json!({
+                "count": obs.out_of_range,
+                "note": "disk-samples above or below the profiles' bin range (run.bin_width too small for the bed, or a disk far away); profiles, Z and delta omit them",
+            }),
+        );
+    }
     if !info.extra.contains_key("replicas") {
         m.insert(
             "replicas".into(),
