@@ -705,6 +705,30 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
         "collapse.rest_time",
         c.rest_time.unwrap_or(if tc > 0.0 { tc } else { 1e-6 }),
     )?;
+    // A disk whose remaining bounces would last less than rest_time is put to rest, and
+    // contacts slower than g·rest_time neither wake a resting disk nor rebound below
+    // that speed: beyond a hundredth of the free-fall time over the smallest diameter,
+    // √(σ/g), disks visibly in motion (rising up to 10⁻⁴ σ) would be frozen.
+    // Only a rest_time given explicitly: the default follows collapse.tc, which
+    // `limits` bounds with its own reason.
+    if gravity > 0.0 && c.rest_time.is_some() {
+        let smin = species
+            .iter()
+            .map(|s| s.diameter)
+            .fold(f64::INFINITY, f64::min);
+        let limit = 1e-2 * (smin / gravity).sqrt();
+        if rest_time > limit {
+            return Err(bad(
+                "collapse.rest_time",
+                format!(
+                    "must be at most {limit:.3e} (a hundredth of the free-fall time over the \
+                     smallest diameter, √(σ/g)): disks whose bounces last less than rest_time \
+                     are put to rest, so a longer one freezes disks visibly in motion, got \
+                     {rest_time:e}"
+                ),
+            ));
+        }
+    }
 
     let i = raw.init.clone().unwrap_or(raw::RawInit {
         seed: None,
