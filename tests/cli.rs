@@ -515,10 +515,11 @@ fn wait_or_kill(mut child: std::process::Child, secs: f64, what: &str) -> std::p
     child.wait_with_output().unwrap()
 }
 
-/// A run that spins inside one slice of the driver (here a sample interval of 1e-9: 4·10¹²
-/// samples, the clock advancing but no slice ever ending) stops on one SIGTERM, fast:
-/// the event loop polls the flag about every 10⁶ events (a sample counting as N). Before,
-/// the flag was polled only between slices and one signal was ignored.
+/// A run that spins inside one slice of the driver stops on one SIGTERM, fast: the event
+/// loop polls the flag about every 10⁶ events (a sample counting as N). Before, the flag
+/// was polled only between slices and one signal was ignored. (A sample interval of 1e-9,
+/// which never ended a slice, is now refused by size; here a slice is 10⁴ time units,
+/// ~10⁷ collisions, several seconds.)
 #[test]
 fn one_sigterm_stops_a_spinning_run_within_two_seconds() {
     let tmp = tempfile::tempdir().unwrap();
@@ -532,9 +533,7 @@ fn one_sigterm_stops_a_spinning_run_within_two_seconds() {
         "--set",
         "run.warmup=0",
         "--set",
-        "run.sampling=4000",
-        "--set",
-        "run.interval=1e-9",
+        "run.sampling=2000000",
         // Creates the output directory at once (a sign the run got going); no dump
         // sample is ever due.
         "--dump",

@@ -732,14 +732,7 @@ pub fn render(p: &Plot) -> String {
                 );
             }
         }
-        let _ = write!(
-            s,
-            r#"<text x="{:.1}" y="{:.1}" font-size="11">{}</text>"#,
-            lx + 26.0,
-            ly + 4.0,
-            esc(label)
-        );
-        ly += 16.0;
+        legend_text(&mut s, lx, &mut ly, label);
     }
     for (label, diamond) in &marks_legend {
         if *diamond {
@@ -759,17 +752,22 @@ pub fn render(p: &Plot) -> String {
                 lx + 20.0
             );
         }
-        let _ = write!(
-            s,
-            r#"<text x="{:.1}" y="{:.1}" font-size="11">{}</text>"#,
-            lx + 26.0,
-            ly + 4.0,
-            esc(label)
-        );
-        ly += 16.0;
+        legend_text(&mut s, lx, &mut ly, label);
     }
     s.push_str("</svg>");
     s
+}
+
+/// One legend entry's label at (lx, ly), and the next entry's row.
+fn legend_text(s: &mut String, lx: f64, ly: &mut f64, label: &str) {
+    let _ = write!(
+        s,
+        r#"<text x="{:.1}" y="{:.1}" font-size="11">{}</text>"#,
+        lx + 26.0,
+        *ly + 4.0,
+        esc(label)
+    );
+    *ly += 16.0;
 }
 
 #[cfg(test)]
