@@ -16,6 +16,30 @@ fn f(x: Option<f64>, d: usize) -> String {
     }
 }
 
+/// CPU seconds and time units in one format down a column: three significant digits,
+/// and from 100 on whole numbers grouped by thousands ("7 970 s", "412 000 s"), never
+/// "4.12e5" beside "7971".
+fn secs(x: f64) -> String {
+    if !x.is_finite() || x.abs() < 100.0 {
+        return g(x);
+    }
+    let e = x.abs().log10().floor() as i32;
+    let unit = 10f64.powi((e - 2).max(0));
+    let r = ((x / unit).round() * unit) as u64;
+    let digits = r.to_string();
+    let mut out = String::new();
+    for (i, ch) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i) % 3 == 0 {
+            out.push('\u{2009}');
+        }
+        out.push(ch);
+    }
+    if x < 0.0 {
+        out.insert(0, '−');
+    }
+    out
+}
+
 fn g(x: f64) -> String {
     if !x.is_finite() {
         return "–".into();
@@ -196,8 +220,8 @@ fn sections(c: &CostStudy) -> Vec<Section> {
             format!(
                 "{}{} s ({} time units)",
                 if r.edmd_below_correlation { "≥ " } else { "" },
-                g(r.edmd_cpu),
-                g(r.edmd_sampling)
+                secs(r.edmd_cpu),
+                secs(r.edmd_sampling)
             ),
         ];
         for d in &r.dem {
@@ -205,8 +229,8 @@ fn sections(c: &CostStudy) -> Vec<Section> {
                 "(kn {:e}, t_c/{}) {} s ({} time units, bias ≤ {})",
                 d.kn,
                 d.steps_per_contact,
-                d.cpu_seconds.map(g).unwrap_or_else(|| "?".into()),
-                g(d.sampling),
+                d.cpu_seconds.map(secs).unwrap_or_else(|| "?".into()),
+                secs(d.sampling),
                 g(d.bias_bound)
             ));
         }
@@ -798,4 +822,15 @@ pub fn write_pages(dir: &Path, c: &CostStudy) -> Result<(), OutputError> {
         },
     )?;
     atomic_write(&dir.join("cost.html"), page.as_bytes())
+}
+
+#[cfg(test)]
+mod secs_tests {
+    #[test]
+    fn cpu_seconds_share_one_format() {
+        assert_eq!(super::secs(7971.0), "7\u{2009}970");
+        assert_eq!(super::secs(4.1234e5), "412\u{2009}000");
+        assert_eq!(super::secs(48.511), "48.511");
+        assert_eq!(super::secs(123.4), "123");
+    }
 }
