@@ -665,15 +665,7 @@ pub fn render(p: &Plot) -> String {
                     marks_legend.push((label.clone(), false));
                 }
                 Mark::Point { x, y, label } if usable(*x, xs.log) && usable(*y, ys.log) => {
-                    let (x, y) = (xs.at(*x), ys.at(*y));
-                    let _ = write!(
-                        s,
-                        r#"<path d="M{x:.1},{:.1} L{:.1},{y:.1} L{x:.1},{:.1} L{:.1},{y:.1} Z" fill="white" stroke="black" stroke-width="1.5"/>"#,
-                        y - 5.5,
-                        x + 5.5,
-                        y + 5.5,
-                        x - 5.5
-                    );
+                    diamond(&mut s, xs.at(*x), ys.at(*y), 5.5);
                     marks_legend.push((label.clone(), true));
                 }
                 _ => {}
@@ -734,17 +726,9 @@ pub fn render(p: &Plot) -> String {
         }
         legend_text(&mut s, lx, &mut ly, label);
     }
-    for (label, diamond) in &marks_legend {
-        if *diamond {
-            let (x, y) = (lx + 10.0, ly);
-            let _ = write!(
-                s,
-                r#"<path d="M{x:.1},{:.1} L{:.1},{y:.1} L{x:.1},{:.1} L{:.1},{y:.1} Z" fill="white" stroke="black" stroke-width="1.5"/>"#,
-                y - 5.0,
-                x + 5.0,
-                y + 5.0,
-                x - 5.0
-            );
+    for (label, is_diamond) in &marks_legend {
+        if *is_diamond {
+            diamond(&mut s, lx + 10.0, ly, 5.0);
         } else {
             let _ = write!(
                 s,
@@ -756,6 +740,18 @@ pub fn render(p: &Plot) -> String {
     }
     s.push_str("</svg>");
     s
+}
+
+/// A hollow diamond of half-width `h` at (x, y): the mark of a paper's value.
+fn diamond(s: &mut String, x: f64, y: f64, h: f64) {
+    let _ = write!(
+        s,
+        r#"<path d="M{x:.1},{:.1} L{:.1},{y:.1} L{x:.1},{:.1} L{:.1},{y:.1} Z" fill="white" stroke="black" stroke-width="1.5"/>"#,
+        y - h,
+        x + h,
+        y + h,
+        x - h
+    );
 }
 
 /// One legend entry's label at (lx, ly), and the next entry's row.
