@@ -14,8 +14,46 @@ pub struct Point {
     pub queue: QueueKind,
     pub collisions_per_s: f64,
     pub events_per_s: f64,
+    /// Computed: the engine's own arrays (disks, events, cells, queue) over N.
     pub bytes_per_disk: f64,
+    /// Measured: growth of the process's peak resident set (VmHWM, after resetting it)
+    /// during the case, over N; the largest of the repetitions. It includes allocator
+    /// and page granularity (2 MiB where the arrays get huge pages), so at small N it
+    /// is far above the computed figure. NaN where /proc is not available.
+    pub peak_rss_per_disk: f64,
     pub code_path: String,
+}
+
+/// (VmRSS, VmHWM) of this process in bytes, from /proc/self/status, after resetting
+/// the high-water mark to the current RSS (`clear_refs` 5, Linux ≥ 4.0) if `reset`.
+fn rss(reset: bool) -> Option<(f64, f64)> {
+    if reset {
+        std::fs::write("/proc/self/clear_refs", "5").ok()?;
+    }
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb = |key: &str| -> Option<f64> {
+        let l = s.lines().find(|l| l.starts_with(key))?;
+        let v: f64 = l[key.len()..]
+            .trim()
+            .trim_end_matches("kB")
+            .trim()
+            .parse()
+            .ok()?;
+        Some(v * 1024.0)
+    };
+    Some((kb("VmRSS:")?, kb("VmHWM:")?))
+}
+
+/// Peak RSS growth (bytes) while `f` runs.
+fn peak_growth<T>(f: impl FnOnce() -> T) -> (T, f64) {
+    let before = rss(true);
+    let out = f();
+    let after = rss(false);
+    let grew = match (before, after) {
+        (Some((rss0, _)), Some((_, hwm))) => (hwm - rss0).max(0.0),
+        _ => f64::NAN,
+    };
+    (out, grew)
 }
 
 fn periodic(n: usize, packing: f64) -> Scene {
@@ -32,27 +70,31 @@ fn measure(scene: &Scene, queue: QueueKind, warm: u64, events: u64, reps: usize)
     let mut rates = Vec::new();
     let mut erates = Vec::new();
     let mut bytes = 0;
+    let mut peak: f64 = f64::NAN;
     let mut path = String::new();
     for _ in 0..reps {
-        let mut sim = engine::build(
-            scene,
-            &init,
-            SimOptions {
-                queue,
-                ..Default::default()
-            },
-        )
-        .expect("bench scene builds");
-        sim.run_events(warm).expect("warm-up runs");
-        let s0 = sim.stats();
-        let t = std::time::Instant::now();
-        sim.run_events(events).expect("bench runs");
-        let dt = t.elapsed().as_secs_f64();
-        let s1 = sim.stats();
-        rates.push((s1.collisions - s0.collisions) as f64 / dt);
-        erates.push((s1.events.total() - s0.events.total()) as f64 / dt);
-        bytes = sim.bytes();
-        path = sim.variant();
+        let ((), grew) = peak_growth(|| {
+            let mut sim = engine::build(
+                scene,
+                &init,
+                SimOptions {
+                    queue,
+                    ..Default::default()
+                },
+            )
+            .expect("bench scene builds");
+            sim.run_events(warm).expect("warm-up runs");
+            let s0 = sim.stats();
+            let t = std::time::Instant::now();
+            sim.run_events(events).expect("bench runs");
+            let dt = t.elapsed().as_secs_f64();
+            let s1 = sim.stats();
+            rates.push((s1.collisions - s0.collisions) as f64 / dt);
+            erates.push((s1.events.total() - s0.events.total()) as f64 / dt);
+            bytes = sim.bytes();
+            path = sim.variant();
+        });
+        peak = peak.max(grew);
     }
     let med = |v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);
@@ -65,6 +107,7 @@ fn measure(scene: &Scene, queue: QueueKind, warm: u64, events: u64, reps: usize)
         collisions_per_s: med(&mut rates),
         events_per_s: med(&mut erates),
         bytes_per_disk: bytes as f64 / scene.n_total() as f64,
+        peak_rss_per_disk: peak / scene.n_total() as f64,
         code_path: path,
     }
 }
@@ -79,14 +122,21 @@ fn measure_run(scene: &Scene, warmup: f64, sampling: f64, reps: usize) -> Point 
     s.run.sampling = sampling;
     let mut rates = Vec::new();
     let mut erates = Vec::new();
+    let mut peak: f64 = f64::NAN;
+    let mut bytes = 0.0;
     for _ in 0..reps {
         let dir = tempfile::tempdir().expect("temporary directory");
-        let t = std::time::Instant::now();
-        let v = crate::run::run_to_dir(&s, crate::run::Which::Edmd, dir.path(), Default::default())
-            .expect("bench scene runs");
-        let dt = t.elapsed().as_secs_f64();
-        rates.push(v["collisions"].as_f64().unwrap_or(0.0) / dt);
-        erates.push(v["events_total"].as_f64().unwrap_or(0.0) / dt);
+        let ((), grew) = peak_growth(|| {
+            let t = std::time::Instant::now();
+            let v =
+                crate::run::run_to_dir(&s, crate::run::Which::Edmd, dir.path(), Default::default())
+                    .expect("bench scene runs");
+            let dt = t.elapsed().as_secs_f64();
+            rates.push(v["collisions"].as_f64().unwrap_or(0.0) / dt);
+            erates.push(v["events_total"].as_f64().unwrap_or(0.0) / dt);
+            bytes = v["bytes_per_disk"].as_f64().unwrap_or(0.0);
+        });
+        peak = peak.max(grew);
     }
     let med = |v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);
@@ -98,7 +148,8 @@ fn measure_run(scene: &Scene, warmup: f64, sampling: f64, reps: usize) -> Point 
         queue: QueueKind::Tree,
         collisions_per_s: med(&mut rates),
         events_per_s: med(&mut erates),
-        bytes_per_disk: 0.0,
+        bytes_per_disk: bytes,
+        peak_rss_per_disk: peak / scene.n_total() as f64,
         code_path: format!("whole run: warm-up {warmup} + sampling {sampling}, files written"),
     }
 }
@@ -154,11 +205,18 @@ pub fn run(
             n *= 10;
         }
     }
-    let mut csv = format!("# machine: {}\n# nutcracker {}\ncase,n,queue,collisions_per_s,events_per_s,bytes_per_disk,code_path\n", machine(), crate::VERSION);
+    // bytes_per_disk is computed (the engine's arrays); peak_rss_bytes_per_disk_measured
+    // is the measured growth of the peak resident set during the case (see `Point`).
+    let mut csv = format!("# machine: {}\n# nutcracker {}\ncase,n,queue,collisions_per_s,events_per_s,bytes_per_disk,code_path,peak_rss_bytes_per_disk_measured\n", machine(), crate::VERSION);
     for p in &pts {
+        let peak = if p.peak_rss_per_disk.is_finite() {
+            format!("{:.1}", p.peak_rss_per_disk)
+        } else {
+            String::new()
+        };
         let _ = writeln!(
             csv,
-            "{},{},{:?},{:.0},{:.0},{:.1},\"{}\"",
+            "{},{},{:?},{:.0},{:.0},{:.1},\"{}\",{peak}",
             p.case, p.n, p.queue, p.collisions_per_s, p.events_per_s, p.bytes_per_disk, p.code_path
         );
     }

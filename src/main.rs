@@ -867,8 +867,8 @@ fn real_main(cli: Cli) -> Result<()> {
             println!("written: {}", out.display());
             for p in pts {
                 println!(
-                    "{:24} N={:8} {:5?} {:10.3e} coll/s {:10.3e} events/s {:6.1} B/disk",
-                    p.case, p.n, p.queue, p.collisions_per_s, p.events_per_s, p.bytes_per_disk
+                    "{:24} N={:8} {:5?} {:10.3e} coll/s {:10.3e} events/s {:6.1} B/disk computed, {:8.1} B/disk peak RSS measured",
+                    p.case, p.n, p.queue, p.collisions_per_s, p.events_per_s, p.bytes_per_disk, p.peak_rss_per_disk
                 );
             }
             Ok(())

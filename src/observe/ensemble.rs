@@ -8,7 +8,8 @@
 //! The stationarity of each scalar is analysed on the replica-mean series, whose noise
 //! is √K smaller than one run's, so a transient the window still holds stands out.
 
-use super::profiles::{Binning, Observables, ScalarStats};
+use super::binning::Binning;
+use super::profiles::{Observables, ScalarStats};
 use super::series;
 use super::stats::{self, Estimate};
 use serde::{Deserialize, Serialize};

@@ -13,7 +13,7 @@
 //! of the bed part of the annulus is empty, so g(r) there dips below 1 at large r: it
 //! is a local-density-weighted g(r), exact for a homogeneous system.
 
-use super::profiles::{Binning, Bins};
+use super::binning::{Binning, Bins};
 use super::Frame;
 use crate::scene::{Scene, Top};
 use serde::{Deserialize, Serialize};
@@ -71,13 +71,32 @@ pub struct GrAccumulator {
     nr: usize,
     lx: f64,
     period_z: Option<f64>,
-    hist: Vec<Vec<f64>>,
+    /// Pair counts, `hist[p · nr + k]` for pair `p` and bin `k`.
+    hist: Vec<f64>,
     heights: Vec<Bins<f64>>,
     frames: usize,
     // Reused per-frame buffers.
     cell_of: Vec<usize>,
     start: Vec<usize>,
+    fill: Vec<usize>,
     order: Vec<usize>,
+    xs: Vec<f64>,
+    zs: Vec<f64>,
+    ss: Vec<usize>,
+    /// Forward neighbour runs of the grid `runs_for` (see `forward_runs`).
+    runs: Vec<(usize, usize)>,
+    run_at: Vec<usize>,
+    runs_for: (usize, usize),
+    /// Count pairs by the plain search instead (the before of the bit-identity tests).
+    #[cfg(test)]
+    pub(crate) reference: bool,
+}
+
+/// Cells along x and z of one frame's grid.
+#[derive(Clone, Copy)]
+struct Grid {
+    ncx: usize,
+    ncz: usize,
 }
 
 impl GrAccumulator {
@@ -105,7 +124,7 @@ impl GrAccumulator {
         let nr = ((rmax / dr) * (1.0 + 1e-12)).floor().max(1.0) as usize;
         GrAccumulator {
             names: scene.species.iter().map(|s| s.name.clone()).collect(),
-            hist: vec![vec![0.0; nr]; pairs.len()],
+            hist: vec![0.0; nr * pairs.len()],
             pairs,
             pair_of,
             dr,
@@ -116,7 +135,16 @@ impl GrAccumulator {
             frames: 0,
             cell_of: Vec::new(),
             start: Vec::new(),
+            fill: Vec::new(),
             order: Vec::new(),
+            xs: Vec::new(),
+            zs: Vec::new(),
+            ss: Vec::new(),
+            runs: Vec::new(),
+            run_at: Vec::new(),
+            runs_for: (0, 0),
+            #[cfg(test)]
+            reference: false,
         }
     }
 
@@ -127,20 +155,39 @@ impl GrAccumulator {
     /// Add one frame. The frame must already be validated (equal lengths, species in
     /// range, finite coordinates), which [`super::Observer::add_frame`] does.
     pub fn add_frame(&mut self, f: &Frame, binning: &Binning) {
-        let n = f.len();
+        self.add_heights(f, binning);
+        if f.len() < 2 {
+            return;
+        }
+        let grid = self.sort_into_cells(f);
+        #[cfg(test)]
+        if self.reference {
+            self.count_reference(f, &grid);
+            return;
+        }
+        self.forward_runs(&grid);
+        match self.period_z {
+            Some(h) => self.count_pairs::<true>(f, h),
+            None => self.count_pairs::<false>(f, 0.0),
+        }
+    }
+
+    fn add_heights(&mut self, f: &Frame, binning: &Binning) {
         self.frames += 1;
-        for k in 0..n {
+        for k in 0..f.len() {
             if let Some(b) = binning.index(f.z[k]) {
                 if let Some(h) = self.heights[f.species[k] as usize].slot(b) {
                     *h += 1.0;
                 }
             }
         }
-        if n < 2 {
-            return;
-        }
+    }
+
+    /// Counting sort of the disks into cells at least r_max wide; fills `cell_of`,
+    /// `start` and `order` (disks by cell) and returns the grid.
+    fn sort_into_cells(&mut self, f: &Frame) -> Grid {
+        let n = f.len();
         let rmax = self.rmax();
-        let rmax2 = rmax * rmax;
         let lx = self.lx;
         let ncx = ((lx / rmax).floor() as usize).max(1);
         let cx = lx / ncx as f64;
@@ -162,7 +209,6 @@ impl GrAccumulator {
             Some(h) => z.rem_euclid(h),
             None => z,
         };
-        // Counting sort of disks into cells.
         let ncell = ncx * ncz;
         self.cell_of.clear();
         self.start.clear();
@@ -179,24 +225,138 @@ impl GrAccumulator {
         }
         self.order.clear();
         self.order.resize(n, 0);
-        let mut fill = self.start.clone();
+        self.fill.clear();
+        self.fill.extend_from_slice(&self.start);
         for k in 0..n {
             let c = self.cell_of[k];
-            self.order[fill[c]] = k;
-            fill[c] += 1;
+            self.order[self.fill[c]] = k;
+            self.fill[c] += 1;
         }
-        let neighbours = |i: usize, len: usize, periodic: bool| -> Vec<usize> {
-            if periodic && len < 3 {
-                (0..len).collect()
-            } else if periodic {
-                vec![(i + len - 1) % len, i, (i + 1) % len]
-            } else {
-                (i.saturating_sub(1)..=(i + 1).min(len - 1)).collect()
-            }
-        };
-        let xs: Vec<Vec<usize>> = (0..ncx).map(|i| neighbours(i, ncx, true)).collect();
+        Grid { ncx, ncz }
+    }
+
+    /// Cells whose disks can be within r_max of cell `i`'s along one axis of `len`
+    /// cells: each once, also when a periodic axis has fewer than three cells.
+    fn neighbours(i: usize, len: usize, periodic: bool) -> Vec<usize> {
+        if periodic && len < 3 {
+            (0..len).collect()
+        } else if periodic {
+            vec![(i + len - 1) % len, i, (i + 1) % len]
+        } else {
+            (i.saturating_sub(1)..=(i + 1).min(len - 1)).collect()
+        }
+    }
+
+    /// For every cell c, the neighbour cells after it (index > c) as runs of
+    /// consecutive cell indices: with disks stored by cell, each run is one contiguous
+    /// slice, and each unordered pair of cells is visited once. `runs[run_at[c]]` is
+    /// the run that starts at c itself (its own disks, then those of the cells that
+    /// follow it in the same row), the others up to `run_at[c + 1]`.
+    fn forward_runs(&mut self, grid: &Grid) {
+        let Grid { ncx, ncz } = *grid;
+        if self.runs_for == (ncx, ncz) {
+            return;
+        }
+        let xs: Vec<Vec<usize>> = (0..ncx).map(|i| Self::neighbours(i, ncx, true)).collect();
         let zs: Vec<Vec<usize>> = (0..ncz)
-            .map(|i| neighbours(i, ncz, self.period_z.is_some()))
+            .map(|i| Self::neighbours(i, ncz, self.period_z.is_some()))
+            .collect();
+        self.runs.clear();
+        self.run_at.clear();
+        let mut cells = Vec::with_capacity(9);
+        for c in 0..ncx * ncz {
+            self.run_at.push(self.runs.len());
+            cells.clear();
+            cells.push(c);
+            for &iz in &zs[c / ncx] {
+                for &ix in &xs[c % ncx] {
+                    let d = iz * ncx + ix;
+                    if d > c {
+                        cells.push(d);
+                    }
+                }
+            }
+            cells.sort_unstable();
+            let mut lo = cells[0];
+            let mut hi = lo + 1;
+            for &d in &cells[1..] {
+                if d == hi {
+                    hi += 1;
+                } else {
+                    self.runs.push((lo, hi));
+                    (lo, hi) = (d, d + 1);
+                }
+            }
+            self.runs.push((lo, hi));
+        }
+        self.run_at.push(self.runs.len());
+        self.runs_for = (ncx, ncz);
+    }
+
+    /// Pair counts of one frame over the cell runs. The disks are copied in cell order
+    /// so every run is a contiguous scan; the pairs counted, and the bin of each, are
+    /// those of the plain 3×3 search (`count_reference`): dx and dz only change sign
+    /// when the pair is taken the other way round, and each count is an exact integer
+    /// in f64, so the order of the additions cannot change a bit.
+    fn count_pairs<const PZ: bool>(&mut self, f: &Frame, h: f64) {
+        let n = f.len();
+        let (lx, nr) = (self.lx, self.nr);
+        let rmax = self.rmax();
+        let rmax2 = rmax * rmax;
+        let inv_dr = 1.0 / self.dr;
+        self.xs.clear();
+        self.zs.clear();
+        self.ss.clear();
+        let ns = self.names.len();
+        for &k in &self.order {
+            self.xs.push(f.x[k]);
+            self.zs.push(f.z[k]);
+            self.ss.push(f.species[k] as usize);
+        }
+        let (xs, zs, sp) = (&self.xs[..n], &self.zs[..n], &self.ss[..n]);
+        // Histogram offset of pair (i, j): pair_of[i][j] · nr.
+        let off: Vec<usize> = (0..ns * ns)
+            .map(|ij| self.pair_of[ij / ns][ij % ns] * nr)
+            .collect();
+        let hist = &mut self.hist[..];
+        let ncell = self.start.len() - 1;
+        for c in 0..ncell {
+            let runs = &self.runs[self.run_at[c]..self.run_at[c + 1]];
+            let (own, rest) = runs.split_first().expect("each cell has its own run");
+            for a in self.start[c]..self.start[c + 1] {
+                let (xa, za) = (xs[a], zs[a]);
+                let row = &off[sp[a] * ns..(sp[a] + 1) * ns];
+                let mut scan = |lo: usize, hi: usize| {
+                    for ((&xb, &zb), &sb) in xs[lo..hi].iter().zip(&zs[lo..hi]).zip(&sp[lo..hi]) {
+                        let dx = min_image(xb - xa, lx);
+                        let dz = if PZ { min_image(zb - za, h) } else { zb - za };
+                        let r2 = dx * dx + dz * dz;
+                        if r2 < rmax2 {
+                            let k = ((r2.sqrt() * inv_dr) as usize).min(nr - 1);
+                            hist[row[sb] + k] += 1.0;
+                        }
+                    }
+                };
+                scan(a + 1, self.start[own.1]);
+                for &(lo, hi) in rest {
+                    scan(self.start[lo], self.start[hi]);
+                }
+            }
+        }
+    }
+
+    /// The plain search the fast one is tested against: every disk against every
+    /// later disk in its 3×3 block of cells.
+    #[cfg(test)]
+    fn count_reference(&mut self, f: &Frame, grid: &Grid) {
+        let n = f.len();
+        let Grid { ncx, ncz } = *grid;
+        let rmax = self.rmax();
+        let rmax2 = rmax * rmax;
+        let lx = self.lx;
+        let xs: Vec<Vec<usize>> = (0..ncx).map(|i| Self::neighbours(i, ncx, true)).collect();
+        let zs: Vec<Vec<usize>> = (0..ncz)
+            .map(|i| Self::neighbours(i, ncz, self.period_z.is_some()))
             .collect();
         let inv_dr = 1.0 / self.dr;
         for a in 0..n {
@@ -219,7 +379,7 @@ impl GrAccumulator {
                         if r2 < rmax2 {
                             let k = ((r2.sqrt() * inv_dr) as usize).min(self.nr - 1);
                             let p = self.pair_of[sa][f.species[b] as usize];
-                            self.hist[p][k] += 1.0;
+                            self.hist[p * self.nr + k] += 1.0;
                         }
                     }
                 }
@@ -260,7 +420,7 @@ impl GrAccumulator {
         let g = self
             .pairs
             .iter()
-            .zip(&self.hist)
+            .zip(self.hist.chunks_exact(self.nr))
             .map(|(&(i, j), hist)| {
                 hist.iter()
                     .enumerate()
@@ -360,15 +520,15 @@ mod tests {
         let scene = floor_scene(20, 2);
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let mut f = frame_with(&scene, 0.0, &mut rng, |_, _| 1.0);
-        let binning = super::super::profiles::Binning::new(&scene);
+        let binning = super::super::binning::Binning::new(&scene);
         let mut near = GrAccumulator::new(&scene);
         near.add_frame(&f, &binning);
         for z in [1e300, -1e300, f64::MAX] {
             f.z[0] = z;
             let mut acc = GrAccumulator::new(&scene);
             acc.add_frame(&f, &binning);
-            let total: f64 = acc.hist.iter().flatten().sum();
-            let before: f64 = near.hist.iter().flatten().sum();
+            let total: f64 = acc.hist.iter().sum();
+            let before: f64 = near.hist.iter().sum();
             assert!(
                 total <= before && total > 0.0,
                 "z = {z}: {total} vs {before}"
@@ -395,7 +555,7 @@ mod tests {
             } else {
                 frame_with(&scene, 0.0, &mut rng, |_, r| r.gen::<f64>() * 35.0 - 0.1)
             };
-            let binning = super::super::profiles::Binning::new(&scene);
+            let binning = super::super::binning::Binning::new(&scene);
             let mut acc = GrAccumulator::new(&scene);
             let t0 = std::time::Instant::now();
             for _ in 0..20 {
@@ -403,7 +563,7 @@ mod tests {
             }
             let per_frame = t0.elapsed() / 20;
             let (rmax, dr) = (acc.rmax(), scene.run.gr_bin);
-            let mut brute = vec![vec![0.0; acc.nr]; acc.pairs.len()];
+            let mut brute = vec![0.0; acc.nr * acc.pairs.len()];
             let h = match scene.top {
                 crate::scene::Top::Periodic { height } => Some(height),
                 _ => None,
@@ -420,7 +580,7 @@ mod tests {
                     if r < rmax {
                         let k = ((r / dr) as usize).min(acc.nr - 1);
                         let p = acc.pair_of[f.species[a] as usize][f.species[b] as usize];
-                        brute[p][k] += 20.0;
+                        brute[p * acc.nr + k] += 20.0;
                     }
                 }
             }

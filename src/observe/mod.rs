@@ -3,12 +3,14 @@
 //! species, centres of mass, the segregation parameter δ (Eq. 1), g(r) — each with a
 //! standard error from block averaging. One implementation for every engine.
 //!
+//! - [`binning`]: the z-bins shared by profiles and g(r).
 //! - [`stats`]: block averaging, Flyvbjerg–Petersen plateau, jackknife, z-scores.
 //! - [`profiles`]: the streaming [`Observer`] and its result, [`Observables`].
 //! - [`gr`]: g(r) per species pair, normalised by the run's own density profile.
 //! - [`dump`]: LAMMPS dump text writer and parser (LAMMPS and LIGGGHTS files).
 //! - [`output`]: atomic writes of profile/g(r) CSVs and JSON.
 
+pub mod binning;
 pub mod dump;
 pub mod ensemble;
 pub mod gr;

@@ -7,158 +7,17 @@
 //! each with a standard error from the spread of the block values (or a jackknife over
 //! blocks for nonlinear quantities).
 
+use super::binning::{Binning, Bins, MAX_BINS};
 use super::gr::{Gr, GrAccumulator};
 use super::series::{self, Stationarity};
 use super::stats::{self, Estimate, Plateau};
 use super::Frame;
-use crate::scene::{Scene, Top};
+use crate::scene::Scene;
 use serde::{Deserialize, Serialize};
 
 /// Definition of the granular temperature used by every profile.
 pub const TEMPERATURE_DEFINITION: &str = "T_i(z) = m_i <|v - u_i(z)|^2> / 2 (2D, k_B = 1), \
 u_i(z) = mean velocity of species i in the bin over the whole run";
-
-/// Memory guard: a profile never spans more bins than this. Disks beyond (only possible
-/// with corrupt coordinates, e.g. 1e300) are counted in `Observables::out_of_range`.
-pub const MAX_BINS: usize = 1 << 16;
-
-/// Geometry of the z-bins shared by profiles and the g(r) height histograms.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Binning {
-    /// Lower edge of bin 0: 0 in a periodic box; otherwise the first multiple of the bin
-    /// width at or below the floor's lowest point −A, so that bin edges sit on multiples
-    /// of the width whatever A is and scenes with different amplitudes (a scene and its
-    /// twin) share their bins.
-    pub z0: f64,
-    pub dz: f64,
-    /// Periodic boxes bin [0, height) into a fixed number of bins.
-    pub period: Option<f64>,
-}
-
-impl Binning {
-    pub fn new(scene: &Scene) -> Binning {
-        let period = match scene.top {
-            Top::Periodic { height } => Some(height),
-            _ => None,
-        };
-        let z0 = match period {
-            Some(_) => 0.0,
-            None => {
-                let a = scene.floor.as_ref().map_or(0.0, |f| f.amplitude);
-                -scene.run.bin_width * (a / scene.run.bin_width).ceil()
-            }
-        };
-        Binning {
-            z0,
-            dz: scene.run.bin_width,
-            period,
-        }
-    }
-
-    /// Number of bins of a periodic box (the last one may be narrower).
-    pub fn fixed_len(&self) -> Option<usize> {
-        self.period
-            .map(|h| ((h / self.dz) * (1.0 - 1e-12)).ceil().max(1.0) as usize)
-    }
-
-    /// Bin of height `z`; may be negative (below −A) in open boxes. None for a
-    /// non-finite height or one absurdly far away (beyond [`MAX_BINS`]).
-    #[inline]
-    pub fn index(&self, z: f64) -> Option<i64> {
-        if !z.is_finite() {
-            return None;
-        }
-        match (self.period, self.fixed_len()) {
-            (Some(h), Some(n)) => {
-                let b = (z.rem_euclid(h) / self.dz).floor() as i64;
-                Some(b.clamp(0, n as i64 - 1))
-            }
-            _ => {
-                let b = ((z - self.z0) / self.dz).floor();
-                if b.abs() > MAX_BINS as f64 {
-                    None
-                } else {
-                    Some(b as i64)
-                }
-            }
-        }
-    }
-
-    pub fn lower(&self, b: i64) -> f64 {
-        self.z0 + b as f64 * self.dz
-    }
-
-    pub fn width(&self, b: i64) -> f64 {
-        match self.period {
-            Some(h) => (h - self.lower(b)).min(self.dz),
-            None => self.dz,
-        }
-    }
-
-    pub fn centre(&self, b: i64) -> f64 {
-        self.lower(b) + 0.5 * self.width(b)
-    }
-}
-
-/// A vector indexed by bin number that grows in both directions as needed.
-#[derive(Clone, Debug, Default)]
-pub struct Bins<T> {
-    lo: i64,
-    data: Vec<T>,
-}
-
-impl<T: Default + Clone> Bins<T> {
-    /// Mutable slot of bin `b`, growing the vector; None only past [`MAX_BINS`].
-    #[inline]
-    pub fn slot(&mut self, b: i64) -> Option<&mut T> {
-        if self.data.is_empty() {
-            self.lo = b;
-            self.data.push(T::default());
-        } else if b < self.lo {
-            let extra = (self.lo - b) as usize;
-            if self.data.len() + extra > MAX_BINS {
-                return None;
-            }
-            let mut v = vec![T::default(); extra];
-            v.append(&mut self.data);
-            self.data = v;
-            self.lo = b;
-        } else if b - self.lo >= self.data.len() as i64 {
-            let len = (b - self.lo + 1) as usize;
-            if len > MAX_BINS {
-                return None;
-            }
-            self.data.resize(len, T::default());
-        }
-        self.data.get_mut((b - self.lo) as usize)
-    }
-
-    /// Reset every value to the default, keeping the allocation and the range.
-    pub fn clear_values(&mut self) {
-        self.data.iter_mut().for_each(|v| *v = T::default());
-    }
-
-    /// Value of bin `b` (default where never touched).
-    pub fn get(&self, b: i64) -> T {
-        let k = b - self.lo;
-        if k < 0 {
-            return T::default();
-        }
-        self.data.get(k as usize).cloned().unwrap_or_default()
-    }
-
-    /// Half-open range of bins touched, if any.
-    pub fn range(&self) -> Option<(i64, i64)> {
-        (!self.data.is_empty()).then(|| (self.lo, self.lo + self.data.len() as i64))
-    }
-
-    pub fn iter(&self) -> impl Iterator<Item = (i64, T)> + '_ {
-        self.data
-            .iter()
-            .enumerate()
-            .map(move |(k, v)| (self.lo + k as i64, v.clone()))
-    }
-}
 
 /// Sums over the disks of one species in one bin.
 #[derive(Clone, Copy, Debug, Default)]
@@ -279,6 +138,11 @@ pub struct Observer {
     out_of_range: u64,
     gr: GrAccumulator,
     gr_every: usize,
+    /// Per-frame scratch of `add_frame`.
+    frame_sums: Vec<[f64; 5]>,
+    /// Accumulate by the plain loops instead (the before of the bit-identity tests).
+    #[cfg(test)]
+    pub(crate) reference: bool,
 }
 
 /// Coarse bins of the per-frame δ series, in bin widths: one frame's counts in fine bins
@@ -311,6 +175,9 @@ impl Observer {
             out_of_range: 0,
             gr: GrAccumulator::new(scene),
             gr_every: scene.run.gr_every.max(1),
+            frame_sums: Vec::new(),
+            #[cfg(test)]
+            reference: false,
         }
     }
 
@@ -380,6 +247,92 @@ impl Observer {
     /// Add one snapshot. A malformed frame is refused whole (the observer is unchanged).
     pub fn add_frame(&mut self, f: &Frame) -> Result<(), ObserveError> {
         self.validate(f)?;
+        #[cfg(test)]
+        if self.reference {
+            self.gr.reference = true;
+            return self.add_frame_reference(f);
+        }
+        let ns = self.names.len();
+        let bi = (self.frames / self.block_len).min(self.n_blocks - 1);
+        while self.blocks.len() <= bi {
+            self.blocks.push(Block::new(ns));
+        }
+        let block = &mut self.blocks[bi];
+        block.frames += 1;
+        // Per species: Σz, Σvx, Σvz, Σv², count (for Z_i and the frame's temperature).
+        let sums = &mut self.frame_sums;
+        sums.clear();
+        sums.resize(ns, [0.0; 5]);
+        self.coarse.clear_values();
+        let coarse_dz = COARSE_BINS * self.binning.dz;
+        let z0 = self.binning.z0;
+        let index = self.binning.indexer();
+        let two = ns >= 2;
+        // One pass in frame order: every sum receives its terms in the order the plain
+        // loop gave them, so the values are the same to the bit.
+        for (((&sp, &z), &vx), &vz) in f.species.iter().zip(&f.z).zip(&f.vx).zip(&f.vz) {
+            let s = sp as usize;
+            let v2 = vx * vx + vz * vz;
+            let t = &mut sums[s];
+            t[0] += z;
+            t[1] += vx;
+            t[2] += vz;
+            t[3] += v2;
+            t[4] += 1.0;
+            if s < 2 && two {
+                let cb = ((z - z0) / coarse_dz).floor();
+                if cb.abs() <= MAX_BINS as f64 {
+                    if let Some(c) = self.coarse.slot(cb as i64) {
+                        c[s] += 1.0;
+                    }
+                }
+            }
+            match index(z).and_then(|b| block.acc[s].slot(b)) {
+                Some(a) => {
+                    a.c += 1.0;
+                    a.sx += vx;
+                    a.sz += vz;
+                    a.s2 += v2;
+                }
+                None => self.out_of_range += 1,
+            }
+        }
+        for (s, &[zs, sx, sz, s2, c]) in sums.iter().enumerate() {
+            if c > 0.0 {
+                let zc = zs / c;
+                self.com_series[s].push(zc);
+                block.com_sum[s] += zc;
+                block.com_frames[s] += 1.0;
+                let fl = (s2 - (sx * sx + sz * sz) / c).max(0.0);
+                self.temp_series[s].push(0.5 * self.masses[s] * fl / c);
+            }
+        }
+        if two && sums[0][4] > 0.0 && sums[1][4] > 0.0 {
+            let (za, zb) = (sums[0][0] / sums[0][4], sums[1][0] / sums[1][4]);
+            self.ratio_series.push(zb / za);
+            let (mut ab, mut aa, mut bb) = (0.0, 0.0, 0.0);
+            for (_, [a, b]) in self.coarse.iter() {
+                ab += a * b;
+                aa += a * a;
+                bb += b * b;
+            }
+            self.delta_series.push(1.0 - ab / (aa * bb).sqrt());
+        }
+        if self.frames % self.gr_every == 0 {
+            self.gr.add_frame(f, &self.binning);
+        }
+        if self.frames == 0 {
+            self.t_first = f.t;
+        }
+        self.t_last = f.t;
+        self.frames += 1;
+        Ok(())
+    }
+
+    /// The accumulation as it was before the speed-ups (issue 19), kept as the
+    /// reference the bit-identity tests compare against.
+    #[cfg(test)]
+    fn add_frame_reference(&mut self, f: &Frame) -> Result<(), ObserveError> {
         let ns = self.names.len();
         let bi = (self.frames / self.block_len).min(self.n_blocks - 1);
         while self.blocks.len() <= bi {
@@ -924,6 +877,115 @@ mod tests {
         ok && o.gr.g.iter().flatten().all(|g| g.is_finite())
     }
 
+    /// Outputs of one observer, as `nutcracker run` writes them: profiles.csv, gr.csv,
+    /// summary.json (fixed engine fields), and the frame series bit for bit.
+    fn written(scene: &Scene, o: &Observables) -> Vec<Vec<u8>> {
+        let dir = tempfile::tempdir().unwrap();
+        let info = crate::report::EngineInfo {
+            engine: "edmd".into(),
+            engine_version: "test".into(),
+            wall_seconds: 1.0,
+            extra: Default::default(),
+        };
+        crate::report::write_run(dir.path(), scene, o, &info).unwrap();
+        let mut out: Vec<Vec<u8>> = ["profiles.csv", "gr.csv", "summary.json"]
+            .iter()
+            .map(|f| std::fs::read(dir.path().join(f)).unwrap())
+            .collect();
+        let bits: Vec<u8> = o
+            .series
+            .iter()
+            .flatten()
+            .flat_map(|v| v.to_bits().to_le_bytes())
+            .collect();
+        out.push(bits);
+        out
+    }
+
+    /// Both observers' outputs: the sped-up one, and the plain loops of before issue 19
+    /// (the reference switch: profiles, g(r) pair search, FFT).
+    fn fast_and_reference(
+        scene: &Scene,
+        expected: usize,
+        feed: &mut dyn FnMut(&mut dyn FnMut(&Frame)),
+    ) -> (Vec<Vec<u8>>, Vec<Vec<u8>>) {
+        let mut fast = Observer::new(scene, expected);
+        let mut slow = Observer::new(scene, expected);
+        slow.reference = true;
+        feed(&mut |f: &Frame| {
+            let (a, b) = (fast.add_frame(f), slow.add_frame(f));
+            assert_eq!(a, b);
+        });
+        let a = fast.finish();
+        super::super::series::REFERENCE.with(|r| r.set(true));
+        let b = slow.finish();
+        super::super::series::REFERENCE.with(|r| r.set(false));
+        (written(scene, &a), written(scene, &b))
+    }
+
+    /// Issue 19: a run with and without the sampling speed-ups writes the same bytes.
+    /// Real EDMD frames of fig1b and stress-large (open box, the g(r) grid's rows
+    /// follow the bed), a small periodic box (fewer than three g(r) cells across, so
+    /// neighbour cells repeat, and periodic z), and synthetic frames with disks below
+    /// the floor, far above it and out of the bins' range.
+    #[test]
+    fn sampling_speedups_are_bit_identical() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("reference/scenes");
+        let sets = |w: &str, s: &str| vec![format!("run.warmup={w}"), format!("run.sampling={s}")];
+        for (file, w, smp) in [
+            ("fig1b.toml", "20", "150"),
+            ("stress-large.toml", "20", "100"),
+        ] {
+            let scene = Scene::load(&dir.join(file), &sets(w, smp)).unwrap();
+            let expected = (scene.run.sampling / scene.run.interval).round() as usize;
+            let (a, b) = fast_and_reference(&scene, expected, &mut |add| {
+                crate::engine::run_scene(&scene, Default::default(), &mut |f| add(f), &mut |_| {})
+                    .unwrap();
+            });
+            assert!(
+                a[1].len() > 1000 && a[3].len() > 8 * 1000,
+                "{file}: outputs too short"
+            );
+            for (k, name) in ["profiles.csv", "gr.csv", "summary.json", "series"]
+                .iter()
+                .enumerate()
+            {
+                assert!(a[k] == b[k], "{file}: {name} differs");
+            }
+        }
+        // Periodic: width 9 < 3 r_max, g(r) on every frame.
+        let scene = periodic_scene(9.0, 40, 12);
+        let mut rng = ChaCha8Rng::seed_from_u64(77);
+        let (a, b) = fast_and_reference(&scene, 120, &mut |add| {
+            for k in 0..130 {
+                let mut f = uniform_frame(&scene, k as f64, &mut rng);
+                // Some disks outside [0, L): minimum image through the slow branch.
+                f.x[0] += 3.0 * scene.width;
+                f.z[1] -= 2.0 * scene.width;
+                add(&f);
+            }
+        });
+        assert_eq!(a, b, "periodic box");
+        let scene = floor_scene(60, 9);
+        let mut rng = ChaCha8Rng::seed_from_u64(78);
+        let mut k = 0;
+        let (a, b) = fast_and_reference(&scene, 90, &mut |add| {
+            for t in 0..100 {
+                let f = frame_with(&scene, t as f64, &mut rng, |_, r| {
+                    k += 1;
+                    match k % 97 {
+                        0 => -4.0,
+                        1 => 300.0,
+                        2 => 1e300,
+                        _ => r.gen::<f64>() * 12.0,
+                    }
+                });
+                add(&f);
+            }
+        });
+        assert_eq!(a, b, "open box with stray disks");
+    }
+
     #[test]
     fn density_integral_is_exact_and_bins_sit_on_multiples_of_the_width() {
         let scene = floor_scene(100, 20);
@@ -1187,29 +1249,5 @@ mod tests {
         assert!(o.delta().is_none() && o.z_ratio().is_none());
         assert!(o.temperature_ratio.is_empty());
         assert_eq!(o.gr.pairs, vec![(0, 0)]);
-    }
-
-    #[test]
-    fn binning_edges() {
-        let scene = periodic_scene(10.25, 1, 1);
-        let b = Binning::new(&scene);
-        assert_eq!(b.fixed_len(), Some(21));
-        assert!((b.width(20) - 0.25).abs() < 1e-12);
-        assert_eq!(b.index(-1e-18), Some(20));
-        assert_eq!(b.index(10.25), Some(0));
-        assert_eq!(b.index(f64::INFINITY), None);
-        let scene = floor_scene(1, 1);
-        let b = Binning::new(&scene);
-        assert_eq!(b.index(-0.1), Some(0));
-        assert_eq!(b.index(-0.5), Some(0));
-        assert_eq!(b.index(-0.51), Some(-1));
-        assert_eq!(b.index(0.0), Some(1));
-        assert_eq!(b.index(1e300), None);
-        let mut bins: Bins<f64> = Bins::default();
-        *bins.slot(5).unwrap() += 1.0;
-        *bins.slot(2).unwrap() += 2.0;
-        assert_eq!(bins.range(), Some((2, 6)));
-        assert_eq!((bins.get(2), bins.get(5), bins.get(9)), (2.0, 1.0, 0.0));
-        assert!(bins.slot(2 + MAX_BINS as i64).is_none());
     }
 }

@@ -58,8 +58,99 @@ impl Autocorr {
 }
 
 /// In-place iterative radix-2 FFT of (re, im); `inverse` uses the conjugate roots and
-/// does not normalise. The length must be a power of two.
-fn fft(re: &mut [f64], im: &mut [f64], inverse: bool) {
+/// does not normalise. The length must be a power of two. Only the first `keep`
+/// outputs are needed: a butterfly k of a stage feeds positions k and k + half of its
+/// block in every later stage, so stages stop at k < keep and the outputs kept are
+/// computed by the same operations as in the full transform.
+fn fft(re: &mut [f64], im: &mut [f64], inverse: bool, keep: usize) {
+    let n = re.len();
+    let mut j = 0;
+    for i in 1..n {
+        let mut bit = n >> 1;
+        while j & bit != 0 {
+            j ^= bit;
+            bit >>= 1;
+        }
+        j |= bit;
+        if i < j {
+            re.swap(i, j);
+            im.swap(i, j);
+        }
+    }
+    let sign = if inverse { 1.0 } else { -1.0 };
+    // Each stage's twiddles, made once by the same recurrence every block of the stage
+    // would run (so the values, and the transform, are bit for bit those of the
+    // recurrence in the loop), then read from the table: 40 % fewer flops per butterfly.
+    // Real and imaginary parts in separate tables and the butterflies written over
+    // slices, so the compiler runs them in SIMD lanes (the same operations per lane:
+    // Rust never fuses a multiply and an add unasked).
+    let mut twr: Vec<f64> = Vec::with_capacity(n / 2);
+    let mut twi: Vec<f64> = Vec::with_capacity(n / 2);
+    let mut len = 2;
+    while len <= n {
+        let half = len / 2;
+        let ang = sign * 2.0 * std::f64::consts::PI / len as f64;
+        let (wr, wi) = (ang.cos(), ang.sin());
+        twr.clear();
+        twi.clear();
+        let (mut cr, mut ci) = (1.0f64, 0.0f64);
+        for _ in 0..half {
+            twr.push(cr);
+            twi.push(ci);
+            let nr = cr * wr - ci * wi;
+            ci = cr * wi + ci * wr;
+            cr = nr;
+        }
+        let m = half.min(keep.max(1));
+        for (rc, ic) in re.chunks_exact_mut(len).zip(im.chunks_exact_mut(len)) {
+            let (ra, rb) = rc.split_at_mut(half);
+            let (ia, ib) = ic.split_at_mut(half);
+            butterflies(
+                &mut ra[..m],
+                &mut rb[..m],
+                &mut ia[..m],
+                &mut ib[..m],
+                &twr[..m],
+                &twi[..m],
+            );
+        }
+        len <<= 1;
+    }
+}
+
+/// One block's butterflies: (a, b) ← (a + w·b, a − w·b), w = (cr, ci).
+#[inline(always)]
+fn butterflies(
+    ra: &mut [f64],
+    rb: &mut [f64],
+    ia: &mut [f64],
+    ib: &mut [f64],
+    twr: &[f64],
+    twi: &[f64],
+) {
+    let k = ra.len();
+    let (rb, ia, ib, twr, twi) = (
+        &mut rb[..k],
+        &mut ia[..k],
+        &mut ib[..k],
+        &twr[..k],
+        &twi[..k],
+    );
+    for k in 0..k {
+        let (cr, ci) = (twr[k], twi[k]);
+        let tr = rb[k] * cr - ib[k] * ci;
+        let ti = rb[k] * ci + ib[k] * cr;
+        rb[k] = ra[k] - tr;
+        ib[k] = ia[k] - ti;
+        ra[k] += tr;
+        ia[k] += ti;
+    }
+}
+
+/// The transform as it was before the speed-ups (issue 19): the reference of the
+/// bit-identity tests.
+#[cfg(test)]
+fn fft_reference(re: &mut [f64], im: &mut [f64], inverse: bool) {
     let n = re.len();
     let mut j = 0;
     for i in 1..n {
@@ -123,15 +214,36 @@ fn autocov(x: &[f64], max_lag: usize) -> Vec<f64> {
     for (r, v) in re.iter_mut().zip(x) {
         *r = v - m;
     }
-    fft(&mut re, &mut im, false);
+    let keep = max_lag.min(n - 1) + 1;
+    #[cfg(test)]
+    let reference = REFERENCE.with(|r| r.get());
+    #[cfg(not(test))]
+    let reference = false;
+    if reference {
+        #[cfg(test)]
+        fft_reference(&mut re, &mut im, false);
+    } else {
+        fft(&mut re, &mut im, false, size);
+    }
     for (r, i) in re.iter_mut().zip(im.iter_mut()) {
         *r = *r * *r + *i * *i;
         *i = 0.0;
     }
-    fft(&mut re, &mut im, true);
+    if reference {
+        #[cfg(test)]
+        fft_reference(&mut re, &mut im, true);
+    } else {
+        fft(&mut re, &mut im, true, keep);
+    }
     let norm = (size * n) as f64;
-    re.truncate(max_lag.min(n - 1) + 1);
+    re.truncate(keep);
     re.iter().map(|c| c / norm).collect()
+}
+
+#[cfg(test)]
+thread_local! {
+    /// Transform by [`fft_reference`] (the before of the bit-identity tests).
+    pub(crate) static REFERENCE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }
 
 /// Batch means of `b` consecutive samples (a short last batch is dropped).
@@ -358,6 +470,24 @@ mod tests {
                 x
             })
             .collect()
+    }
+
+    /// Issue 19: the pruned, SIMD-friendly transform gives the autocovariances of the
+    /// plain one bit for bit, at every length (so every padded size and every number of
+    /// lags kept).
+    #[test]
+    fn autocov_matches_the_plain_transform_bit_for_bit() {
+        let x = ar1(5000, 0.9, 7);
+        for n in (1..300).chain([511, 512, 513, 1000, 2047, 2100, 4000, 5000]) {
+            for lag in [0, 1, n / 4, n / 2, n] {
+                let fast = autocov(&x[..n], lag);
+                REFERENCE.with(|r| r.set(true));
+                let slow = autocov(&x[..n], lag);
+                REFERENCE.with(|r| r.set(false));
+                let bits = |v: &[f64]| v.iter().map(|c| c.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&fast), bits(&slow), "n = {n}, max lag = {lag}");
+            }
+        }
     }
 
     /// AR(1): ρ(k) = φ^k, so τ_int = (1 + φ)/(2(1 − φ)) exactly.

@@ -275,7 +275,7 @@ pub fn check(s: &Scene) -> Result<(), (String, String)> {
     // dropped from them).
     let span = bed_span(s);
     let bins = span / s.run.bin_width;
-    if span.is_finite() && !(bins <= crate::observe::profiles::MAX_BINS as f64) {
+    if span.is_finite() && !(bins <= crate::observe::binning::MAX_BINS as f64) {
         let key = match s.top {
             Top::Open => "run.bin_width",
             _ => odd(&[("run.bin_width", s.run.bin_width), ("box.height", span)]),
@@ -292,8 +292,8 @@ pub fn check(s: &Scene) -> Result<(), (String, String)> {
                     _ => "the box height",
                 },
                 sci(bins),
-                crate::observe::profiles::MAX_BINS,
-                sci(span / crate::observe::profiles::MAX_BINS as f64)
+                crate::observe::binning::MAX_BINS,
+                sci(span / crate::observe::binning::MAX_BINS as f64)
             ),
         ));
     }
@@ -433,9 +433,9 @@ pub fn estimate(s: &Scene, d: &Demand) -> Estimate {
     let bins = if span.is_finite() {
         (span / s.run.bin_width).ceil()
     } else {
-        crate::observe::profiles::MAX_BINS as f64
+        crate::observe::binning::MAX_BINS as f64
     }
-    .min(crate::observe::profiles::MAX_BINS as f64);
+    .min(crate::observe::binning::MAX_BINS as f64);
     let blocks = s.run.blocks as f64;
     let prof = bins * ns * (blocks * 32.0 + 8.0);
     let pkey = if blocks > bins {
