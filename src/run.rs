@@ -315,6 +315,9 @@ pub fn run(
             extra.insert("tc".into(), json!(scene.tc));
             extra.insert("rest_time".into(), json!(scene.rest_time));
             extra.insert("simulated_time".into(), json!(o.stats.sim_time));
+            if let Some(r) = &o.stats.resting {
+                extra.insert("resting".into(), json!(r));
+            }
             extra.insert("warmup_used".into(), json!(o.warmup));
             if let Some(ok) = o.equilibrated {
                 extra.insert("equilibrated".into(), json!(ok));

@@ -280,3 +280,231 @@ fn moving_floor_energy_input_matches_exact() {
         assert!((v2 / exact - 1.0).abs() < 1e-6, "{wave}: {v2} vs {exact}");
     }
 }
+
+// ---- Resting (issue 18) ----
+
+fn rest_scene(width: f64, n: usize, extra: &str) -> nutcracker::scene::Scene {
+    scene(&mini(
+        width,
+        1.0,
+        "",
+        "[floor]\nwaveform = \"static\"\nrestitution = 0.5",
+        &species1(n, 0.5),
+        extra,
+    ))
+}
+
+/// A disk dropped from height h onto a static floor with restitution e comes to rest at
+/// t = √(2h/g)(1+e)/(1−e) (the bounce series), with the energy m g r left. The rest
+/// treatment ends the series when the next bounce would last less than t_rest, so the
+/// time may be early by at most the rest of the series, t_rest/(1−e).
+#[test]
+fn rest_single_disk_exact_time_and_energy() {
+    for extra in ["", "[collapse]\ntc = 1e-4", "[collapse]\nrest_time = 1e-2"] {
+        let s = rest_scene(10.0, 1, extra);
+        let (h, e, g, r) = (4.5f64, 0.5, 1.0, 0.5);
+        let mut sim = build(
+            &s,
+            &frame(vec![0], vec![3.0], vec![r + h], vec![0.0], vec![0.0]),
+        );
+        sim.run_until(50.0, &mut |_| {}).unwrap();
+        let exact = (2.0 * h / g).sqrt() * (1.0 + e) / (1.0 - e);
+        let rest = sim
+            .stats()
+            .resting
+            .expect("static inelastic floor tracks rest");
+        let t = rest.first_all_rest_time.expect("at rest");
+        let tol = 2.0 * s.rest_time.max(s.tc) / (1.0 - e) + 1e-9;
+        let (k, u) = sim.energy();
+        println!(
+            "{extra:?}: rest at {t:.9} (exact {exact}, error {:.2e}, bound {tol:.1e}), K {k:e}, U {u}, events {}",
+            t - exact,
+            sim.stats().events.total()
+        );
+        assert!((t - exact).abs() <= tol, "{t} vs {exact}");
+        assert!(
+            t <= exact + 1e-9,
+            "rest after the exact time: {t} > {exact}"
+        );
+        assert_eq!(k, 0.0);
+        assert_eq!(u, g * r);
+        assert_eq!(rest.count, 1);
+    }
+}
+
+/// k disks side by side (spacing 1.1σ) dropped from different heights: each comes to
+/// rest at its own exact time; the bed at the latest, with U = k m g r and K = 0.
+#[test]
+fn rest_monolayer_exact_times_and_energy() {
+    let k = 8;
+    let s = rest_scene(1.1 * k as f64, k, "");
+    let h: Vec<f64> = (0..k).map(|i| 0.5 * (i + 1) as f64).collect();
+    let mut sim = build(
+        &s,
+        &frame(
+            vec![0; k],
+            (0..k).map(|i| 1.1 * i as f64 + 0.55).collect(),
+            h.iter().map(|h| 0.5 + h).collect(),
+            vec![0.0; k],
+            vec![0.0; k],
+        ),
+    );
+    sim.run_until(50.0, &mut |_| {}).unwrap();
+    let exact = (2.0 * h[k - 1]).sqrt() * 3.0;
+    let rest = sim.stats().resting.unwrap();
+    let t = rest.first_all_rest_time.expect("at rest");
+    let (kin, u) = sim.energy();
+    println!(
+        "monolayer: at rest at {t:.9} (exact {exact:.9}), U {u}, events {}",
+        sim.stats().events.total()
+    );
+    assert!((t - exact).abs() <= 2.0 * s.rest_time / 0.5 + 1e-9);
+    assert_eq!(kin, 0.0);
+    assert!((u - 0.5 * k as f64).abs() < 1e-12, "{u}");
+    assert_eq!(rest.count, k as u64);
+}
+
+/// A hexagonal two-layer packing in a box of width kσ: k disks touching on the floor,
+/// k more lowered into the pockets from 10⁻⁷ above them (arriving slower than g t_rest,
+/// so the floor layer is not woken). At rest with the exact potential energy of the
+/// packing, k m g (r + r + σ√3/2), within k m g times the support tolerance
+/// (10⁻⁹ σ + 4 g t_rest²), K = 0, and zero overlaps under the strict checker.
+#[test]
+fn rest_hexagonal_two_layers_exact_energy() {
+    let k = 6;
+    let s = rest_scene(k as f64, 2 * k, "[collapse]\nrest_time = 1e-3");
+    let top = 0.5 + 3f64.sqrt() / 2.0;
+    let mut x: Vec<f64> = (0..k).map(|i| i as f64 + 0.5).collect();
+    x.extend((0..k).map(|i| i as f64));
+    let mut z = vec![0.5; k];
+    z.extend(vec![top + 1e-7; k]);
+    let mut sim = build(
+        &s,
+        &frame(vec![0; 2 * k], x, z, vec![0.0; 2 * k], vec![0.0; 2 * k]),
+    );
+    sim.run_until(5.0, &mut |_| {}).unwrap();
+    let rest = sim.stats().resting.unwrap();
+    let (kin, u) = sim.energy();
+    let exact = k as f64 * (0.5 + top);
+    let tol = k as f64 * (1e-9 + 4.0 * 1e-6);
+    println!(
+        "hexagonal: U {u:.12} exact {exact:.12} (error {:.2e}, bound {tol:.1e}), rest at {:?}, events {}",
+        u - exact,
+        rest.first_all_rest_time,
+        sim.stats().events.total()
+    );
+    assert!(rest.first_all_rest_time.is_some(), "{rest:?}");
+    assert_eq!(kin, 0.0);
+    assert!((u - exact).abs() <= tol);
+    assert!(sim.check().unwrap() < 1e-9);
+}
+
+/// Issue 18: a large rest_time created energy (contacts with resting disks were given
+/// the normal speed g·t_rest: Z_A 4.8 → 5·10⁶). Forced past the scene bound (set on the
+/// validated scene), contacts still never gain energy: a layer dropped from 0.5 onto a
+/// floor layer of a static inelastic floor only loses energy (beyond round-off).
+#[test]
+fn rest_time_never_creates_energy() {
+    for rt in [30.0, 1e6] {
+        let k = 6;
+        let mut s = rest_scene(k as f64, 2 * k, "[collapse]\ntc = 1e-4");
+        s.rest_time = rt;
+        let mut x: Vec<f64> = (0..k).map(|i| i as f64 + 0.5).collect();
+        x.extend((0..k).map(|i| i as f64 + 0.05));
+        let mut z = vec![0.5; k];
+        z.extend(vec![2.0; k]);
+        let mut sim = build(
+            &s,
+            &frame(vec![0; 2 * k], x, z, vec![0.0; 2 * k], vec![0.0; 2 * k]),
+        );
+        let e0 = {
+            let (k, u) = sim.energy();
+            k + u
+        };
+        let mut worst = f64::NEG_INFINITY;
+        for step in 1..=40 {
+            sim.run_until(0.25 * step as f64, &mut |_| {}).unwrap();
+            let (k, u) = sim.energy();
+            worst = worst.max(k + u - e0);
+        }
+        println!(
+            "rest_time {rt:e}: E0 {e0:.6}, largest rise {worst:.3e}, events {}",
+            sim.stats().events.total()
+        );
+        assert!(worst < 1e-9 * e0, "rest_time {rt}: energy rose by {worst}");
+    }
+}
+
+/// Smooth disks on a smooth floor: impacts with the floor are vertical, so they take
+/// no horizontal momentum or energy. Disks dropped from different heights with one
+/// common horizontal speed (they never meet) come to vertical rest on the floor and
+/// keep sliding: the kinetic energy left is exactly Σ ½ m v_x², and none is asleep
+/// ("at rest" for smooth disks is rest relative to the supports, not a stop).
+#[test]
+fn rest_on_the_floor_keeps_the_horizontal_motion() {
+    let k = 6;
+    let s = rest_scene(2.0 * k as f64, k, "[collapse]\ntc = 1e-4");
+    let v0 = 0.3;
+    let mut sim = build(
+        &s,
+        &frame(
+            vec![0; k],
+            (0..k).map(|i| 2.0 * i as f64 + 0.5).collect(),
+            (0..k).map(|i| 1.0 + 0.4 * i as f64).collect(),
+            vec![v0; k],
+            vec![0.0; k],
+        ),
+    );
+    sim.run_until(30.0, &mut |_| {}).unwrap();
+    let f = sim.frame();
+    let (kin, u) = sim.energy();
+    let exact = 0.5 * k as f64 * v0 * v0;
+    println!(
+        "sliding monolayer: K {kin:e} (exact {exact:e}), U {u}, {:?}",
+        sim.stats().resting
+    );
+    assert!((kin - exact).abs() <= 1e-12 * exact, "{kin} vs {exact}");
+    assert!((u - 0.5 * k as f64).abs() < 1e-12, "{u}");
+    for i in 0..k {
+        assert_eq!(f.vz[i], 0.0);
+        assert_eq!(f.vx[i], v0);
+    }
+    let rest = sim.stats().resting.unwrap();
+    assert_eq!(rest.count, 0);
+    assert!(rest.first_all_rest_time.is_none());
+}
+
+/// Two disks resting on the floor of a periodic box of width 10 (gaps 2 and 6 between
+/// them), moving at ±1: one-dimensional inelastic collisions on the floor, with the
+/// disks' restitution α = 0.5. The gaps sum to L − 2σ = 8, which each approach after
+/// the first closes at relative speed 2α^k: collisions at t = 1, 9, 25, 57, …, each
+/// leaving the speeds ±α^k, so K = α^{2k} m exactly, and P_x stays 0.
+#[test]
+fn floor_resting_disks_collide_in_one_dimension_exactly() {
+    let s = rest_scene(10.0, 2, "[collapse]\ntc = 1e-4");
+    let mut sim = build(
+        &s,
+        &frame(
+            vec![0, 0],
+            vec![2.0, 5.0],
+            vec![0.5, 0.5],
+            vec![1.0, -1.0],
+            vec![0.0, 0.0],
+        ),
+    );
+    // Probe between collisions: (time, collisions before it).
+    for (t, k) in [(0.5, 0), (5.0, 1), (12.0, 2), (30.0, 3), (60.0, 4)] {
+        sim.run_until(t, &mut |_| {}).unwrap();
+        let (kin, _) = sim.energy();
+        let exact = 0.5f64.powi(2 * k);
+        let f = sim.frame();
+        println!(
+            "t {t}: K {kin:e} (exact {exact:e}), vx {:?}, z {:?}",
+            f.vx, f.z
+        );
+        assert!((kin - exact).abs() <= 1e-12, "t = {t}: K {kin} vs {exact}");
+        assert!((f.vx[0] + f.vx[1]).abs() <= 1e-15, "momentum {:?}", f.vx);
+        assert_eq!(f.z, vec![0.5, 0.5]);
+        assert_eq!(f.vz, vec![0.0, 0.0]);
+    }
+}

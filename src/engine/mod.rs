@@ -67,6 +67,22 @@ pub struct RunStats {
     pub overlap_checks: u64,
     pub samples: u64,
     pub sim_time: f64,
+    /// Stacked rest (static inelastic floor only, see `sim.rs`): disks asleep now, and
+    /// the first time every disk was asleep. `None` when the scene has no stacked rest.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub resting: Option<RestStats>,
+}
+
+/// Disks at rest (asleep) in a bed on a static inelastic floor.
+#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+pub struct RestStats {
+    /// Disks asleep at the end of the run.
+    pub count: u64,
+    /// First time at which every disk was asleep (the bed came to rest), if it did.
+    pub first_all_rest_time: Option<f64>,
+    /// Times a disk was put to sleep, and woken.
+    pub sleeps: u64,
+    pub wakes: u64,
 }
 
 macro_rules! pick_rule {

@@ -8,7 +8,8 @@
 //!   for every candidate pair); species that differ only in restitution (fig1b) look
 //!   α_ij up at collisions only;
 //! - `INEL`: some restitution below 1; `TC`: the TC collapse cure (Luding & McNamara);
-//! - `REST`: disks may come to rest on an inelastic floor (exact treatment).
+//! - `REST`: disks may come to rest on an inelastic floor (exact treatment); on a
+//!   static floor also on two resting disks (stacked rest, [`Sim::sleep`]).
 //!
 //! Events: pair collisions, floor and ceiling hits, cell crossings, floor phase switches
 //! (bi-parabolic), samples and the end. Each disk keeps one pair event and one non-pair
@@ -18,7 +19,7 @@
 
 use super::mem::big_vec;
 use super::queue::{Queue, QueueKind};
-use super::{EngineError, RunStats};
+use super::{EngineError, RestStats, RunStats};
 use crate::observe::Frame;
 use crate::physics::roots::{self, Earliest, NEVER};
 use crate::physics::{pair_impulse, FloorMotion};
@@ -120,9 +121,13 @@ struct Disk {
     /// Next disk in the same cell (NONE ends the list).
     next: u32,
     sp: u8,
+    /// Vertical motion frozen: riding the floor (vx free), or on a static floor also
+    /// asleep on the floor or on resting disks (then `asleep` and v = 0).
     resting: bool,
     /// Index in the cell's inline slots, or OVER.
     slot: u8,
+    /// At rest with v = 0 on a static floor or on two asleep supports (stacked rest).
+    asleep: bool,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -206,6 +211,10 @@ pub struct Sim<
     g: f64,
     tc: f64,
     rest_time: f64,
+    /// g · rest_time: slower contacts with an asleep disk do not wake it, and a disk
+    /// supported and left slower than this falls asleep (stacked rest).
+    wake_speed: f64,
+    rest: RestStats,
     floor: FloorMotion,
     floor_e: f64,
     ceiling: f64,
@@ -252,6 +261,11 @@ impl<
         const REST: bool,
     > Sim<G, W, MIX, INEL, TC, REST>
 {
+    /// Stacked rest: only on a static floor, where a resting configuration stays exact
+    /// (on a moving floor a bed at rest would have to move with it; there only single
+    /// disks ride the floor, as before).
+    const STACK: bool = REST && W == W_STATIC;
+
     pub fn new(scene: &Scene, init: &Frame, opts: SimOptions) -> Result<Self, EngineError> {
         let n = init.len();
         let ns = scene.species.len();
@@ -355,6 +369,8 @@ impl<
             g: scene.gravity,
             tc: scene.tc,
             rest_time: scene.rest_time.max(scene.tc),
+            wake_speed: scene.gravity * scene.rest_time.max(scene.tc),
+            rest: RestStats::default(),
             floor,
             floor_e,
             ceiling,
@@ -413,6 +429,7 @@ impl<
                 sp: init.species[i],
                 resting: false,
                 slot: OVER,
+                asleep: false,
             };
             if !(x.is_finite() && z.is_finite() && init.vx[i].is_finite() && init.vz[i].is_finite())
             {
@@ -572,6 +589,10 @@ impl<
     fn state(&self, d: &Disk, t: f64) -> (f64, f64, f64, f64) {
         let tau = t - d.t;
         if REST && d.resting {
+            if W == W_STATIC {
+                // On the floor (z = r) or asleep on other disks (vx = 0): z is fixed.
+                return (d.x + d.vx * tau, d.z, d.vx, 0.0);
+            }
             let (y, v, _) = self.floor_state(t);
             return (d.x + d.vx * tau, y + self.rad_of(d.sp), d.vx, v);
         }
@@ -1034,13 +1055,7 @@ impl<
         let (dx, dz) = self.min_image(self.d[j].x - self.d[i].x, self.d[j].z - self.d[i].z);
         let dist = (dx * dx + dz * dz).sqrt();
         let (nx, nz) = (dx / dist, dz / dist);
-        let mut un = (self.d[j].vx - self.d[i].vx) * nx + (self.d[j].vz - self.d[i].vz) * nz;
-        if REST && (self.d[i].resting || self.d[j].resting) {
-            // A disk pressed onto a resting one meets it at zero normal speed: give the
-            // contact the speed gravity adds over rest_time so the pair parts again
-            // (an energy error of order m (g t_rest)², far below round-off of the bed's).
-            un = un.min(-self.g * self.rest_time);
-        }
+        let un = (self.d[j].vx - self.d[i].vx) * nx + (self.d[j].vz - self.d[i].vz) * nz;
         let mut alpha = self.alpha_of(si, sj);
         if TC {
             if self.now - self.last[i] < self.tc || self.now - self.last[j] < self.tc {
@@ -1053,7 +1068,36 @@ impl<
             self.last[j] = self.now;
         }
         let (mi, mj) = (self.mass_of(si), self.mass_of(sj));
-        let (ki, kj) = pair_impulse(mi, mj, alpha, un);
+        let (ki, kj) = if REST && (self.d[i].resting || self.d[j].resting) {
+            if Self::STACK && self.d[i].asleep != self.d[j].asleep {
+                let (a, s, sign) = if self.d[j].asleep {
+                    (i, j, 1.0)
+                } else {
+                    (j, i, -1.0)
+                };
+                if -un <= self.wake_speed {
+                    self.bounce_off_sleeper(a, s, sign * nx, sign * nz, -un, alpha);
+                    return;
+                }
+                self.wake(s);
+            }
+            // A disk pressed onto a resting one meets it at ever smaller normal speeds
+            // (the relative acceleration closes the gap): see [`part`].
+            let vt = (self.d[j].vx - self.d[i].vx) * -nz + (self.d[j].vz - self.d[i].vz) * nx;
+            let (sep, vt2) = part(un, vt, alpha, alpha * self.wake_speed, self.wmin(i, j));
+            // Change of the relative velocity, shared by the masses (momentum kept).
+            let (dn, dt) = (sep - un, vt2 - vt);
+            let (dvx, dvz) = (dn * nx - dt * nz, dn * nz + dt * nx);
+            let (fi, fj) = (mj / (mi + mj), mi / (mi + mj));
+            self.d[i].vx -= fi * dvx;
+            self.d[i].vz -= fi * dvz;
+            self.d[j].vx += fj * dvx;
+            self.d[j].vz += fj * dvz;
+            self.virial += self.sig_of(si, sj) * mi * fi * dvx.hypot(dvz);
+            (0.0, 0.0)
+        } else {
+            pair_impulse(mi, mj, alpha, un)
+        };
         self.d[i].vx += ki * nx;
         self.d[i].vz += ki * nz;
         self.d[j].vx += kj * nx;
@@ -1111,6 +1155,9 @@ impl<
             self.d[i].z = y + r;
             self.d[i].vz = u;
             self.stats.events.rest += 1;
+            if Self::STACK && self.d[i].vx.abs() <= self.wake_speed {
+                self.sleep(i);
+            }
         } else {
             // A grazing contact (w ≈ 0) would be predicted again at once: leave with at
             // least the speed that clears the round-off of the gap, sqrt(4 k ε |z|).
@@ -1121,6 +1168,152 @@ impl<
         self.d[i].ctr = self.d[i].ctr.wrapping_add(1);
         self.stats.events.floor += 1;
         self.predict_full(i);
+    }
+
+    /// Round-off clearing separation speed of a contact between disks i and j (the
+    /// floor's, with the larger height): sqrt(2 g · 10⁻¹⁴ (1 + |z|)).
+    #[inline]
+    fn wmin(&self, i: usize, j: usize) -> f64 {
+        let z = self.d[i].z.abs().max(self.d[j].z.abs());
+        (2.0 * self.g * 1e-14 * (1.0 + z)).sqrt()
+    }
+
+    // ---- stacked rest (static floor) ----
+    //
+    // The method is the "sleeping" of rigid-body engines (islands of bodies at rest are
+    // frozen, and woken by a contact impulse above a threshold or when a body they rest
+    // on moves; e.g. Box2D, Bullet, ODE's auto-disable), applied to event-driven hard
+    // disks as the resting-contact treatments of granular EDMD do for the floor
+    // (McNamara & Young's and Luding & McNamara's TC papers end a disk's bounce sequence
+    // once its collisions come faster than a time scale; DynamO puts particles to
+    // "sleep" below a velocity threshold). Here: a disk asleep has v = 0 and a frozen
+    // position. A disk falls asleep when it leaves a contact slower than g·t_rest while
+    // supported: on the floor, or by two asleep disks below its centre on either side
+    // (a smooth disk under gravity is then in equilibrium, the two normal forces
+    // balancing its weight). A moving disk that meets an asleep one at a normal speed
+    // above g·t_rest wakes it, and with it every asleep disk it supported, recursively;
+    // slower, it bounces off the asleep disk as off a fixed wall (inelastic: energy is
+    // only removed). Exact to the order of m (g t_rest)² per disk, as the floor rest.
+    // Only on a static floor; on a vibrating one the bed would move with the floor.
+
+    /// Contact tolerance for supports: disks asleep in contact sit at σ up to round-off,
+    /// and a disk bouncing in a pocket slower than g t_rest is within ~g t_rest² of its
+    /// second support.
+    #[inline]
+    fn support_gap(&self, s: f64) -> f64 {
+        1e-9 * s + 4.0 * self.g * self.rest_time * self.rest_time
+    }
+
+    /// Disk a (free or riding the floor, at `now`) met asleep disk s slower than the
+    /// wake speed: s stays put, a rebounds with restitution alpha from the fixed s
+    /// (normal n from a to s, approach speed vn = v_a·n), and falls asleep if it leaves
+    /// slowly and is supported.
+    fn bounce_off_sleeper(&mut self, a: usize, s: usize, nx: f64, nz: f64, vn: f64, alpha: f64) {
+        let wmin = self.wmin(a, s);
+        // As a pair (see `collide`), with s fixed: relative velocity −v_a.
+        let vt = self.d[a].vx * -nz + self.d[a].vz * nx;
+        let (out, vt2) = part(-vn, -vt, alpha, alpha * self.wake_speed, wmin);
+        let (dn, dt) = (out + vn, vt2 + vt);
+        self.d[a].vx -= dn * nx - dt * nz;
+        self.d[a].vz -= dn * nz + dt * nx;
+        let dv = dn.hypot(dt);
+        let ma = self.mass_of(self.d[a].sp);
+        self.virial += self.sig_of(self.d[a].sp, self.d[s].sp) * (ma * dv).abs();
+        let on_floor = self.d[a].resting;
+        self.d[a].resting = false;
+        self.d[a].ctr = self.d[a].ctr.wrapping_add(1);
+        self.stats.events.pair += 1;
+        let speed = self.d[a].vx.hypot(self.d[a].vz);
+        if speed <= self.wake_speed.max(4.0 * wmin) && (on_floor || self.supported(a)) {
+            self.sleep(a);
+        }
+        self.predict_full(a);
+        // s's trajectory is unchanged (its counter too, so others' events with it hold),
+        // but the popped event may have been its own.
+        self.predict_full(s);
+    }
+
+    /// Whether disk a (at `now`) has asleep supports below its centre on both sides.
+    fn supported(&self, a: usize) -> bool {
+        let (xa, za, sa) = (self.d[a].x, self.d[a].z, self.d[a].sp);
+        let (mut left, mut right) = (false, false);
+        for c in self.block(a) {
+            let mut k = self.head[c as usize];
+            while k != NONE {
+                let ku = k as usize;
+                let dk = &self.d[ku];
+                k = dk.next;
+                if ku == a || !dk.asleep {
+                    continue;
+                }
+                let (dx, dz) = self.min_image(dk.x - xa, dk.z - za);
+                let s = self.sig_of(sa, dk.sp);
+                let reach = s + self.support_gap(s);
+                if dz < 0.0 && dx * dx + dz * dz <= reach * reach {
+                    left |= dx < 0.0;
+                    right |= dx > 0.0;
+                }
+            }
+        }
+        left && right
+    }
+
+    /// Put disk a (at `now`, supported) to sleep: v = 0, position frozen.
+    fn sleep(&mut self, a: usize) {
+        let d = &mut self.d[a];
+        d.vx = 0.0;
+        d.vz = 0.0;
+        d.resting = true;
+        d.asleep = true;
+        self.rest.count += 1;
+        self.rest.sleeps += 1;
+        if self.rest.count == self.n as u64 && self.rest.first_all_rest_time.is_none() {
+            self.rest.first_all_rest_time = Some(self.now);
+        }
+    }
+
+    /// Wake asleep disk s and, recursively, every asleep disk resting on a woken one
+    /// (in contact and above its centre). All but s are re-predicted here (s by the
+    /// caller); each woken disk is free at v = 0 and meets its remaining supports at
+    /// once, falling asleep again if they still hold it.
+    fn wake(&mut self, s: usize) {
+        let mut stack = vec![s];
+        let mut woken = Vec::new();
+        while let Some(k) = stack.pop() {
+            if !self.d[k].asleep {
+                continue;
+            }
+            self.advance(k);
+            self.d[k].asleep = false;
+            self.d[k].resting = false;
+            self.d[k].ctr = self.d[k].ctr.wrapping_add(1);
+            self.rest.count -= 1;
+            self.rest.wakes += 1;
+            woken.push(k);
+            let (xk, zk, sk) = (self.d[k].x, self.d[k].z, self.d[k].sp);
+            for c in self.block(k) {
+                let mut q = self.head[c as usize];
+                while q != NONE {
+                    let qu = q as usize;
+                    let dq = &self.d[qu];
+                    q = dq.next;
+                    if !dq.asleep {
+                        continue;
+                    }
+                    let (dx, dz) = self.min_image(dq.x - xk, dq.z - zk);
+                    let sg = self.sig_of(sk, dq.sp);
+                    let reach = sg + self.support_gap(sg);
+                    if dz > 0.0 && dx * dx + dz * dz <= reach * reach {
+                        stack.push(qu);
+                    }
+                }
+            }
+        }
+        for k in woken {
+            if k != s {
+                self.predict_full(k);
+            }
+        }
     }
 
     fn ceiling_hit(&mut self, i: usize) {
@@ -1484,6 +1677,32 @@ fn time_scale(scene: &Scene, init: &Frame) -> f64 {
     }
 }
 
+/// Relative normal and tangential speeds (u_n < 0 approaching) after a contact with a
+/// resting disk: (separation, tangential). A disk pressed onto a resting one meets it
+/// at ever smaller normal speeds (the relative acceleration closes the gap), and at zero
+/// speed would be predicted again at once. So it leaves with at least `floor_sep`
+/// (α g t_rest: the hops last at least ~α t_rest, as the floor's), the extra normal
+/// energy taken from the tangential motion, never beyond what the pair had: energy is
+/// never created (but for `wmin`, the speed that clears the round-off of the gap). The
+/// former rule, separation α max(|u_n|, g t_rest), created up to m (g t_rest)² per
+/// contact, which for rest_time = 30 heated a bed to speeds of 3·10⁴.
+#[inline]
+fn part(un: f64, vt: f64, alpha: f64, floor_sep: f64, wmin: f64) -> (f64, f64) {
+    let want = (-alpha * un).max(floor_sep);
+    let (un2, vt2) = (un * un, vt * vt);
+    let (sep, vt_out) = if want * want <= un2 {
+        (want, vt)
+    } else if want * want - un2 <= vt2 {
+        (
+            want,
+            vt.signum() * (vt2 - (want * want - un2)).max(0.0).sqrt(),
+        )
+    } else {
+        ((un2 + vt2).sqrt(), 0.0)
+    };
+    (sep.max(wmin), vt_out)
+}
+
 #[inline(always)]
 fn min_ev(a: (f64, u8), b: (f64, u8)) -> (f64, u8) {
     if b.0 < a.0 {
@@ -1571,6 +1790,9 @@ impl<
     }
     fn stats(&self) -> RunStats {
         let mut s = self.stats.clone();
+        if Self::STACK {
+            s.resting = Some(self.rest.clone());
+        }
         s.collisions = s.events.pair;
         s.sim_time = self.now;
         s

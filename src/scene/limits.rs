@@ -34,6 +34,10 @@ pub const MAX_PERIODS_PER_RUN: f64 = 1e6;
 pub const MAX_GR_BINS: f64 = 1e6;
 /// Diameters whose squares stay normal doubles (collision times solve |Δr|² = σ²).
 pub const DIAMETER_RANGE: (f64, f64) = (1e-150, 1e150);
+/// Masses whose energies stay finite doubles: ½ m v² and m g z are summed over up to 10⁸
+/// disks, and 1e308 overflowed to inf (issue 18); with 10⁵⁰ of headroom each way for the
+/// speeds, heights and gravity the other bounds allow.
+pub const MASS_RANGE: (f64, f64) = (1e-100, 1e100);
 /// Without `--force`, a run may need at most this much memory.
 pub const MEMORY_LIMIT: f64 = 4.0 * GIB;
 /// Even with `--force`: no machine holds this; estimates beyond it are refused while

@@ -954,6 +954,18 @@ fn check_species_sizes(
             ));
         }
     }
+    let (lo, hi) = limits::MASS_RANGE;
+    for (i, s) in species.iter().enumerate() {
+        if !(lo..=hi).contains(&s.mass) {
+            return Err(bad(
+                &format!("species[{i}].mass"),
+                format!(
+                    "{} is outside [{lo:e}, {hi:e}]: kinetic and potential energies (½ m v²,                      m g z, summed over the disks) must stay finite doubles",
+                    limits::sci(s.mass)
+                ),
+            ));
+        }
+    }
     let arg = |f: &dyn Fn(&Species) -> f64, max: bool| {
         (0..species.len())
             .max_by(|&a, &b| {
