@@ -217,6 +217,22 @@ pub fn run_replicas_to_dir(
     let (obs, rep) = crate::observe::ensemble::combine(&runs, &seeds)?;
     let mut extra = infos[0].extra.clone();
     extra.insert("replicas".into(), json!(rep));
+    // The ensemble reached its steady state only if every replica did; its warm-up is
+    // the longest one (issue 15: a sweep point's `stationary` flag reads these).
+    let eq: Vec<bool> = infos
+        .iter()
+        .filter_map(|i| i.extra.get("equilibrated").and_then(|v| v.as_bool()))
+        .collect();
+    if !eq.is_empty() {
+        extra.insert("equilibrated".into(), json!(eq.iter().all(|&b| b)));
+    }
+    if let Some(w) = infos
+        .iter()
+        .filter_map(|i| i.extra.get("warmup_used").and_then(|v| v.as_f64()))
+        .reduce(f64::max)
+    {
+        extra.insert("warmup_used".into(), json!(w));
+    }
     let cpu: f64 = infos.iter().map(|i| i.wall_seconds).sum();
     extra.insert("replica_wall_seconds_total".into(), json!(cpu));
     for key in ["collisions", "events_total", "steps"] {

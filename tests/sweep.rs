@@ -290,12 +290,15 @@ fn points_csv_holds_the_summaries_and_parallel_equals_serial() {
     assert_eq!(
         rows.next().unwrap(),
         "point,status,species.B.mass,species.B.restitution,seed,Z_A,Z_A_err,Z_B,Z_B_err,\
-         Z_B_over_Z_A,Z_B_over_Z_A_err,delta,delta_err,verdict,wall_seconds"
+         Z_B_over_Z_A,Z_B_over_Z_A_err,delta,delta_err,verdict,wall_seconds,stationary,\
+         warmup_used,replicas"
     );
     let f = |v: &serde_json::Value| v.as_f64().unwrap();
     for (row, p) in rows.zip(&sw.points) {
         let c: Vec<&str> = row.split(',').collect();
-        assert_eq!(c.len(), 15, "{row}");
+        assert_eq!(c.len(), 18, "{row}");
+        // A fixed warm-up: stationarity not measured (empty), one replica.
+        assert_eq!((c[15], c[17]), ("", "1"), "{row}");
         let sm: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(summary(&out, &p.id)).unwrap()).unwrap();
         let num = |i: usize| c[i].parse::<f64>().unwrap();
@@ -343,6 +346,7 @@ fn reproduce_judges_claims_and_writes_the_report() {
     std::fs::write(
         &claims,
         r#"version = 1
+sigmas = 2.0
 sweeps_dir = "sweeps"
 [[reading]]
 name = "baseline"
@@ -389,13 +393,17 @@ check = { kind = "all_above", quantity = "delta", value = 2.0 }
     assert_eq!(code, Some(0), "{err}");
     assert!(stdout.contains("impossible"), "{stdout}");
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    // One line per claim, its verdict after the paper's value; counts per claim.
     assert!(
-        md.contains("| **impossible**: δ > 2 (test) | δ > 2 |"),
+        md.contains("| **impossible**: “δ > 2” (test) | δ > 2 | not reproduced |"),
         "{md}"
     );
-    assert!(md.contains("| not reproduced | baseline | tiny |"), "{md}");
+    assert!(
+        md.contains(" 1 not reproduced, ") && md.contains("of 2 measured claims"),
+        "{md}"
+    );
     // Quick mode keeps only the baseline reading.
-    assert!(!md.contains("| soft |") && !out.join("sweeps/tiny--soft").exists());
+    assert!(!md.contains("soft:") && !out.join("sweeps/tiny--soft").exists());
     let j: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("claims.json")).unwrap()).unwrap();
     assert_eq!(j["rows"].as_array().unwrap().len(), 2);

@@ -15,6 +15,8 @@ pub const SIGMAS: f64 = 2.0;
 #[serde(deny_unknown_fields)]
 pub struct ClaimsFile {
     pub version: u32,
+    /// k of the verdict rule (must equal [`SIGMAS`]: stated in the file, fixed in code).
+    pub sigmas: f64,
     /// Sweep files, relative to the claims file.
     pub sweeps_dir: String,
     /// Sweeps to run first: `sweep` (its baseline reading) or `sweep--reading`; the rest
@@ -50,6 +52,13 @@ pub struct Modes {
 pub struct Mode {
     /// Overrides for every point (sampling time, warm-up).
     pub sets: Vec<String>,
+    /// Independent replicas per point (`run --replicas K`); errors from their spread.
+    #[serde(default = "one")]
+    pub replicas: usize,
+    /// Claims on points without a measured steady state (auto warm-up) or with fewer
+    /// than `replicas` replicas are inconclusive.
+    #[serde(default)]
+    pub require_steady: bool,
     /// Restrict to these readings (default: each claim's own list).
     pub readings: Option<Vec<String>>,
 }
@@ -71,7 +80,25 @@ pub struct Claim {
     /// Keep only points whose swept key has one of these values.
     #[serde(default)]
     pub select: toml::Table,
+    /// Why the tolerance (or threshold) has its value; required where a check has one.
+    pub tolerance: Option<String>,
+    /// A control sweep whose true value is ≈ 0 (α_B = α_A): the noise floor.
+    pub control: Option<Control>,
     pub check: Check,
+}
+
+/// The control points of a claim: points of `sweep` matched to the claim's points on
+/// the keys `match_on`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Control {
+    pub sweep: String,
+    #[serde(default)]
+    pub match_on: Vec<String>,
+}
+
+fn one() -> usize {
+    1
 }
 
 fn baseline() -> Vec<String> {
@@ -174,8 +201,62 @@ pub enum Check {
     },
     /// The density maximum of B lies below that of A.
     PeakOrder,
-    /// Slope of T_A(z) for z in [from, to] has the sign `sign`.
-    TemperatureSlope { from: f64, to: f64, sign: f64 },
+    /// Slope of T_A(z) (T_B(z) with `species = "B"`) for z in [from, to] has the sign
+    /// `sign`.
+    TemperatureSlope {
+        from: f64,
+        to: f64,
+        sign: f64,
+        #[serde(default)]
+        species: Option<String>,
+    },
+    /// The height of the minimum of T_A lies above that of the maximum of n_A + n_B:
+    /// z_Tmin − z_nmax > 0.
+    PeakOffset,
+    /// The maximum of n of `species` exceeds `value`.
+    DensityMax { species: String, value: f64 },
+    /// The spread of B's heights, sqrt(⟨(z − Z_B)²⟩), is smaller than A's: ratio < 1.
+    Narrower,
+    /// T_B/T_A averaged over the bins with z in [from, to] ≈ the kinetic-theory value
+    /// (Garzó & Dufty 1999, see `kinetic.rs`) of those bins' composition, ± tol.
+    /// With `outside = true` the allowed region is the complement: |ratio − theory| > tol.
+    RatioTheory {
+        from: f64,
+        to: f64,
+        tol: f64,
+        #[serde(default)]
+        outside: bool,
+    },
+    /// g(r) of `pair` (e.g. "B_B") has its highest peak at r ∈ [at − 0.05, at + 0.25]
+    /// and it is more than `ratio` times the highest value for r ∈ [at + 0.35, 2·at + 0.5]
+    /// (the next shell).
+    GrContactPeak { pair: String, at: f64, ratio: f64 },
+    /// g(r) of `pair` has a split second peak, the hexagonal signature: maxima near √3
+    /// and 2 (in units of `at`) both above the minimum between them.
+    GrSplitPeak { pair: String, at: f64 },
+    /// Second differences of the quantity along `along` within each group have the sign
+    /// `sign` and the first differences too (growing ever faster: a divergence).
+    Accelerating {
+        quantity: Quantity,
+        along: String,
+        #[serde(default)]
+        group_by: Vec<String>,
+    },
+    /// Every selected point reached its measured steady state (auto warm-up).
+    Steady,
+    /// Within each group, the point of minimum quantity lies at the Z_A = Z_B crossing
+    /// along `along`, to within the grid spacing there.
+    MinAtCrossing {
+        quantity: Quantity,
+        along: String,
+        #[serde(default)]
+        group_by: Vec<String>,
+    },
+    /// Every selected point exceeds its control (the claim's `control`) by kσ.
+    AboveControl { quantity: Quantity },
+    /// Not measurable: an inconsistency of the paper, recorded so the report says which
+    /// choice the scenes made.
+    Note { choice: String },
     /// T_B/T_A changes by less than `tol` (relative) over z in [from, to].
     RatioFlat { from: f64, to: f64, tol: f64 },
     /// n_A + n_B < value for every bin with z ≥ from.
@@ -205,36 +286,49 @@ impl std::fmt::Display for Outcome {
     }
 }
 
+/// The region of values the paper allows for one measured quantity.
 #[derive(Debug, Clone, Copy)]
-enum Target {
+pub enum Target {
+    /// "> v".
     Above(f64),
+    /// "< v".
     Below(f64),
+    /// "≈ v" with the tolerance of the quoted digits: [v − tol, v + tol].
     Near(f64, f64),
 }
 
+/// One judgement of one measurement.
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum One {
+pub enum One {
     Pass,
     Fail,
     Unclear,
 }
 
-fn judge(m: Estimate, t: Target) -> One {
-    let k = SIGMAS * m.stderr;
-    if !m.value.is_finite() {
+/// THE verdict rule, the only one (stated in the claims file's header and the report):
+/// with d the distance of the measurement from the paper's value and kσ = [`SIGMAS`]
+/// standard errors, a measurement passes when its whole interval lies inside the
+/// allowed region (≈: |d| + kσ ≤ tol), fails when the whole interval lies outside it
+/// (≈: |d| − kσ > tol) and is unclear otherwise. An inequality is the same rule with the
+/// region a half line. A wider error bar only widens the interval, so it can turn a
+/// pass or a fail into unclear, never a fail into a pass.
+pub fn judge(m: Estimate, t: Target) -> One {
+    if !m.value.is_finite() || !m.stderr.is_finite() || m.stderr < 0.0 {
         return One::Unclear;
     }
+    let k = SIGMAS * m.stderr;
+    let (lo, hi) = (m.value - k, m.value + k);
     match t {
-        Target::Above(v) if m.value - k > v => One::Pass,
-        Target::Above(v) if m.value + k < v => One::Fail,
-        Target::Below(v) if m.value + k < v => One::Pass,
-        Target::Below(v) if m.value - k > v => One::Fail,
+        Target::Above(v) if lo > v => One::Pass,
+        Target::Above(v) if hi <= v => One::Fail,
+        Target::Below(v) if hi < v => One::Pass,
+        Target::Below(v) if lo >= v => One::Fail,
         Target::Near(v, tol) => {
             let d = (m.value - v).abs();
-            if d > tol + k {
-                One::Fail
-            } else if k <= tol {
+            if d + k <= tol {
                 One::Pass
+            } else if d - k > tol {
+                One::Fail
             } else {
                 One::Unclear
             }
@@ -243,7 +337,7 @@ fn judge(m: Estimate, t: Target) -> One {
     }
 }
 
-fn combine(ones: &[One]) -> Outcome {
+pub fn combine(ones: &[One]) -> Outcome {
     if ones.is_empty() {
         Outcome::Inconclusive
     } else if ones.contains(&One::Fail) {
@@ -507,6 +601,139 @@ impl Profiles {
     }
 }
 
+/// The replica subdirectories of a point run with `--replicas K` (K ≥ 2), sorted.
+fn replica_dirs(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut v: Vec<_> = std::fs::read_dir(dir.join("replicas"))
+        .map(|rd| {
+            rd.filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.join("summary.json").exists())
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+/// Mean ± standard error over the replicas of a per-run number (None with < 2 replicas).
+fn over_replicas(dir: &Path, f: impl Fn(&Path) -> Option<f64>) -> Option<Estimate> {
+    let vals: Vec<f64> = replica_dirs(dir).iter().filter_map(|d| f(d)).collect();
+    if vals.len() < 2 {
+        return None;
+    }
+    let n = vals.len() as f64;
+    let m = vals.iter().sum::<f64>() / n;
+    let var = vals.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1.0);
+    Some(Estimate::new(m, (var / n).sqrt()))
+}
+
+/// A per-profile number with its error: the replicas' spread when the point has them,
+/// else the value of the ensemble profile with `resolution` as its error (a bin width:
+/// the resolution, not a statistical error — the note says so).
+fn profile_number(
+    dir: &Path,
+    pr: &Profiles,
+    f: impl Fn(&Profiles) -> f64,
+    resolution: f64,
+    notes: &mut Vec<String>,
+) -> Estimate {
+    let rep = over_replicas(dir, |d| {
+        read_profiles(&d.join("profiles.csv")).ok().map(|p| f(&p))
+    });
+    match rep {
+        Some(e) => {
+            notes.push("error = spread of the replicas".into());
+            e
+        }
+        None => {
+            notes.push("one run: error = bin width (a resolution, not a statistical error)".into());
+            Estimate::new(f(pr), resolution)
+        }
+    }
+}
+
+/// g(r) of one pair from a `gr.csv`: (r, g).
+fn read_gr(path: &Path, pair: &str) -> Result<(Vec<f64>, Vec<f64>), String> {
+    let mut r = csv::Reader::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let head: Vec<String> = r
+        .headers()
+        .map_err(|e| format!("{}: {e}", path.display()))?
+        .iter()
+        .map(String::from)
+        .collect();
+    let col = head
+        .iter()
+        .position(|h| h == &format!("g_{pair}"))
+        .ok_or_else(|| format!("{}: no column g_{pair}", path.display()))?;
+    let (mut x, mut g) = (vec![], vec![]);
+    for rec in r.records() {
+        let rec = rec.map_err(|e| format!("{}: {e}", path.display()))?;
+        let num = |i: usize| rec.get(i).and_then(|s| s.parse::<f64>().ok());
+        if let (Some(a), Some(b)) = (num(0), num(col)) {
+            x.push(a);
+            g.push(b);
+        }
+    }
+    Ok((x, g))
+}
+
+fn max_in(r: &[f64], g: &[f64], lo: f64, hi: f64) -> Option<(f64, f64)> {
+    r.iter()
+        .zip(g)
+        .filter(|(x, _)| **x >= lo && **x <= hi)
+        .map(|(x, y)| (*x, *y))
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+fn min_in(r: &[f64], g: &[f64], lo: f64, hi: f64) -> Option<(f64, f64)> {
+    r.iter()
+        .zip(g)
+        .filter(|(x, _)| **x >= lo && **x <= hi)
+        .map(|(x, y)| (*x, *y))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+/// Contact-peak measures of g(r): (position of the highest peak near `at`, its height
+/// over the next shell's maximum).
+fn gr_contact(r: &[f64], g: &[f64], at: f64) -> Option<(f64, f64)> {
+    let (x, h) = max_in(r, g, at - 0.05, 2.0 * at + 0.5)?;
+    let (_, h2) = max_in(r, g, at + 0.35, 2.0 * at + 0.5)?;
+    Some((x, h / h2.max(f64::MIN_POSITIVE)))
+}
+
+/// Depth of the split second peak: min(g(√3·at), g(2·at)) maxima − the minimum between.
+fn gr_split(r: &[f64], g: &[f64], at: f64) -> Option<f64> {
+    let (_, a) = max_in(r, g, 1.60 * at, 1.82 * at)?;
+    let (_, b) = max_in(r, g, 1.92 * at, 2.10 * at)?;
+    let (_, m) = min_in(r, g, 1.78 * at, 1.96 * at)?;
+    Some(a.min(b) - m)
+}
+
+/// Species parameters of a point, from its `summary.json`.
+fn species_params(dir: &Path) -> Result<Vec<(f64, f64, f64)>, String> {
+    let p = dir.join("summary.json");
+    let v: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?,
+    )
+    .map_err(|e| format!("{}: {e}", p.display()))?;
+    let sp = v["species"]
+        .as_object()
+        .ok_or_else(|| format!("{}: no species", p.display()))?;
+    // Species in the profiles' order (A, B): sorted by name as in the scenes.
+    let mut names: Vec<&String> = sp.keys().collect();
+    names.sort();
+    names
+        .iter()
+        .map(|n| {
+            let s = &sp[*n];
+            let f = |k: &str| {
+                s[k].as_f64()
+                    .ok_or_else(|| format!("{}: species.{n}.{k}", p.display()))
+            };
+            Ok((f("mass")?, f("diameter")?, f("restitution")?))
+        })
+        .collect()
+}
+
 fn profile_check(
     pts: &[PointResult],
     vary: &[String],
@@ -528,34 +755,212 @@ fn profile_check(
         };
         match check {
             Check::DensityPeak { z, z_tol, n, n_tol } => {
+                let zp = profile_number(
+                    &p.dir,
+                    &pr,
+                    |q| q.z[q.peak(|b| q.total(b).value)],
+                    pr.dz(),
+                    &mut notes,
+                );
                 let b = pr.peak(|b| pr.total(b).value);
-                let zp = Estimate::new(pr.z[b], pr.dz());
                 let np = pr.total(b);
                 extra.push(judge(zp, Target::Near(*z, *z_tol)));
                 extra.push(judge(np, Target::Near(*n, *n_tol)));
                 ms.push((lab("z_max"), zp));
                 ms.push((lab("n_max"), np));
-                notes.push(
-                    "peak of a 5-bin moving average of n_A + n_B; z error = bin width".into(),
-                );
+                notes.push("peak of a 5-bin moving average of n_A + n_B".into());
             }
             Check::PeakOrder => {
-                let ba = pr.peak(|b| pr.n[0][b].value);
-                let bb = pr.peak(|b| pr.n[1][b].value);
-                let d = Estimate::new(pr.z[bb] - pr.z[ba], pr.dz() * 2f64.sqrt());
+                let d = profile_number(
+                    &p.dir,
+                    &pr,
+                    |q| q.z[q.peak(|b| q.n[1][b].value)] - q.z[q.peak(|b| q.n[0][b].value)],
+                    pr.dz() * 2f64.sqrt(),
+                    &mut notes,
+                );
                 target = Target::Below(0.0);
                 ms.push((lab("z_max,B − z_max,A"), d));
             }
-            Check::TemperatureSlope { from, to, sign } => {
+            Check::PeakOffset => {
+                // T_A's minimum over the bins below the density maximum's … top: the
+                // minimum of a 5-bin moving average of T_A where n_A ≥ 0.005.
+                let tmin = |q: &Profiles| {
+                    let b = q.peak(|b| {
+                        if q.n[0][b].value >= 0.005 && q.t[0][b].value.is_finite() {
+                            -q.t[0][b].value
+                        } else {
+                            f64::NEG_INFINITY
+                        }
+                    });
+                    q.z[b] - q.z[q.peak(|b| q.total(b).value)]
+                };
+                let d = profile_number(&p.dir, &pr, tmin, pr.dz() * 2f64.sqrt(), &mut notes);
+                target = Target::Above(0.0);
+                ms.push((lab("z_Tmin − z_nmax"), d));
+            }
+            Check::DensityMax { species, value } => {
+                let k = usize::from(species == "B");
+                let b = pr.peak(|b| pr.n[k][b].value);
+                target = Target::Above(*value);
+                ms.push((lab(&format!("max n_{species}")), pr.n[k][b]));
+                notes.push(format!("5-bin moving-average peak at z = {:.2}", pr.z[b]));
+            }
+            Check::Narrower => {
+                let spread = |q: &Profiles, k: usize| {
+                    let w: f64 = q.n[k].iter().map(|e| e.value).sum();
+                    let m =
+                        q.z.iter()
+                            .zip(&q.n[k])
+                            .map(|(z, e)| z * e.value)
+                            .sum::<f64>()
+                            / w;
+                    (q.z.iter()
+                        .zip(&q.n[k])
+                        .map(|(z, e)| (z - m).powi(2) * e.value)
+                        .sum::<f64>()
+                        / w)
+                        .sqrt()
+                };
+                let r = profile_number(
+                    &p.dir,
+                    &pr,
+                    |q| spread(q, 1) / spread(q, 0),
+                    f64::NAN,
+                    &mut notes,
+                );
+                target = Target::Below(1.0);
+                ms.push((lab("spread_B/spread_A"), r));
+                notes.push("spread = sqrt(⟨(z − Z)²⟩) over the density profile".into());
+            }
+            Check::RatioTheory {
+                from,
+                to,
+                tol,
+                outside,
+            } => {
+                let par = species_params(&p.dir)?;
+                let (a, b) = (par[0], par[1]);
+                let bins: Vec<usize> = (0..pr.z.len())
+                    .filter(|&i| {
+                        pr.z[i] >= *from
+                            && pr.z[i] <= *to
+                            && pr.ratio[i].value.is_finite()
+                            && pr.ratio[i].stderr > 0.0
+                            && pr.n[1][i].value > 0.0
+                    })
+                    .collect();
+                if bins.is_empty() {
+                    return Err(format!("no bin with both species in z ∈ [{from}, {to}]"));
+                }
+                // Inverse-variance mean of (measured − theory) over the bins.
+                let (mut sw, mut sd, mut st) = (0.0, 0.0, 0.0);
+                for &i in &bins {
+                    let th = super::kinetic::temperature_ratio(
+                        [
+                            super::kinetic::Sp {
+                                n: pr.n[0][i].value,
+                                mass: a.0,
+                                diameter: a.1,
+                            },
+                            super::kinetic::Sp {
+                                n: pr.n[1][i].value,
+                                mass: b.0,
+                                diameter: b.1,
+                            },
+                        ],
+                        super::kinetic::pair_alpha(a.2, b.2),
+                    )
+                    .ok_or("kinetic theory: no solution")?;
+                    let w = 1.0 / pr.ratio[i].stderr.powi(2);
+                    sw += w;
+                    sd += w * (pr.ratio[i].value - th);
+                    st += w * th;
+                }
+                let d = Estimate::new(sd / sw, (1.0 / sw).sqrt());
+                // The complement of a band is judged by the same interval rule: inside
+                // the band (pass of "≈") is a fail of "outside", and vice versa.
+                let o = judge(d, Target::Near(0.0, *tol));
+                extra.push(if *outside {
+                    match o {
+                        One::Pass => One::Fail,
+                        One::Fail => One::Pass,
+                        u => u,
+                    }
+                } else {
+                    o
+                });
+                ms.push((lab("T_B/T_A − theory"), d));
+                notes.push(format!(
+                    "{}kinetic theory (Garzó & Dufty 1999, dilute, Maxwellian) T_B/T_A = {:.3} over {} bins with z ∈ [{from}, {to}]",
+                    if label.is_empty() { String::new() } else { format!("{label}: ") },
+                    st / sw,
+                    bins.len()
+                ));
+            }
+            Check::GrContactPeak { pair, at, ratio } => {
+                let f = |d: &Path, pos: bool| {
+                    let (r, g) = read_gr(&d.join("gr.csv"), pair).ok()?;
+                    gr_contact(&r, &g, *at).map(|(x, h)| if pos { x } else { h })
+                };
+                match (
+                    over_replicas(&p.dir, |d| f(d, true)),
+                    over_replicas(&p.dir, |d| f(d, false)),
+                ) {
+                    (Some(x), Some(h)) => {
+                        extra.push(judge(x, Target::Near(*at + 0.1, 0.15)));
+                        extra.push(judge(h, Target::Above(*ratio)));
+                        ms.push((lab(&format!("g_{pair} peak at r")), x));
+                        ms.push((lab("peak / next shell"), h));
+                    }
+                    _ => {
+                        extra.push(One::Unclear);
+                        notes.push("g(r) needs ≥ 2 replicas for an error".into());
+                        if let (Some(x), Some(h)) = (f(&p.dir, true), f(&p.dir, false)) {
+                            ms.push((
+                                lab(&format!("g_{pair} peak at r")),
+                                Estimate::new(x, f64::NAN),
+                            ));
+                            ms.push((lab("peak / next shell"), Estimate::new(h, f64::NAN)));
+                        }
+                    }
+                }
+            }
+            Check::GrSplitPeak { pair, at } => {
+                let f = |d: &Path| {
+                    let (r, g) = read_gr(&d.join("gr.csv"), pair).ok()?;
+                    gr_split(&r, &g, *at)
+                };
+                target = Target::Above(0.0);
+                match over_replicas(&p.dir, f) {
+                    Some(e) => ms.push((lab("second-peak split depth"), e)),
+                    None => {
+                        notes.push("g(r) needs ≥ 2 replicas for an error".into());
+                        ms.push((
+                            lab("second-peak split depth"),
+                            Estimate::new(f(&p.dir).unwrap_or(f64::NAN), f64::NAN),
+                        ));
+                    }
+                }
+                notes.push(format!(
+                    "maxima of g_{pair} in r ∈ [1.60, 1.82]·{at} and [1.92, 2.10]·{at} above the minimum in [1.78, 1.96]·{at}"
+                ));
+            }
+            Check::TemperatureSlope {
+                from,
+                to,
+                sign,
+                species,
+            } => {
+                let k = usize::from(species.as_deref() == Some("B"));
                 let s = pr
-                    .slope(&pr.t[0], *from, *to)
+                    .slope(&pr.t[k], *from, *to)
                     .ok_or_else(|| format!("fewer than 3 bins in z ∈ [{from}, {to}]"))?;
                 target = if *sign > 0.0 {
                     Target::Above(0.0)
                 } else {
                     Target::Below(0.0)
                 };
-                ms.push((lab("dT_A/dz"), s));
+                ms.push((lab(if k == 1 { "dT_B/dz" } else { "dT_A/dz" }), s));
             }
             Check::RatioFlat { from, to, tol } => {
                 let s = pr
@@ -659,8 +1064,21 @@ fn series_label(s: &Series, by: &[String]) -> String {
         .join(",")
 }
 
-/// Evaluate one claim on the results of its sweep.
-pub fn evaluate(claim: &Claim, all: &[PointResult]) -> Result<Evaluation, String> {
+/// Evaluate one claim on the results of its sweep (and of its control sweep, if any).
+pub fn evaluate(
+    claim: &Claim,
+    all: &[PointResult],
+    control: &[PointResult],
+) -> Result<Evaluation, String> {
+    if let Check::Note { choice } = &claim.check {
+        return Ok(Evaluation {
+            outcome: Outcome::Inconclusive,
+            ours: "—".into(),
+            note: format!(
+                "not measurable: an inconsistency of the paper; the scenes' choice: {choice}"
+            ),
+        });
+    }
     let pts = select(all, &claim.select);
     if pts.is_empty() {
         return Ok(Evaluation {
@@ -748,8 +1166,18 @@ pub fn evaluate(claim: &Claim, all: &[PointResult]) -> Result<Evaluation, String
                 let g = series_label(s, group_by);
                 match c {
                     Some(c) => {
-                        let e = Estimate::new(c.x, c.stderr);
+                        let e = bracketed(c, s);
                         ones.push(judge(e, Target::Near(*value, *tol)));
+                        notes.push(format!(
+                            "{}bracket [{}, {}]",
+                            if g.is_empty() {
+                                String::new()
+                            } else {
+                                format!("{g}: ")
+                            },
+                            s.x[c.lo],
+                            s.x.get(c.lo + 1).unwrap_or(&f64::NAN)
+                        ));
                         ms.push((g, e));
                     }
                     None => {
@@ -768,7 +1196,7 @@ pub fn evaluate(claim: &Claim, all: &[PointResult]) -> Result<Evaluation, String
                     }
                 }
             }
-            notes.push("linear interpolation of Z_B − Z_A between the bracketing points; ± adds to their errors the grid error (the shift a parabola through a third neighbouring point gives)".into());
+            notes.push("linear interpolation of Z_B − Z_A between the bracketing points; its ±2σ interval spans the whole bracket (a grid error: refine the grid around the crossing to narrow it)".into());
             Evaluation {
                 outcome: combine(&ones),
                 ours: if ms.is_empty() {
@@ -790,10 +1218,25 @@ pub fn evaluate(claim: &Claim, all: &[PointResult]) -> Result<Evaluation, String
             for (s, c) in &cs {
                 match c {
                     Some(c) => {
-                        let e = Estimate::new(c.x, c.stderr);
+                        let e = bracketed(c, s);
+                        // A crossing exists when points lie clearly on both sides of Z_A = Z_B.
+                        let side = |sg: f64| {
+                            s.y.iter().any(|y| {
+                                judge(Estimate::new(sg * y.value, y.stderr), Target::Above(0.0))
+                                    == One::Pass
+                            })
+                        };
+                        let both = if side(1.0) && side(-1.0) {
+                            One::Pass
+                        } else {
+                            One::Unclear
+                        };
                         ones.push(match below {
-                            Some(b) => judge(e, Target::Below(*b)),
-                            None => One::Pass,
+                            Some(b) => match judge(e, Target::Below(*b)) {
+                                One::Pass => both,
+                                o => o,
+                            },
+                            None => both,
                         });
                         ms.push((series_label(s, group_by), e));
                     }
@@ -817,7 +1260,7 @@ pub fn evaluate(claim: &Claim, all: &[PointResult]) -> Result<Evaluation, String
             let cs = derive::critical(&pts, along, &[group_by.as_str()]);
             let found: Vec<(f64, Estimate)> = cs
                 .iter()
-                .filter_map(|(s, c)| c.map(|c| (s.group[0], Estimate::new(c.x, c.stderr))))
+                .filter_map(|(s, c)| c.as_ref().map(|c| (s.group[0], bracketed(c, s))))
                 .collect();
             let mut ms = Vec::new();
             for w in found.windows(2) {
@@ -904,12 +1347,201 @@ pub fn evaluate(claim: &Claim, all: &[PointResult]) -> Result<Evaluation, String
                 ),
             )
         }
+        Check::AboveControl { quantity } => {
+            let by = claim
+                .control
+                .as_ref()
+                .map(|c| c.match_on.clone())
+                .unwrap_or_default();
+            let mut ms = Vec::new();
+            let mut notes = Vec::new();
+            for p in &pts {
+                let Some(v) = quantity.of(p) else { continue };
+                let c = control.iter().find(|c| {
+                    by.iter().all(|k| match (c.num(k), p.num(k)) {
+                        (Some(a), Some(b)) => (a - b).abs() < 1e-9,
+                        _ => false,
+                    })
+                });
+                match c.and_then(|c| quantity.of(c)) {
+                    Some(cv) => ms.push((
+                        short(p, &vary),
+                        Estimate::new(
+                            v.value - cv.value,
+                            (v.stderr.powi(2) + cv.stderr.powi(2)).sqrt(),
+                        ),
+                    )),
+                    None => {
+                        notes.push(format!("{}: no control point", short(p, &vary)));
+                        ms.push((short(p, &vary), Estimate::new(f64::NAN, f64::NAN)));
+                    }
+                }
+            }
+            let floor: Vec<String> = control
+                .iter()
+                .filter_map(|c| {
+                    quantity.of(c).map(|e| {
+                        format!(
+                            "{}: {}",
+                            by.iter()
+                                .map(|k| format!(
+                                    "{}={}",
+                                    short_key(k),
+                                    c.num(k).unwrap_or(f64::NAN)
+                                ))
+                                .collect::<Vec<_>>()
+                                .join(","),
+                            pm(e)
+                        )
+                    })
+                })
+                .collect();
+            notes.push(format!(
+                "{} minus its noise floor (control α_B = α_A: {})",
+                quantity.name(),
+                if floor.is_empty() {
+                    "not run".into()
+                } else {
+                    floor.join("; ")
+                }
+            ));
+            evaluate_all(ms, Target::Above(0.0), notes.join("; "))
+        }
+        Check::Steady => {
+            let ones: Vec<One> = pts
+                .iter()
+                .map(|p| match p.stationary {
+                    Some(true) => One::Pass,
+                    _ => One::Unclear,
+                })
+                .collect();
+            Evaluation {
+                outcome: combine(&ones),
+                ours: pts
+                    .iter()
+                    .map(|p| {
+                        format!(
+                            "{}{}",
+                            {
+                                let l = short(p, &vary);
+                                if l.is_empty() { String::new() } else { format!("{l}: ") }
+                            },
+                            match p.stationary {
+                                Some(true) => "steady",
+                                Some(false) => "not steady within run.max_warmup",
+                                None => "not measured (fixed warm-up)",
+                            }
+                        )
+                    })
+                    .collect::<Vec<_>>()
+                    .join("; "),
+                note: "a steady state is the paper's reason for a finite centre of mass; a point not steady within its ceiling leaves the claim open (it does not show divergence)".into(),
+            }
+        }
+        Check::Accelerating {
+            quantity,
+            along,
+            group_by,
+        } => {
+            let ss = derive::series(&pts, along, &keys(group_by), |p| quantity.of(p));
+            let mut ms = Vec::new();
+            for s in &ss {
+                let g = series_label(s, group_by);
+                for i in 1..s.x.len() {
+                    let (a, b) = (s.y[i - 1], s.y[i]);
+                    ms.push((
+                        format!("{g} Δ {}→{}", s.x[i - 1], s.x[i]),
+                        Estimate::new(
+                            b.value - a.value,
+                            (a.stderr.powi(2) + b.stderr.powi(2)).sqrt(),
+                        ),
+                    ));
+                }
+                for i in 2..s.x.len() {
+                    // Slope change on a possibly uneven grid.
+                    let (x0, x1, x2) = (s.x[i - 2], s.x[i - 1], s.x[i]);
+                    let (y0, y1, y2) = (s.y[i - 2], s.y[i - 1], s.y[i]);
+                    let (h1, h2) = (x1 - x0, x2 - x1);
+                    let v = (y2.value - y1.value) / h2 - (y1.value - y0.value) / h1;
+                    let e = ((y2.stderr / h2).powi(2)
+                        + (y1.stderr * (1.0 / h1 + 1.0 / h2)).powi(2)
+                        + (y0.stderr / h1).powi(2))
+                    .sqrt();
+                    ms.push((format!("{g} slope change at {x1}"), Estimate::new(v, e)));
+                }
+            }
+            evaluate_all(
+                ms,
+                Target::Above(0.0),
+                format!(
+                    "{} rising ever faster along {}: first differences and slope changes > 0",
+                    quantity.name(),
+                    short_key(along)
+                ),
+            )
+        }
+        Check::MinAtCrossing {
+            quantity,
+            along,
+            group_by,
+        } => {
+            let cs = derive::critical(&pts, along, &keys(group_by));
+            let qs = derive::series(&pts, along, &keys(group_by), |p| quantity.of(p));
+            let mut ms = Vec::new();
+            let mut ones = Vec::new();
+            let mut notes = Vec::new();
+            for ((s, c), q) in cs.iter().zip(&qs) {
+                let g = series_label(s, group_by);
+                let Some(c) = c else {
+                    ones.push(One::Unclear);
+                    notes.push(format!("{g}: no crossing in range"));
+                    continue;
+                };
+                let Some(i) = (0..q.x.len()).min_by(|&a, &b| q.y[a].value.total_cmp(&q.y[b].value))
+                else {
+                    continue;
+                };
+                // The minimum is only known to a grid point: the tolerance is the grid
+                // spacing beside it (the farther neighbour).
+                let h = [i.checked_sub(1), Some(i + 1)]
+                    .iter()
+                    .flatten()
+                    .filter_map(|&j| q.x.get(j).map(|x| (x - q.x[i]).abs()))
+                    .fold(0.0, f64::max);
+                let d = Estimate::new(q.x[i] - c.x, c.stderr);
+                ones.push(judge(d, Target::Near(0.0, h)));
+                ms.push((format!("{g} argmin − crossing"), d));
+                notes.push(format!(
+                    "{g}: min {} {} at {}, crossing {}; grid spacing {h}",
+                    quantity.name(),
+                    pm(q.y[i]),
+                    q.x[i],
+                    pm(Estimate::new(c.x, c.stderr))
+                ));
+            }
+            Evaluation {
+                outcome: combine(&ones),
+                ours: list(&ms),
+                note: notes.join("; "),
+            }
+        }
+        Check::Note { .. } => unreachable!("handled above"),
         c => profile_check(&pts, &vary, c)?,
     })
 }
 
+/// A crossing as a measurement whose ±kσ interval covers the whole bracket between the
+/// two grid points (issue 15: no interpolation across a jump): σ is the interpolated
+/// crossing's error and the bracket's farther end / k, in quadrature. Narrowing it needs
+/// a finer grid around the crossing, not a better fit.
+pub fn bracketed(c: &derive::Crossing, s: &Series) -> Estimate {
+    let (x1, x2) = (s.x[c.lo], *s.x.get(c.lo + 1).unwrap_or(&s.x[c.lo]));
+    let half = (c.x - x1).abs().max((x2 - c.x).abs()) / SIGMAS;
+    Estimate::new(c.x, c.stderr.hypot(half))
+}
+
 /// A curve without a sign change: a failure if every point is clearly on one side.
-fn no_crossing(s: &Series) -> One {
+pub fn no_crossing(s: &Series) -> One {
     let above = s.y.iter().all(|e| e.value - SIGMAS * e.stderr > 0.0);
     let below = s.y.iter().all(|e| e.value + SIGMAS * e.stderr < 0.0);
     if above || below {
@@ -929,14 +1561,80 @@ mod tests {
         assert_eq!(judge(e(1.0, 0.4), Target::Above(0.0)), One::Pass);
         assert_eq!(judge(e(1.0, 0.6), Target::Above(0.0)), One::Unclear);
         assert_eq!(judge(e(-1.0, 0.4), Target::Above(0.0)), One::Fail);
-        assert_eq!(judge(e(1.2, 0.01), Target::Near(1.17, 0.05)), One::Pass);
+        assert_eq!(judge(e(-1.0, 0.4), Target::Below(0.0)), One::Pass);
+        assert_eq!(judge(e(1.0, 0.4), Target::Below(0.0)), One::Fail);
+        assert_eq!(judge(e(1.0, 0.6), Target::Below(0.0)), One::Unclear);
+        // ≈: the whole ±2σ interval inside [v − tol, v + tol] passes …
+        assert_eq!(judge(e(1.18, 0.01), Target::Near(1.17, 0.05)), One::Pass);
+        // … the interval reaching past the edge is unclear (the old rule passed it) …
+        assert_eq!(judge(e(1.2, 0.01), Target::Near(1.17, 0.05)), One::Unclear);
+        // … and one wholly outside fails.
         assert_eq!(judge(e(1.3, 0.01), Target::Near(1.17, 0.05)), One::Fail);
-        // Consistent, but the error bar is wider than the tolerance.
         assert_eq!(judge(e(1.2, 0.1), Target::Near(1.17, 0.05)), One::Unclear);
+        assert_eq!(
+            judge(e(f64::NAN, 0.1), Target::Near(1.0, 0.05)),
+            One::Unclear
+        );
+        assert_eq!(judge(e(1.0, f64::NAN), Target::Above(0.0)), One::Unclear);
         assert_eq!(combine(&[One::Pass, One::Unclear]), Outcome::Inconclusive);
         assert_eq!(combine(&[One::Pass, One::Fail]), Outcome::NotReproduced);
         assert_eq!(combine(&[One::Pass, One::Pass]), Outcome::Reproduced);
         assert_eq!(combine(&[]), Outcome::Inconclusive);
+    }
+
+    /// Issue 15: fig7's Z_B/Z_A = 1.069 ± 0.019 against "≈ 1 (±0.05)" was "reproduced"
+    /// under |d| ≤ tol + 2σ. Its interval [1.031, 1.107] leaves the allowed region.
+    #[test]
+    fn a_result_outside_the_tolerance_band_is_not_reproduced() {
+        let m = Estimate::new(1.069, 0.019);
+        assert_eq!(judge(m, Target::Near(1.0, 0.05)), One::Unclear);
+        assert_ne!(
+            combine(&[judge(m, Target::Near(1.0, 0.05))]),
+            Outcome::Reproduced
+        );
+        // The same value with a small error bar fails outright.
+        assert_eq!(
+            judge(Estimate::new(1.069, 0.005), Target::Near(1.0, 0.05)),
+            One::Fail
+        );
+    }
+
+    /// Property over σ: growing the error bar of a measurement never turns a failure (or
+    /// an unclear result) into a pass, for every kind of target.
+    #[test]
+    fn a_growing_error_bar_never_turns_a_failure_into_a_pass() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(15);
+        let rank = |o: One| match o {
+            One::Fail => 0,
+            One::Unclear => 1,
+            One::Pass => 2,
+        };
+        let mut seen = [0usize; 3];
+        for _ in 0..20_000 {
+            let v: f64 = rng.gen_range(-2.0..2.0);
+            let t = match rng.gen_range(0..3) {
+                0 => Target::Above(rng.gen_range(-1.0..1.0)),
+                1 => Target::Below(rng.gen_range(-1.0..1.0)),
+                _ => Target::Near(rng.gen_range(-1.0..1.0), rng.gen_range(0.0..0.5)),
+            };
+            let s1: f64 = rng.gen_range(0.0..1.0);
+            let s2 = s1 + rng.gen_range(0.0..1.0);
+            let (a, b) = (
+                judge(Estimate::new(v, s1), t),
+                judge(Estimate::new(v, s2), t),
+            );
+            seen[rank(a)] += 1;
+            // Never Fail → Pass or Unclear → Pass; never Pass → Fail.
+            if a != One::Pass {
+                assert_ne!(b, One::Pass, "{v} ± {s1} → ± {s2} vs {t:?}: {a:?} → {b:?}");
+            }
+            if a == One::Pass {
+                assert_ne!(b, One::Fail, "{v} ± {s1} → ± {s2} vs {t:?}");
+            }
+        }
+        // The sample exercised every outcome.
+        assert!(seen.iter().all(|&n| n > 1000), "{seen:?}");
     }
 
     #[test]

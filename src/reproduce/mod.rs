@@ -5,6 +5,7 @@
 //! sweep, so an interrupted reproduction continues where it stopped.
 
 pub mod claims;
+pub mod kinetic;
 
 use crate::observe::output::{atomic_write, write_json};
 use crate::observe::stats::Estimate;
@@ -74,7 +75,46 @@ pub fn load_claims(path: &Path) -> Result<ClaimsFile, ReproduceError> {
                 e.inner().to_string().lines().next().unwrap_or("")
             ),
         })?;
+    if c.sigmas != claims::SIGMAS {
+        return Err(ReproduceError::Claims {
+            file,
+            msg: format!(
+                "key `sigmas`: {} but the verdict rule is fixed at k = {}",
+                c.sigmas,
+                claims::SIGMAS
+            ),
+        });
+    }
     for cl in &c.claim {
+        let has_tol = matches!(
+            cl.check,
+            Check::AllNear { .. }
+                | Check::Crossing { .. }
+                | Check::Min { .. }
+                | Check::DensityPeak { .. }
+                | Check::RatioFlat { .. }
+                | Check::RatioTheory { .. }
+                | Check::DensityMax { .. }
+                | Check::GrContactPeak { .. }
+        );
+        if has_tol && cl.tolerance.is_none() {
+            return Err(ReproduceError::Claims {
+                file,
+                msg: format!(
+                    "claim `{}`: key `tolerance`: a check with a tolerance or threshold states why",
+                    cl.id
+                ),
+            });
+        }
+        if matches!(cl.check, Check::AboveControl { .. }) != cl.control.is_some() {
+            return Err(ReproduceError::Claims {
+                file,
+                msg: format!(
+                    "claim `{}`: key `control`: needed by (and only by) kind = \"above_control\"",
+                    cl.id
+                ),
+            });
+        }
         for r in &cl.readings {
             if !c.reading.iter().any(|x| &x.name == r) {
                 return Err(ReproduceError::Claims {
@@ -115,14 +155,18 @@ pub fn reproduce(out: &Path, opts: &Options) -> Result<Report, ReproduceError> {
                 if (pass == 0) != (r == "baseline") {
                     continue;
                 }
-                if !jobs.iter().any(|j| j.sweep == c.sweep && &j.reading == r) {
-                    jobs.push(Job {
-                        sweep: c.sweep.clone(),
-                        reading: r.clone(),
-                        dir: out.join("sweeps").join(format!("{}--{r}", c.sweep)),
-                        loaded: None,
-                        wall: 0.0,
-                    });
+                let mut names = vec![c.sweep.clone()];
+                names.extend(c.control.as_ref().map(|k| k.sweep.clone()));
+                for sweep in names {
+                    if !jobs.iter().any(|j| j.sweep == sweep && &j.reading == r) {
+                        jobs.push(Job {
+                            dir: out.join("sweeps").join(format!("{sweep}--{r}")),
+                            sweep,
+                            reading: r.clone(),
+                            loaded: None,
+                            wall: 0.0,
+                        });
+                    }
                 }
             }
         }
@@ -150,7 +194,8 @@ pub fn reproduce(out: &Path, opts: &Options) -> Result<Report, ReproduceError> {
             .expect("checked in load_claims");
         let mut sets = mode.sets.clone();
         sets.extend(reading.sets.iter().cloned());
-        let sw = Sweep::load(&sweeps_dir.join(format!("{}.toml", j.sweep)), &sets)?;
+        let mut sw = Sweep::load(&sweeps_dir.join(format!("{}.toml", j.sweep)), &sets)?;
+        sw.point_replicas = mode.replicas.max(1);
         if !interrupted {
             if opts.sweep.progress {
                 eprintln!(
@@ -175,11 +220,18 @@ pub fn reproduce(out: &Path, opts: &Options) -> Result<Report, ReproduceError> {
                 .expect("planned");
             let sw = j.loaded.as_ref().expect("loaded");
             let (pts, missing) = collect(sw, &j.dir);
-            let mut eval = claims::evaluate(c, &pts).unwrap_or_else(|e| Evaluation {
+            let control: Vec<PointResult> = c
+                .control
+                .as_ref()
+                .and_then(|k| jobs.iter().find(|j| j.sweep == k.sweep && &j.reading == r))
+                .and_then(|j| j.loaded.as_ref().map(|sw| collect(sw, &j.dir).0))
+                .unwrap_or_default();
+            let mut eval = claims::evaluate(c, &pts, &control).unwrap_or_else(|e| Evaluation {
                 outcome: Outcome::Inconclusive,
                 ours: "error".into(),
                 note: e,
             });
+            steady_gate(&mut eval, &claims::select(&pts, &c.select), &control, mode);
             if !missing.is_empty() {
                 eval.note = format!(
                     "{} of {} points missing (not run); {}",
@@ -205,6 +257,51 @@ pub fn reproduce(out: &Path, opts: &Options) -> Result<Report, ReproduceError> {
         interrupted,
         wall_seconds: wall,
     })
+}
+
+/// The steady-state and replica rule (issue 15): a claim resting on a point that did
+/// not reach its steady state within `run.max_warmup` is inconclusive, whatever its
+/// numbers say; so, in a mode with `require_steady`, is one resting on a point whose
+/// stationarity was not measured or that has fewer than the mode's replicas.
+fn steady_gate(
+    eval: &mut Evaluation,
+    pts: &[PointResult],
+    control: &[PointResult],
+    mode: &claims::Mode,
+) {
+    if matches!(eval.outcome, Outcome::Inconclusive) {
+        return;
+    }
+    let all: Vec<&PointResult> = pts.iter().chain(control).collect();
+    let unsteady = all.iter().filter(|p| p.stationary == Some(false)).count();
+    let unmeasured = all.iter().filter(|p| p.stationary.is_none()).count();
+    let few = all.iter().filter(|p| p.replicas < mode.replicas).count();
+    let mut why = vec![];
+    if unsteady > 0 {
+        why.push(format!(
+            "{unsteady} point(s) not steady within run.max_warmup"
+        ));
+    }
+    if mode.require_steady && unmeasured > 0 {
+        why.push(format!(
+            "{unmeasured} point(s) without a measured steady state"
+        ));
+    }
+    if mode.require_steady && few > 0 {
+        why.push(format!(
+            "{few} point(s) with fewer than {} replicas",
+            mode.replicas
+        ));
+    }
+    if !why.is_empty() {
+        eval.note = format!(
+            "inconclusive by the steady-state rule ({}; the numbers alone say {}); {}",
+            why.join(", "),
+            eval.outcome,
+            eval.note
+        );
+        eval.outcome = Outcome::Inconclusive;
+    }
 }
 
 fn git(dir: &Path, args: &[&str]) -> Option<String> {
@@ -667,7 +764,6 @@ fn write_report(
         ));
     }
     let date = crate::cost::machine::now_utc();
-    let count = |o: Outcome| rows.iter().filter(|r| r.eval.outcome == o).count();
     let mut md = String::new();
     md.push_str("# Brito & Soto (2009): claims checked by nutcracker\n\n");
     md.push_str(&format!(
@@ -702,19 +798,65 @@ fn write_report(
         if interrupted { " (interrupted: rerun the same command to continue)" } else { "" },
         compute,
     ));
+    // Per claim (issue 15): a claim's verdict is that of its baseline reading (the
+    // scenes' choice of the open conventions); the other readings are listed beside it.
+    let per_claim: Vec<(&Claim, Vec<&Row>)> = cf
+        .claim
+        .iter()
+        .map(|c| {
+            (
+                c,
+                rows.iter()
+                    .filter(|r| r.claim.id == c.id)
+                    .collect::<Vec<_>>(),
+            )
+        })
+        .filter(|(_, rs)| !rs.is_empty())
+        .collect();
+    let is_note = |c: &Claim| matches!(c.check, Check::Note { .. });
+    let verdict_of = |rs: &[&Row]| {
+        rs.iter()
+            .find(|r| r.reading == "baseline")
+            .or(rs.first())
+            .map(|r| r.eval.outcome)
+            .unwrap_or(Outcome::Inconclusive)
+    };
+    let ccount = |o: Outcome| {
+        per_claim
+            .iter()
+            .filter(|(c, rs)| !is_note(c) && verdict_of(rs) == o)
+            .count()
+    };
+    let n_notes = per_claim.iter().filter(|(c, _)| is_note(c)).count();
     md.push_str(&format!(
-        "- Verdicts: {} reproduced, {} not reproduced, {} inconclusive (of {} claim × reading rows).\n",
-        count(Outcome::Reproduced),
-        count(Outcome::NotReproduced),
-        count(Outcome::Inconclusive),
+        "- Verdicts per claim (baseline reading): {} reproduced, {} not reproduced, {} inconclusive, of {} measured claims; plus {} recorded inconsistencies of the paper (not measurable). {} claim × reading rows in all.\n",
+        ccount(Outcome::Reproduced),
+        ccount(Outcome::NotReproduced),
+        ccount(Outcome::Inconclusive),
+        per_claim.len() - n_notes,
+        n_notes,
         rows.len()
     ));
     md.push_str(&format!(
-        "- Rule: a measurement passes when its whole ±{s}σ interval satisfies the paper's inequality \
-         (for \"≈ v\": |ours − v| ≤ tol + {s}σ with {s}σ ≤ tol), fails when the interval lies entirely on the wrong side \
-         (or farther than tol + {s}σ), and is unclear otherwise; a claim is reproduced when every measurement passes, \
-         not reproduced when one fails, inconclusive otherwise. Errors are block-averaging standard errors of single runs.\n\n",
+        "- Rule (the only one): a measurement x ± σ is reproduced when its whole ±{s}σ interval lies inside the region the paper allows \
+         (≈ v: |x − v| + {s}σ ≤ tol; > v: x − {s}σ > v), not reproduced when the whole interval lies outside it \
+         (≈ v: |x − v| − {s}σ > tol), inconclusive otherwise; a claim is reproduced when all its measurements are, \
+         not reproduced when one is not. tol is half a unit of the paper's last quoted digit, or stated with its reason \
+         (reference/paper-claims.toml). A claim on a point not steady within run.max_warmup is inconclusive{}.\n",
+        if mode.require_steady {
+            format!(", and so is one on a point with fewer than {} replicas or without a measured steady state", mode.replicas)
+        } else {
+            String::new()
+        },
         s = claims::SIGMAS
+    ));
+    md.push_str(&format!(
+        "- Errors: {}.\n\n",
+        if mode.replicas > 1 {
+            format!("the spread of {} independent replicas per point (Student t, {} degrees of freedom)", mode.replicas, mode.replicas - 1)
+        } else {
+            "block-averaging standard errors of one run per point (too small where blocks are shorter than the correlation time); peak positions carry a bin width, a resolution".into()
+        }
     ));
     md.push_str("## Readings of the open conventions\n\n");
     for r in &cf.reading {
@@ -729,50 +871,71 @@ fn write_report(
             }
         ));
     }
-    md.push_str("\n## Claims\n\n| claim | paper | ours | verdict | reading | sweep | notes |\n|---|---|---|---|---|---|---|\n");
-    for r in rows {
-        md.push_str(&format!(
-            "| **{}**: {} ({}) | {} | {} | {} | {} | {} | {} |\n",
-            r.claim.id,
-            md_escape(&r.claim.text),
-            md_escape(&r.claim.source),
-            md_escape(&r.claim.paper),
-            md_escape(&r.eval.ours),
-            r.eval.outcome,
-            r.reading,
-            r.claim.sweep,
-            md_escape(&r.eval.note)
-        ));
-    }
-    // Which reading reproduces the convention-dependent claims.
-    let multi: Vec<&Claim> = cf
-        .claim
-        .iter()
-        .filter(|c| readings_of(c, opts.quick, cf).len() > 1)
-        .collect();
-    if !multi.is_empty() {
-        md.push_str("\n## Convention-dependent claims: which reading reproduces\n\n");
-        for c in multi {
-            let per: Vec<String> = rows
-                .iter()
-                .filter(|r| r.claim.id == c.id)
-                .map(|r| format!("{}: {} ({})", r.reading, r.eval.outcome, r.eval.ours))
-                .collect();
-            md.push_str(&format!("- **{}** — {}\n", c.id, per.join("; ")));
+    let figs = figures(cf, jobs);
+    md.push_str("\n## Claims, by sweep, with the figures that show them\n\n");
+    let mut sweeps_seen: Vec<&str> = vec![];
+    for (c, _) in &per_claim {
+        if !sweeps_seen.contains(&c.sweep.as_str()) {
+            sweeps_seen.push(&c.sweep);
         }
     }
-    md.push_str("\n## Sweeps\n\n| sweep | reading | points | finished | compute [s] |\n|---|---|---|---|---|\n");
+    for sw in &sweeps_seen {
+        md.push_str(&format!("### {sw}\n\n| claim | paper | verdict | ours, per reading | notes |\n|---|---|---|---|---|\n"));
+        for (c, rs) in per_claim.iter().filter(|(c, _)| c.sweep == *sw) {
+            let v = if is_note(c) {
+                "note".to_string()
+            } else {
+                verdict_of(rs).to_string()
+            };
+            let per: Vec<String> = rs
+                .iter()
+                .map(|r| {
+                    if rs.len() > 1 {
+                        format!("{}: {} — {}", r.reading, r.eval.ours, r.eval.outcome)
+                    } else {
+                        r.eval.ours.clone()
+                    }
+                })
+                .collect();
+            let notes: Vec<String> = rs
+                .iter()
+                .filter(|r| !r.eval.note.is_empty())
+                .map(|r| {
+                    if rs.len() > 1 {
+                        format!("{}: {}", r.reading, r.eval.note)
+                    } else {
+                        r.eval.note.clone()
+                    }
+                })
+                .collect();
+            md.push_str(&format!(
+                "| **{}**: “{}” ({}) | {} | {} | {} | {} |\n",
+                c.id,
+                md_escape(&c.text),
+                md_escape(&c.source),
+                md_escape(&c.paper),
+                v,
+                md_escape(&per.join("; ")),
+                md_escape(&notes.join("; "))
+            ));
+        }
+        let mine: Vec<&Figure> = figs.iter().filter(|f| f.sweep == *sw).collect();
+        if !mine.is_empty() {
+            md.push('\n');
+            for f in mine {
+                md.push_str(&format!("![{}](figures/{})\n\n", f.caption, f.name));
+            }
+        } else {
+            md.push('\n');
+        }
+    }
+    md.push_str("## Sweeps\n\n| sweep | reading | points | finished | compute [s] |\n|---|---|---|---|---|\n");
     for l in &sweep_lines {
         md.push_str(l);
         md.push('\n');
     }
-    md.push_str("\nEach sweep's `points.csv` (keys, seed, Z_i ± err, Z_B/Z_A ± err, δ ± err, verdict, wall time) is in `sweeps/<sweep>--<reading>/`.\n");
-    let figs = figures(cf, jobs);
+    md.push_str("\nEach sweep's `points.csv` (keys, seed, Z_i ± err, Z_B/Z_A ± err, δ ± err, verdict, wall time, stationary, warm-up used, replicas) is in `sweeps/<sweep>--<reading>/`.\n");
     if !figs.is_empty() {
-        md.push_str("\n## Figures\n\n");
-        for f in &figs {
-            md.push_str(&format!("![{}](figures/{})\n\n", f.caption, f.name));
-        }
         let fdir = out.join("figures");
         std::fs::create_dir_all(&fdir)
             .map_err(|e| crate::observe::output::OutputError::io(&fdir, e))?;
@@ -833,9 +996,9 @@ fn write_report(
             n_points,
             compute: format!("{compute:.0}"),
             counts: [
-                count(Outcome::Reproduced),
-                count(Outcome::NotReproduced),
-                count(Outcome::Inconclusive),
+                ccount(Outcome::Reproduced),
+                ccount(Outcome::NotReproduced),
+                ccount(Outcome::Inconclusive),
             ],
             groups,
         },

@@ -233,6 +233,9 @@ mod tests {
             verdict: None,
             wall_seconds: 0.0,
             dir: PathBuf::new(),
+            stationary: None,
+            warmup_used: None,
+            replicas: 1,
         }
     }
 

@@ -59,6 +59,14 @@ pub struct PointResult {
     pub verdict: Option<Verdict>,
     pub wall_seconds: f64,
     pub dir: PathBuf,
+    /// Some(true/false) when the point ran with `run.equilibrate = "auto"`: whether every
+    /// replica reached its steady state within `run.max_warmup`; None with a fixed
+    /// warm-up (stationarity not measured).
+    pub stationary: Option<bool>,
+    /// Warm-up actually used (the auto warm-up's, the longest over the replicas).
+    pub warmup_used: Option<f64>,
+    /// Independent replicas behind the point's numbers.
+    pub replicas: usize,
 }
 
 impl PointResult {
@@ -93,7 +101,10 @@ pub fn finished(sweep: &Sweep, out: &Path, p: &Point) -> Option<Value> {
     let text = std::fs::read_to_string(point_dir(out, &p.id).join("summary.json")).ok()?;
     let v: Value = serde_json::from_str(&text).ok()?;
     let engine = v["engine"].as_str().unwrap_or("edmd");
-    (v["scene"]["hash"].as_str() == Some(p.scene.hash.as_str()) && engine == sweep.engine.name())
+    let replicas = v["replicas"]["count"].as_u64().unwrap_or(1) as usize;
+    (v["scene"]["hash"].as_str() == Some(p.scene.hash.as_str())
+        && engine == sweep.engine.name()
+        && replicas >= sweep.point_replicas)
         .then_some(v)
 }
 
@@ -155,7 +166,9 @@ fn run_point(sweep: &Sweep, out: &Path, p: &Point, opts: &SweepOptions) -> Resul
         timeout: point_timeout(sweep, opts),
         ..Default::default()
     };
-    let s = run::run_to_dir(&p.scene, sweep.engine, &dir, opts)
+    // Replicas run one after another inside the point: the sweep's pool already holds
+    // one point per core.
+    let s = run::run_replicas_to_dir(&p.scene, sweep.engine, &dir, opts, sweep.point_replicas, 1)
         .map_err(|e| SweepError::Failed(format!("point {} ({}): {e}", p.id, p.label())))?;
     Ok(s["wall_seconds"].as_f64().unwrap_or(0.0))
 }
@@ -299,6 +312,9 @@ pub fn collect(sweep: &Sweep, out: &Path) -> (Vec<PointResult>, Vec<String>) {
                     verdict: ratio.map(verdict),
                     wall_seconds: s["wall_seconds"].as_f64().unwrap_or(f64::NAN),
                     dir: point_dir(out, &p.id),
+                    stationary: s["equilibrated"].as_bool(),
+                    warmup_used: s["warmup_used"].as_f64(),
+                    replicas: s["replicas"]["count"].as_u64().unwrap_or(1) as usize,
                 });
             }
         }
@@ -334,6 +350,9 @@ pub fn write_points_csv(sweep: &Sweep, out: &Path) -> Result<Vec<String>, SweepE
     header.push(ratio.clone());
     header.push(format!("{ratio}_err"));
     header.extend(["delta", "delta_err", "verdict", "wall_seconds"].map(String::from));
+    // Steady state and replicas (issue 15): `stationary` is true/false under
+    // `run.equilibrate = "auto"`, empty with a fixed warm-up (not measured).
+    header.extend(["stationary", "warmup_used", "replicas"].map(String::from));
     let path = out.join(POINTS_CSV);
     let mut w = csv::Writer::from_writer(Vec::new());
     let werr = |e: csv::Error| io_err(&path, e);
@@ -357,6 +376,9 @@ pub fn write_points_csv(sweep: &Sweep, out: &Path) -> Result<Vec<String>, SweepE
                 row.extend(fmt(r.delta));
                 row.push(r.verdict.map(|v| v.to_string()).unwrap_or_default());
                 row.push(r.wall_seconds.to_string());
+                row.push(r.stationary.map(|b| b.to_string()).unwrap_or_default());
+                row.push(r.warmup_used.map(|w| w.to_string()).unwrap_or_default());
+                row.push(r.replicas.to_string());
             }
             None => row.extend(std::iter::repeat(String::new()).take(header.len() - row.len())),
         }

@@ -100,6 +100,9 @@ pub struct Sweep {
     /// `dem_timeout = SECONDS`: kill a point's DEM engine after this long (default 6 h;
     /// a full-length LAMMPS point can take ~20 h). `sweep --timeout` overrides it.
     pub dem_timeout: Option<f64>,
+    /// Independent replicas inside every point (`run --replicas K`, set by `reproduce`;
+    /// 1 for a plain sweep). A stored point with fewer is not finished.
+    pub point_replicas: usize,
 }
 
 const TOP_KEYS: [&str; 11] = [
@@ -451,6 +454,7 @@ impl Sweep {
             engine,
             mpi_ranks,
             dem_timeout,
+            point_replicas: 1,
         })
     }
 }
