@@ -93,8 +93,13 @@ pub struct Claim {
 #[serde(deny_unknown_fields)]
 pub struct Control {
     pub sweep: String,
+    /// Keys matched between a point and its control (keys the claim's sweep does not
+    /// vary are skipped: pin them with `select`).
     #[serde(default)]
     pub match_on: Vec<String>,
+    /// Keep only these control points (as a claim's `select`).
+    #[serde(default)]
+    pub select: toml::Table,
 }
 
 fn one() -> usize {
@@ -840,20 +845,29 @@ fn profile_check(
             } => {
                 let par = species_params(&p.dir)?;
                 let (a, b) = (par[0], par[1]);
+                // Bins whose temperatures rest on too few samples (as the figures mask
+                // them) have no say: a bin a B disk crossed once has T_B ≈ 0 ± ~0.
+                let ok = |e: Estimate| {
+                    let m = crate::report::compare::mask_few_samples(e);
+                    m.value.is_finite() && m.stderr > 0.0
+                };
                 let bins: Vec<usize> = (0..pr.z.len())
                     .filter(|&i| {
                         pr.z[i] >= *from
                             && pr.z[i] <= *to
                             && pr.ratio[i].value.is_finite()
-                            && pr.ratio[i].stderr > 0.0
+                            && ok(pr.t[0][i])
+                            && ok(pr.t[1][i])
                             && pr.n[1][i].value > 0.0
                     })
                     .collect();
                 if bins.is_empty() {
                     return Err(format!("no bin with both species in z ∈ [{from}, {to}]"));
                 }
-                // Inverse-variance mean of (measured − theory) over the bins.
-                let (mut sw, mut sd, mut st) = (0.0, 0.0, 0.0);
+                // Plain mean of (measured − theory) over the bins, errors as independent
+                // (inverse-variance weights would hand the verdict to the bins with the
+                // fewest collisions, whose errors are the least trustworthy).
+                let (mut sw, mut sd, mut st, mut se) = (0.0, 0.0, 0.0, 0.0);
                 for &i in &bins {
                     let th = super::kinetic::temperature_ratio(
                         [
@@ -871,12 +885,12 @@ fn profile_check(
                         super::kinetic::pair_alpha(a.2, b.2),
                     )
                     .ok_or("kinetic theory: no solution")?;
-                    let w = 1.0 / pr.ratio[i].stderr.powi(2);
-                    sw += w;
-                    sd += w * (pr.ratio[i].value - th);
-                    st += w * th;
+                    sw += 1.0;
+                    sd += pr.ratio[i].value - th;
+                    st += th;
+                    se += pr.ratio[i].stderr.powi(2);
                 }
-                let d = Estimate::new(sd / sw, (1.0 / sw).sqrt());
+                let d = Estimate::new(sd / sw, se.sqrt() / sw);
                 // The complement of a band is judged by the same interval rule: inside
                 // the band (pass of "≈") is a fail of "outside", and vice versa.
                 let o = judge(d, Target::Near(0.0, *tol));
@@ -1360,6 +1374,8 @@ pub fn evaluate(
                 let c = control.iter().find(|c| {
                     by.iter().all(|k| match (c.num(k), p.num(k)) {
                         (Some(a), Some(b)) => (a - b).abs() < 1e-9,
+                        // Not varied by the claim's sweep: pinned by the control's select.
+                        (_, None) => true,
                         _ => false,
                     })
                 });
