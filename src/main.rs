@@ -554,10 +554,7 @@ fn cost(a: CostArgs) -> Result<()> {
     cost::report::write(&a.out, &c)?;
     if !a.quiet {
         for h in &c.headline {
-            println!(
-                "{}: DEM (kn {:e}) / EDMD = {:.0}× for error {:.4} on the Z ratio",
-                h.engine, h.kn, h.ratio, h.accuracy
-            );
+            println!("{}", h.line);
         }
         for r in &c.recommendation {
             println!("{} for accuracy {}: {}", r.engine, r.accuracy, r.gen_args);
@@ -976,10 +973,14 @@ fn real_main(cli: Cli) -> Result<()> {
                 let p = dir.join("cost.json");
                 let text = std::fs::read_to_string(&p)
                     .map_err(|e| anyhow::anyhow!("{}: {e} (nor comparison.json)", p.display()))?;
-                let c: nutcracker::cost::CostStudy = serde_json::from_str(&text)
+                let mut c: nutcracker::cost::CostStudy = serde_json::from_str(&text)
                     .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
                 std::fs::create_dir_all(&out)?;
-                nutcracker::cost::report::write_pages(&out, &c)?;
+                // The headline, frontier and recommendation are functions of the runs'
+                // results: recomputed, so that a study written before their definition
+                // changed reads as today's (cost.json rewritten to match the pages).
+                nutcracker::cost::headline::refresh(&mut c);
+                nutcracker::cost::report::write(&out, &c)?;
             }
             println!("pages written to {}", out.display());
             Ok(())

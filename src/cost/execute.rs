@@ -56,7 +56,6 @@ pub(super) struct Executed {
     pub entries: Vec<Entry>,
     /// The longest EDMD prefix that ran: the reference.
     pub longest: Entry,
-    pub rates: Rates,
 }
 
 /// A complete run directory of `engine` with scene hash `hash`, and its recorded times.
@@ -173,13 +172,11 @@ pub(super) fn execute<'a>(
         }
         entries.push(entry);
     }
-    let rates = std::mem::take(&mut ctx.rates);
     Ok((
         Executed {
             scenes: Some(scenes),
             entries,
             longest,
-            rates,
         },
         ctx,
     ))

@@ -17,6 +17,7 @@
 mod analyse;
 mod execute;
 pub mod fit;
+pub mod headline;
 pub mod machine;
 pub mod plan;
 pub mod report;
@@ -267,9 +268,30 @@ pub struct Headline {
     pub dem_cpu: f64,
     pub edmd_cpu: f64,
     pub ratio: f64,
-    /// DEM over EDMD CPU seconds per simulated time unit, measured side by side.
+    /// DEM (at this kn) over EDMD CPU seconds per simulated time unit.
     pub per_time_unit_ratio: f64,
     pub how: String,
+    /// Standard error of `ratio` (see [`headline`]).
+    #[serde(default)]
+    pub ratio_err: f64,
+    #[serde(default)]
+    pub bias_bound: f64,
+    #[serde(default)]
+    pub edmd_sampling: f64,
+    #[serde(default)]
+    pub c_edmd: f64,
+    #[serde(default)]
+    pub c_edmd_err: f64,
+    #[serde(default)]
+    pub c_dem: f64,
+    #[serde(default)]
+    pub c_dem_err: f64,
+    /// The command that reproduces the runs.
+    #[serde(default)]
+    pub command: String,
+    /// The headline in one line ([`headline::line`]), as `compare`'s report prints it.
+    #[serde(default)]
+    pub line: String,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -293,8 +315,21 @@ pub struct CostStudy {
     pub species: Vec<String>,
     pub entries: Vec<Entry>,
     pub laws: Vec<SamplingLaw>,
-    /// Per method: C = σ(Z_B/Z_A) sqrt(t).
+    /// Per method: C = σ(Z_B/Z_A) sqrt(t) (the values of `constants`).
     pub error_constants: Vec<(String, f64)>,
+    /// Per method: C with its error and how it was measured.
+    #[serde(default)]
+    pub constants: Vec<headline::ErrorConstant>,
+    /// What the headline means ([`headline::DEFINITION`]); empty in studies written
+    /// before it had one definition.
+    #[serde(default)]
+    pub headline_definition: String,
+    /// Blocks of the EDMD reference runs (0: not recorded).
+    #[serde(default)]
+    pub reference_blocks: usize,
+    /// The accuracy asked for the recommendation.
+    #[serde(default)]
+    pub accuracy: Option<f64>,
     pub extrapolations: Vec<Extrapolation>,
     pub frontier: Vec<FrontierRow>,
     pub recommendation: Vec<Recommendation>,
@@ -382,14 +417,11 @@ pub fn study(
     let (mut ex, ctx) = execute::execute(plan, opts, out, start)?;
     let sc = std::mem::take(&mut ex.scenes).expect("execution hands the scenes back");
     let inputs = analyse::Inputs {
-        file,
         runs: &ctx.runs,
         opts,
         reference: &sc.reference,
-        dem_sets: &sc.dem_sets,
         kn0,
         spc0,
-        rates: &ex.rates,
         longest: &ex.longest,
     };
     let a = analyse::analyse(&inputs, &mut ex.entries, &mut notes)?;
@@ -414,7 +446,7 @@ pub fn study(
             };
         }
     }
-    Ok(CostStudy {
+    let mut c = CostStudy {
         nutcracker_version: crate::VERSION.into(),
         git_commit,
         date,
@@ -433,12 +465,18 @@ pub fn study(
         species: a.species,
         entries,
         laws: a.laws,
-        error_constants: a.constants,
+        error_constants: Vec::new(),
+        constants: Vec::new(),
+        headline_definition: String::new(),
+        reference_blocks: sc.reference.run.blocks,
+        accuracy: opts.accuracy,
         extrapolations: a.extrapolations,
-        frontier: a.frontier,
-        recommendation: a.recommendation,
-        headline: a.headline,
+        frontier: Vec::new(),
+        recommendation: Vec::new(),
+        headline: Vec::new(),
         engine_versions: a.versions,
         notes,
-    })
+    };
+    headline::refresh(&mut c);
+    Ok(c)
 }

@@ -176,7 +176,8 @@ fn sections(c: &CostStudy) -> Vec<Section> {
     let mut t = Table::new(&[
         "engine",
         "DEM (kn, dt)",
-        "ε on ratio",
+        "ε on ratio (total)",
+        "DEM bias bound",
         "DEM sampling",
         "DEM CPU s",
         "EDMD CPU s",
@@ -186,19 +187,30 @@ fn sections(c: &CostStudy) -> Vec<Section> {
     for h in &c.headline {
         t.rows.push(vec![
             h.engine.clone(),
-            format!("{:e}, t_c/{}", h.kn, h.steps_per_contact),
+            format!("{:.2e}, t_c/{}", h.kn, h.steps_per_contact),
             g(h.accuracy),
-            g(h.dem_sampling),
-            g(h.dem_cpu),
-            g(h.edmd_cpu),
-            format!("{:.0}×", h.ratio),
+            g(h.bias_bound),
+            secs(h.dem_sampling),
+            secs(h.dem_cpu),
+            secs(h.edmd_cpu),
+            format!("{} ± {}×", secs(h.ratio), secs(h.ratio_err)),
             format!("{:.0}×", h.per_time_unit_ratio),
         ]);
     }
+    let note = c.headline.first().map(|h| {
+        let mut n = format!("{}.", c.headline_definition);
+        for h in &c.headline {
+            n.push_str(&format!(" {}: {}.", h.engine, h.how));
+        }
+        n.push_str(&format!(" Reproduce: `{}`, then `nutcracker report DIR` (recomputes this table from DIR/cost.json).", h.command));
+        n
+    });
     out.push(Section {
-        title: format!("Speed headline: cost to reach the reference's error on {rname}"),
+        title: format!(
+            "Speed headline: DEM over EDMD cost to reach the same total error on {rname}"
+        ),
         table: t,
-        note: c.headline.first().map(|h| h.how.clone()),
+        note,
         empty: NO_RUNS.into(),
     });
 
@@ -226,7 +238,7 @@ fn sections(c: &CostStudy) -> Vec<Section> {
         ];
         for d in &r.dem {
             row.push(format!(
-                "(kn {:e}, t_c/{}) {} s ({} time units, bias ≤ {})",
+                "(kn {:.2e}, t_c/{}) {} s ({} time units, bias ≤ {})",
                 d.kn,
                 d.steps_per_contact,
                 d.cpu_seconds.map(secs).unwrap_or_else(|| "?".into()),
@@ -247,6 +259,12 @@ fn sections(c: &CostStudy) -> Vec<Section> {
         empty: NO_RUNS.into(),
     });
 
+    recommendation_sections(c, &rname, &mut out);
+
+    out
+}
+
+fn recommendation_sections(c: &CostStudy, rname: &str, out: &mut Vec<Section>) {
     // Recommendation.
     let mut t = Table::new(&[
         "engine",
@@ -261,7 +279,7 @@ fn sections(c: &CostStudy) -> Vec<Section> {
         t.rows.push(vec![
             r.engine.clone(),
             g(r.accuracy),
-            format!("{:e}", r.kn),
+            format!("{:.2e}", r.kn),
             format!("t_c/{}", r.steps_per_contact),
             g(r.sampling),
             r.cpu_seconds.map(g).unwrap_or_default(),
@@ -334,6 +352,10 @@ fn sections(c: &CostStudy) -> Vec<Section> {
         )),
     });
 
+    run_sections(c, rname, out);
+}
+
+fn run_sections(c: &CostStudy, rname: &str, out: &mut Vec<Section>) {
     // Extrapolation.
     let mut t = Table::new(&[
         "method",
@@ -421,7 +443,6 @@ fn sections(c: &CostStudy) -> Vec<Section> {
         note: None,
         empty: "No runs.".into(),
     });
-    out
 }
 
 /// A number in short scientific notation: 7.024814731040727e-3 → 7.02e-3, 1e-5 → 1e-5.
@@ -436,7 +457,8 @@ fn short_e(v: f64) -> String {
 
 /// The blocks per run (`run.blocks` of the DEM scene, 10 when not set): the error of a
 /// block standard error is σ/√(2(B − 1)).
-fn blocks_of(c: &CostStudy) -> f64 {
+/// Blocks of the DEM runs (their `run.blocks` override, else 10).
+pub(super) fn blocks_of(c: &CostStudy) -> f64 {
     distinct_sets(&c.dem_sets)
         .iter()
         .find_map(|s| s.strip_prefix("run.blocks=")?.parse::<f64>().ok())
@@ -559,6 +581,12 @@ fn plots(c: &CostStudy) -> Vec<String> {
         .width(575.0)
         .render(),
     );
+    more_plots(c, &rname, &mut v);
+
+    v
+}
+
+fn more_plots(c: &CostStudy, rname: &str, v: &mut Vec<String>) {
     // Distance against t_c.
     let z_unit = |q: &str| {
         if q.starts_with("Z_") && !q.contains('/') {
@@ -568,7 +596,7 @@ fn plots(c: &CostStudy) -> Vec<String> {
         }
     };
     for q in [
-        rname.clone(),
+        rname.to_string(),
         format!("Z_{}", c.species.first().cloned().unwrap_or_default()),
     ] {
         let mut series = Vec::new();
@@ -653,7 +681,6 @@ fn plots(c: &CostStudy) -> Vec<String> {
         .width(575.0)
         .render(),
     );
-    v
 }
 
 fn provenance(c: &CostStudy) -> Vec<(String, String)> {

@@ -78,59 +78,45 @@ fn deck_line(d: &serde_json::Value) -> String {
 
 /// How long a DEM run would take to match the EDMD's precision on Z_B/Z_A (errors fall
 /// as 1/sqrt(t)).
-fn cost_to_match(c: &Comparison, data: &[RunData]) -> Vec<String> {
-    let Some(r) = c.runs.iter().position(|e| {
-        e.engine == "edmd"
-            && e.role
-                == if c.twin_sets.is_empty() {
-                    Role::Scene
-                } else {
-                    Role::Twin
-                }
-    }) else {
+/// What the DEM's precision costs: the cost study's headline, read from
+/// `reference/cost/<scene>/cost.json` beside the scene's folder (the one definition, see
+/// `cost::headline`), else where to get it. One run's error cannot give it: its error
+/// from a window shorter than the correlation time, and the soft contact's bias, need
+/// the cost study's long EDMD run and its DEM runs over kn.
+fn cost_to_match(c: &Comparison) -> Vec<String> {
+    if !c.runs.iter().any(|e| e.engine != "edmd") {
         return vec![];
-    };
-    let mut out = Vec::new();
-    for (k, e) in c.runs.iter().enumerate() {
-        if e.engine == "edmd" {
-            continue;
-        }
-        let (Some(a), Some(b)) = (data[r].z_ratio, data[k].z_ratio) else {
-            continue;
-        };
-        if !(a.stderr > 0.0 && b.stderr > 0.0 && data[k].sampling_time > 0.0) {
-            continue;
-        }
-        let factor = (b.stderr / a.stderr).powi(2);
-        if factor <= 1.0 {
-            out.push(format!(
-                "{}: its error on Z_B/Z_A ({:.4}) is already no larger than the EDMD's ({:.4}); both are single-run errors of windows of different lengths.",
-                e.label, b.stderr, a.stderr
-            ));
-            continue;
-        }
-        // Wall time covers the warm-up too: divide by all the simulated time.
-        let simulated = e
-            .deck
-            .as_ref()
-            .and_then(|d| {
-                let steps = d.get("warmup_steps")?.as_f64()? + d.get("sampling_steps")?.as_f64()?;
-                Some(steps * d.get("dt")?.as_f64()?)
-            })
-            .unwrap_or(data[k].sampling_time);
-        let per_unit = e.wall_seconds / simulated.max(1e-9);
-        out.push(format!(
-            "{}: {:.2} s of wall time per simulated time unit; reaching the EDMD's error on Z_B/Z_A ({:.4}) would take ≈ {:.0} time units ≈ {:.1} h, against {:.0} s for the EDMD ({:.0}× faster).",
-            e.label,
-            per_unit,
-            a.stderr,
-            data[k].sampling_time * factor,
-            per_unit * data[k].sampling_time * factor / 3600.0,
-            c.runs[r].wall_seconds,
-            per_unit * data[k].sampling_time * factor / c.runs[r].wall_seconds.max(1e-9)
-        ));
     }
-    out
+    let stem = Path::new(&c.scene_file)
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let study = Path::new(&c.scene_file)
+        .parent()
+        .and_then(|p| p.parent())
+        .map(|p| p.join("cost").join(&stem).join("cost.json"));
+    let lines: Vec<String> = study
+        .as_ref()
+        .and_then(|p| std::fs::read_to_string(p).ok())
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| {
+            let h = v.get("headline")?.as_array()?.clone();
+            Some(
+                h.iter()
+                    .filter_map(|h| h.get("line")?.as_str().filter(|l| !l.is_empty()))
+                    .map(|l| format!("{l} — from {}", study.as_ref().unwrap().display()))
+                    .collect(),
+            )
+        })
+        .unwrap_or_default();
+    if !lines.is_empty() {
+        return lines;
+    }
+    vec![format!(
+        "no cost study of this scene ({} absent or written before the headline had one definition): `nutcracker cost {}` measures the DEM's cost at equal total error (statistics ⊕ soft-contact bias); one run's error cannot give it.",
+        study.map(|p| p.display().to_string()).unwrap_or_else(|| "?".into()),
+        c.scene_file
+    )]
 }
 
 fn pct(x: f64) -> String {
@@ -424,7 +410,7 @@ pub fn markdown(c: &Comparison, data: &[RunData]) -> String {
             e.deck.as_ref().map(deck_line).unwrap_or_default()
         );
     }
-    let costs = cost_to_match(c, data);
+    let costs = cost_to_match(c);
     if !costs.is_empty() {
         let _ = writeln!(s, "\n### What the DEM precision costs\n");
         for l in costs {
