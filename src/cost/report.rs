@@ -203,6 +203,7 @@ fn sections(c: &CostStudy) -> Vec<Section> {
             n.push_str(&format!(" {}: {}.", h.engine, h.how));
         }
         n.push_str(&format!(" Reproduce: `{}`, then `nutcracker report DIR` (recomputes this table from DIR/cost.json).", h.command));
+        n.push_str(" DEM cost is one process on one MPI rank; on more cores, replicas run side by side at the same CPU seconds per time unit, while a second MPI rank of fig1b's deck cost 49× the CPU seconds of one on the shared, loaded 2-core machine (`scripts/dem-ranks`, reference/benchmarks.md).");
         n
     });
     out.push(Section {
