@@ -108,6 +108,9 @@ pub struct Trial {
     /// Quantities flagged in the matched EDMD-vs-DEM comparison ("verdict" for a
     /// verdict discrepancy).
     pub flagged: Vec<String>,
+    /// The report's own nominal family-wise false-alarm rate.
+    #[serde(default)]
+    pub nominal: f64,
     pub wall_seconds: f64,
 }
 
@@ -136,7 +139,8 @@ pub struct Calibration {
     /// Seeds per setting by default (init.seed = 1 + 1000 k: no overlap with replica
     /// seeds); `power[].seeds` has each setting's count.
     pub seeds: usize,
-    /// Nominal family-wise rate of the matched tests if they were independent.
+    /// Nominal family-wise rate of the report's tests if they were independent (what
+    /// comparison.json promises as `family_false_alarm_rate`).
     pub nominal_false_alarm_rate: f64,
     /// Measured at zero injection: the fraction of seeds whose report flagged anything.
     pub false_alarm_rate: Option<f64>,
@@ -176,6 +180,9 @@ fn trial_of(setting: &Setting, seed: u64, c: &Comparison) -> Trial {
         for pr in p.profiles.iter().filter(|x| x.beyond) {
             flagged.push(pr.name.clone());
         }
+        if p.combined.as_ref().is_some_and(|c| c.beyond) {
+            flagged.push(harness::COMBINED.into());
+        }
     }
     if c.discrepancies.iter().any(|d| d.kind == "verdict") {
         flagged.push("verdict".into());
@@ -191,6 +198,7 @@ fn trial_of(setting: &Setting, seed: u64, c: &Comparison) -> Trial {
         agree: c.agree,
         stationary: c.stationary,
         flagged,
+        nominal: c.family_false_alarm_rate,
         wall_seconds: c.wall_seconds,
     }
 }
@@ -199,11 +207,22 @@ pub struct Options {
     pub seeds: usize,
     /// Seeds for particular settings (id, count), overriding `seeds`.
     pub seeds_for: Vec<(String, usize)>,
+    /// Seeds start at init.seed = 1 + 1000 first_seed.
+    pub first_seed: u64,
+    /// Skip the trials whose runs are not all on disk instead of running them.
+    pub existing: bool,
     /// Only these setting ids (`none`, `restitution-0.05`, …); empty = all.
     pub only: Vec<String>,
     pub jobs: usize,
     pub progress: bool,
     pub timeout: std::time::Duration,
+}
+
+/// Whether every run of a trial in `dir` has its summary (written last) on disk.
+fn on_disk(dir: &Path, labels: &[String]) -> bool {
+    labels
+        .iter()
+        .all(|l| dir.join("runs").join(l).join("summary.json").exists())
 }
 
 fn jobs_list_len(chosen: &[Setting], count_for: &dyn Fn(&Setting) -> usize) -> usize {
@@ -252,8 +271,16 @@ pub fn run(file: &Path, out: &Path, opts: &Options) -> Result<Calibration, Calib
             .find(|(id, _)| *id == st.id())
             .map_or(opts.seeds, |(_, n)| *n)
     };
+    let first = opts.first_seed;
+    let mut file_engines: Vec<String> = scene.compare.engines.clone();
+    file_engines.extend(["edmd-matched".to_string()]);
+    if first > 1_000_000 {
+        return Err(CalibrateError::Plan(format!(
+            "--first-seed {first}: must be at most 1000000"
+        )));
+    }
     let jobs_list: Vec<(usize, u64)> = (0..chosen.len())
-        .flat_map(|i| (0..count_for(&chosen[i]) as u64).map(move |k| (i, 1 + 1000 * k)))
+        .flat_map(|i| (0..count_for(&chosen[i]) as u64).map(move |k| (i, 1 + 1000 * (first + k))))
         .collect();
     // Interleave settings so an interrupted calibration has a bit of every one.
     let mut jobs_list = jobs_list;
@@ -275,6 +302,9 @@ pub fn run(file: &Path, out: &Path, opts: &Options) -> Result<Calibration, Calib
                     .join("trials")
                     .join(st.id())
                     .join(format!("seed-{seed}"));
+                if opts.existing && !on_disk(&dir, &file_engines) {
+                    continue;
+                }
                 let o = harness::Options {
                     engines: None,
                     tolerance: None,
@@ -355,11 +385,9 @@ pub fn run(file: &Path, out: &Path, opts: &Options) -> Result<Calibration, Calib
         }
     }
     let tol = scene.compare.tolerance;
-    // Tests per trial as the harness counts them (scalars, two tails per profile, the
-    // verdict), for one DEM engine against the matched EDMD.
-    let ns = scene.species.len();
-    let q = 2 * ns + if ns >= 2 { 2 } else { 0 } + 2 * 2 * ns + 1;
-    let nominal = 1.0 - (1.0 - crate::compare::matched::alpha(tol)).powi(q as i32);
+    // The family-wise rate the report itself promises (comparison.json
+    // `family_false_alarm_rate`), the same for every trial of the scene.
+    let nominal = trials.iter().map(|t| t.nominal).fold(0.0, f64::max);
     let cal = Calibration {
         nutcracker_version: crate::VERSION.into(),
         git_commit: crate::cost::machine::git_commit(file.parent().unwrap_or(Path::new("."))),

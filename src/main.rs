@@ -165,6 +165,14 @@ Example:
         /// Seeds for one setting, ID=N (repeatable), e.g. --seeds-for none=40
         #[arg(long = "seeds-for", value_name = "ID=N")]
         seeds_for: Vec<String>,
+        /// Index of the first seed (init.seed = 1 + 1000 (K + k)): a later calibration
+        /// adds seeds that an earlier one did not run
+        #[arg(long = "first-seed", value_name = "K", default_value_t = 0)]
+        first_seed: u64,
+        /// Evaluate only the trials under OUT whose runs are all on disk (run nothing):
+        /// re-judge earlier runs, or merge the trials of several calibrations
+        #[arg(long)]
+        existing: bool,
         /// Comma-separated setting ids (none, restitution-0.02, mass_B-0.1, …); default all
         #[arg(long, value_delimiter = ',', value_name = "IDS")]
         only: Vec<String>,
@@ -786,6 +794,8 @@ fn real_main(cli: Cli) -> Result<()> {
             out,
             seeds,
             seeds_for,
+            first_seed,
+            existing,
             only,
             jobs,
             timeout,
@@ -805,6 +815,8 @@ fn real_main(cli: Cli) -> Result<()> {
             let opts = nutcracker::calibrate::Options {
                 seeds,
                 seeds_for: per,
+                first_seed,
+                existing,
                 only,
                 jobs: if jobs == 0 { cores } else { jobs },
                 progress: !quiet,

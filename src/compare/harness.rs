@@ -154,8 +154,11 @@ pub struct Comparison {
     pub mdd: Vec<Mdd>,
     /// One line: what the comparison found and what it could have seen.
     pub headline: String,
-    /// Tests in the matched comparison and the chance that at least one of them raises a
-    /// false alarm (independent tests at the tolerance).
+    /// Tests whose flag makes the report say "discrepancy" or "not stationary" — the
+    /// matched pairs' scalars, profiles (upper tail: the lower one only adds a note)
+    /// and verdict, the protocol check's scalars and the DEM runs' drift
+    /// tests — and the chance that at least one of them raises a false alarm if they
+    /// were independent tests at the tolerance.
     pub tests: usize,
     pub family_false_alarm_rate: f64,
     /// Steady state: the DEM runs against the long EDMD run (informative; the DEM is
@@ -355,26 +358,20 @@ pub fn compare(
     let mut verdict_counts: Vec<(String, usize)> = Vec::new();
     let mut matched_reps: Vec<RunData> = Vec::new();
     if let Some(m) = matched_idx {
-        let rdir = runs_dir.join(&tasks[m].label).join("replicas");
-        if let Ok(rd) = std::fs::read_dir(&rdir) {
-            let mut dirs: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
-            dirs.sort();
-            for dir in dirs {
-                let Ok(r) = RunData::load(&dir) else { continue };
-                matched_reps.push(r.clone());
-                if r.species.len() < 2 {
-                    continue;
-                }
-                if let Some(v) = verdict(
-                    r.z_ratio,
-                    &r.profiles.z,
-                    &r.profiles.density[0],
-                    &r.profiles.density[1],
-                ) {
-                    match verdict_counts.iter_mut().find(|(l, _)| *l == v.label) {
-                        Some(c) => c.1 += 1,
-                        None => verdict_counts.push((v.label.clone(), 1)),
-                    }
+        for r in load_replicas(&runs_dir.join(&tasks[m].label)) {
+            matched_reps.push(r.clone());
+            if r.species.len() < 2 {
+                continue;
+            }
+            if let Some(v) = verdict(
+                r.z_ratio,
+                &r.profiles.z,
+                &r.profiles.density[0],
+                &r.profiles.density[1],
+            ) {
+                match verdict_counts.iter_mut().find(|(l, _)| *l == v.label) {
+                    Some(c) => c.1 += 1,
+                    None => verdict_counts.push((v.label.clone(), 1)),
                 }
             }
         }
@@ -530,27 +527,52 @@ pub fn compare(
     };
     // A DEM run's own drift test is judged against the drift that the matched replicas
     // show in the same window (a prediction interval of drift_z): τ estimated from one
-    // short window is too noisy to trust |drift_z| ≤ 3 by itself.
+    // short window is too noisy to trust |drift_z| ≤ 3 by itself. Like is compared with
+    // like: each DEM replica's drift_z (one run, as each EDMD replica is) gives
+    // t_j = (d_j − m)/(s·sqrt(1 + 1/K)), and the K_DEM runs are combined into one test
+    // per scalar, Σ z(t_j)/√K_DEM. The drift of an ensemble's averaged series is not
+    // distributed as one run's: on 20 null seeds of calib-small its spread was 1.16–1.32
+    // of the replicas' (one false alarm at z = 4.3), each run's 0.96–1.17.
+    let mut drift_tests = 0usize;
     for &k in &dem_idx {
         let d = &data[k];
+        let singles = load_replicas(&runs_dir.join(&tasks[k].label));
+        let runs: Vec<&RunData> = if singles.is_empty() {
+            vec![d]
+        } else {
+            singles.iter().collect()
+        };
         let mut off = Vec::new();
         for (name, st, _) in &d.stationarity {
+            drift_tests += 1;
             let drifts: Vec<f64> = matched_reps
                 .iter()
-                .filter_map(|r| r.stationarity.iter().find(|(n, _, _)| n == name))
-                .map(|(_, s, _)| s.drift_z)
+                .filter_map(|r| r.stationarity_of(name))
+                .map(|s| s.drift_z)
                 .filter(|x| x.is_finite())
                 .collect();
-            let beyond = if drifts.len() >= 4 {
+            let own: Vec<f64> = runs
+                .iter()
+                .filter_map(|r| r.stationarity_of(name))
+                .map(|s| s.drift_z)
+                .filter(|x| x.is_finite())
+                .collect();
+            let beyond = if drifts.len() >= 4 && !own.is_empty() {
                 let kf = drifts.len() as f64;
                 let m = drifts.iter().sum::<f64>() / kf;
                 let sd = (drifts.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (kf - 1.0)).sqrt();
-                let t = (st.drift_z - m) / (sd * (1.0 + 1.0 / kf).sqrt());
-                let z = super::t_to_z(t, kf - 1.0);
+                let z = own
+                    .iter()
+                    .map(|x| super::t_to_z((x - m) / (sd * (1.0 + 1.0 / kf).sqrt()), kf - 1.0))
+                    .sum::<f64>()
+                    / (own.len() as f64).sqrt();
                 (z.abs() > tol).then(|| {
                     format!(
-                        "{name} (drift z = {:.1}; the replicas: {m:.1} ± {sd:.1})",
-                        st.drift_z
+                        "{name} (drift z = {}; the replicas: {m:.1} ± {sd:.1}; combined z = {z:.1})",
+                        own.iter()
+                            .map(|x| format!("{x:.1}"))
+                            .collect::<Vec<_>>()
+                            .join(", ")
                     )
                 })
             } else {
@@ -672,6 +694,23 @@ pub fn compare(
                 _ => discrepancies.push(d),
             }
         }
+        // Informative only, not in the verdict: on the calibration scene this test saw
+        // the soft-contact DEM's own equation of state (the bed 1–2.5 % lower at the
+        // same temperatures) on 19 of 20 null seeds at kn = 1e4 and on 2 of 14 at 1e5
+        // (p-values far from uniform), so at the stated α it is not calibrated against
+        // DEM physics; reference/calibration/README.md.
+        if let Some(c) = p.combined.as_ref().filter(|c| c.beyond) {
+            notes.push(format!(
+                "{name}: {} tested at once (informative, not in the verdict): Hotelling T² = {:.1}, F = {:.2} on ({:.0}, {:.0}) dof, p = {:.2e} (z = {:.2}) — beyond {tol}σ; at kn = 1e4–1e5 this test also sees the soft-contact bias",
+                c.quantities.join(", "),
+                c.t2,
+                c.f,
+                c.dof.0,
+                c.dof.1,
+                c.p_value,
+                c.z
+            ));
+        }
         for pr in p.profiles.iter().filter(|x| x.beyond) {
             discrepancies.push(Discrepancy {
                 kind: "profile".into(),
@@ -738,9 +777,11 @@ pub fn compare(
     }
     let tests: usize = matched
         .iter()
-        .map(|p| p.scalars.len() + 2 * p.profiles.len())
+        .map(|p| p.scalars.len() + p.profiles.len())
         .sum::<usize>()
-        + matched.len();
+        + matched.len()
+        + drift_tests
+        + protocol_check.as_ref().map_or(0, |p| p.scalars.len());
     let a1 = alpha(tol);
     let family = 1.0 - (1.0 - a1).powi(tests as i32);
     let stationary = stationarity_failures.is_empty();
@@ -822,6 +863,20 @@ fn headline_text(
     format!(
         "{head}. Matched protocol ({k} EDMD replicas): differences this large would have been detected at {tol}σ with 80 % power: {within}"
     )
+}
+
+/// Name of the combined (Hotelling) test of every species' Z and T in calibration flags.
+pub const COMBINED: &str = "Z, T combined";
+
+/// The single runs of a replica ensemble in `dir/replicas/rNN`, in order; empty for a
+/// single run.
+fn load_replicas(dir: &Path) -> Vec<RunData> {
+    let Ok(rd) = std::fs::read_dir(dir.join("replicas")) else {
+        return vec![];
+    };
+    let mut dirs: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    dirs.sort();
+    dirs.iter().filter_map(|d| RunData::load(d).ok()).collect()
 }
 
 /// Run one task into `runs_dir/label` unless a complete run of the same hash is there.

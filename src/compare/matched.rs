@@ -18,8 +18,11 @@
 //! Biometrika 36, 202 (1949)).
 
 use super::{key, PairComparison, ProfileDiff, RunData, ScalarDiff, MIN_DENSITY_FRACTION};
-use crate::observe::stats::dist::{chi2_quantile, chi2_sf, normal_cdf, t_quantile, t_to_z};
+use crate::observe::stats::dist::{
+    chi2_quantile, chi2_sf, f_sf, normal_cdf, normal_quantile, t_quantile, t_to_z,
+};
 use crate::observe::stats::{z_score, Estimate};
+use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
 /// Power at which minimal detectable differences are quoted.
@@ -277,12 +280,134 @@ pub fn compare_matched(
             ));
         }
     }
+    let combined = combined_test(a, b, replicas, f, tol);
     PairComparison {
         a: la.into(),
         b: lb.into(),
         scalars,
         profiles,
+        combined,
     }
+}
+
+/// Hotelling's T² of every species' Z and T at once.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CombinedTest {
+    pub quantities: Vec<String>,
+    /// T² = dᵀ S⁻¹ d / (1/K_a + 1/K_b), S the replicas' covariance of one run.
+    pub t2: f64,
+    /// F = (K − p)/(p (K − 1)) T², F(p, K − p) under the null.
+    pub f: f64,
+    pub dof: (f64, f64),
+    pub p_value: f64,
+    /// The normal deviate with the same (two-sided) tail probability.
+    pub z: f64,
+    pub beyond: bool,
+}
+
+/// The species' Z_i and T_i of `a` against `b` in one test, Hotelling's T² (Hotelling,
+/// Ann. Math. Stat. 2, 360 (1931)) with the covariance S of one run estimated from the
+/// K matched replicas: under the null, (K − p)/(p (K − 1)) T² is F(p, K − p). The
+/// quantities move together (a hotter bed is higher), so a change that breaks their
+/// joint relation — a heavier B: hotter, yet B lower — stands out here while each
+/// quantity alone stays within its own spread. `beyond` at the tolerance's α; the
+/// harness reports it without letting it decide the verdict (see there). None with
+/// fewer than p + 4 replicas or a singular S.
+pub fn combined_test(
+    a: &RunData,
+    b: &RunData,
+    replicas: &[RunData],
+    f: f64,
+    tol: f64,
+) -> Option<CombinedTest> {
+    let names: Vec<String> = a
+        .species
+        .iter()
+        .flat_map(|n| [format!("Z_{n}"), format!("T_{n} (mean)")])
+        .collect();
+    let pick = |d: &RunData| -> Option<Vec<f64>> {
+        let sc = d.scalars();
+        names
+            .iter()
+            .map(|n| {
+                sc.iter()
+                    .find(|(m, _)| m == n)
+                    .map(|(_, e)| e.value)
+                    .filter(|v| v.is_finite())
+            })
+            .collect()
+    };
+    let (xa, xb) = (pick(a)?, pick(b)?);
+    let rows: Vec<Vec<f64>> = replicas.iter().filter_map(pick).collect();
+    let d: Vec<f64> = xa.iter().zip(&xb).map(|(x, y)| x - y).collect();
+    let (t2, fstat, dof, pv) = hotelling(&d, &rows, f)?;
+    let z = if pv > 0.0 {
+        -normal_quantile(0.5 * pv)
+    } else {
+        f64::INFINITY
+    };
+    Some(CombinedTest {
+        quantities: names,
+        t2,
+        f: fstat,
+        dof,
+        p_value: pv,
+        z,
+        beyond: z > tol,
+    })
+}
+
+/// Hotelling's T² of a difference `d` of two means whose runs have the covariance of the
+/// `rows` (K runs of p quantities), `f` = sqrt(1/K_a + 1/K_b): returns (T², F, (p, K − p),
+/// upper tail of F). None with K < p + 4 or a singular covariance.
+pub fn hotelling(d: &[f64], rows: &[Vec<f64>], f: f64) -> Option<(f64, f64, (f64, f64), f64)> {
+    let (p, k) = (d.len(), rows.len());
+    if p == 0 || k < p + 4 {
+        return None;
+    }
+    let mean: Vec<f64> = (0..p)
+        .map(|i| rows.iter().map(|r| r[i]).sum::<f64>() / k as f64)
+        .collect();
+    let mut cov = vec![vec![0.0; p]; p];
+    for r in rows {
+        for i in 0..p {
+            for j in 0..p {
+                cov[i][j] += (r[i] - mean[i]) * (r[j] - mean[j]) / (k as f64 - 1.0);
+            }
+        }
+    }
+    let w = solve(cov, d.to_vec())?;
+    let t2 = d.iter().zip(&w).map(|(x, y)| x * y).sum::<f64>() / (f * f);
+    let (pf, kf) = (p as f64, k as f64);
+    let fstat = (kf - pf) / (pf * (kf - 1.0)) * t2;
+    Some((t2, fstat, (pf, kf - pf), f_sf(fstat, pf, kf - pf)))
+}
+
+/// Solve m x = b by Gaussian elimination with partial pivoting; None when singular.
+fn solve(mut m: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
+    let n = b.len();
+    let scale = (0..n).map(|i| m[i][i].abs()).fold(0.0, f64::max);
+    for c in 0..n {
+        let piv = (c..n).max_by(|&x, &y| m[x][c].abs().total_cmp(&m[y][c].abs()))?;
+        if !(m[piv][c].abs() > 1e-12 * scale) {
+            return None;
+        }
+        m.swap(c, piv);
+        b.swap(c, piv);
+        for r in c + 1..n {
+            let fct = m[r][c] / m[c][c];
+            for j in c..n {
+                m[r][j] -= fct * m[c][j];
+            }
+            b[r] -= fct * b[c];
+        }
+    }
+    let mut x = vec![0.0; n];
+    for i in (0..n).rev() {
+        let s: f64 = (i + 1..n).map(|j| m[i][j] * x[j]).sum();
+        x[i] = (b[i] - s) / m[i][i];
+    }
+    Some(x)
 }
 
 type Side<'a> = (&'a [f64], &'a [Estimate], &'a [Estimate]);
@@ -438,6 +563,55 @@ mod tests {
         assert!((c / 8.78 - 1.0).abs() < 0.2, "{c}");
         assert!(nu < 4.0);
         assert_eq!(bin_correlation(&[vec![1.0, 2.0]]), (1.0, 1.0));
+    }
+
+    #[test]
+    fn hotelling_holds_its_false_alarm_rate_and_sees_a_broken_relation() {
+        // p = 4 quantities that move together (one common mode, r = 0.64 between each
+        // pair), K = 32 replicas, the other side the mean of 3 runs: under the null the
+        // test at 2σ (α = 4.55 %) must flag 4.55 % of trials; a shift of 1.5 σ of one
+        // run in Z against T — inside each quantity's own 3σ prediction interval,
+        // 1.5/sqrt(1/3 + 1/32) = 2.5σ — but against their correlation must be seen.
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut gauss = || {
+            let u1: f64 = 1.0 - rng.gen::<f64>();
+            let u2: f64 = rng.gen::<f64>();
+            (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+        };
+        let mut draw = |shift: &[f64; 4]| -> Vec<f64> {
+            let c = gauss();
+            (0..4).map(|i| 0.8 * c + 0.6 * gauss() + shift[i]).collect()
+        };
+        let f = (1.0 / 3.0 + 1.0 / 32.0f64).sqrt();
+        let tol = 2.0;
+        let (trials, mut null_hits, mut shift_hits) = (3000, 0, 0);
+        let shift = [1.5, 0.0, -1.5, 0.0];
+        for _ in 0..trials {
+            let rows: Vec<Vec<f64>> = (0..32).map(|_| draw(&[0.0; 4])).collect();
+            let mean = |v: &[Vec<f64>]| -> Vec<f64> {
+                (0..4)
+                    .map(|i| v.iter().map(|r| r[i]).sum::<f64>() / v.len() as f64)
+                    .collect()
+            };
+            let m = mean(&rows);
+            for (s, hits) in [([0.0; 4], &mut null_hits), (shift, &mut shift_hits)] {
+                let dem: Vec<Vec<f64>> = (0..3).map(|_| draw(&s)).collect();
+                let d: Vec<f64> = mean(&dem).iter().zip(&m).map(|(x, y)| x - y).collect();
+                let (_, _, dof, pv) = hotelling(&d, &rows, f).unwrap();
+                assert_eq!(dof, (4.0, 28.0));
+                *hits += (-normal_quantile(0.5 * pv) > tol) as usize;
+            }
+        }
+        let rate = null_hits as f64 / trials as f64;
+        // Binomial sd of the rate over 3000 trials: 0.38 %.
+        assert!((rate - alpha(tol)).abs() < 0.012, "null rate {rate}");
+        let power = shift_hits as f64 / trials as f64;
+        assert!(power > 0.95, "power {power}");
+        // Collinear replicas: no test rather than a wrong one.
+        let flat: Vec<Vec<f64>> = (0..32).map(|i| vec![i as f64, 2.0 * i as f64]).collect();
+        assert!(hotelling(&[1.0, 1.0], &flat, 1.0).is_none());
+        assert!(hotelling(&[1.0, 1.0], &flat[..5], 1.0).is_none());
     }
 
     #[test]

@@ -81,6 +81,10 @@ pub struct PairComparison {
     pub b: String,
     pub scalars: Vec<ScalarDiff>,
     pub profiles: Vec<ProfileDiff>,
+    /// Every species' Z and T tested at once (matched pairs only; informative, not in
+    /// the verdict).
+    #[serde(default)]
+    pub combined: Option<matched::CombinedTest>,
 }
 
 impl PairComparison {
@@ -302,6 +306,7 @@ pub fn compare_runs_with(
         b: lb.into(),
         scalars,
         profiles,
+        combined: None,
     }
 }
 

@@ -274,7 +274,7 @@ pub fn chi2(a: &[Estimate], b: &[Estimate]) -> (f64, usize) {
 /// Exact distribution functions (statrs): the tests' false-alarm rates are only as good
 /// as these tails.
 pub mod dist {
-    use statrs::distribution::{ChiSquared, ContinuousCDF, Normal, StudentsT};
+    use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor, Normal, StudentsT};
 
     fn std_normal() -> Normal {
         Normal::new(0.0, 1.0).expect("N(0, 1)")
@@ -358,6 +358,14 @@ pub mod dist {
     pub fn chi2_quantile(p: f64, nu: f64) -> f64 {
         match ChiSquared::new(nu.max(1e-6)) {
             Ok(d) => d.inverse_cdf(p.clamp(1e-300, 1.0 - 1e-16)),
+            Err(_) => f64::NAN,
+        }
+    }
+
+    /// Upper tail of Fisher's F with (`d1`, `d2`) degrees of freedom at `x`.
+    pub fn f_sf(x: f64, d1: f64, d2: f64) -> f64 {
+        match FisherSnedecor::new(d1, d2) {
+            Ok(d) => d.sf(x.max(0.0)),
             Err(_) => f64::NAN,
         }
     }

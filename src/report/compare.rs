@@ -196,11 +196,29 @@ pub fn markdown(c: &Comparison, data: &[RunData]) -> String {
     let _ = writeln!(s, "**{}**\n", c.headline);
     let _ = writeln!(
         s,
-        "{} tests in the matched comparison at {}σ: the chance of at least one false alarm is {:.1} % if they were independent (measured: `reference/calibration/`).\n",
+        "{} tests at {}σ (matched scalars, profiles and verdicts; the protocol check; the DEM runs' drift tests): the chance of at least one false alarm is {:.1} % if they were independent (measured: `reference/calibration/`).\n",
         c.tests,
         c.tolerance,
         100.0 * c.family_false_alarm_rate
     );
+    for p in &c.matched {
+        if let Some(t) = &p.combined {
+            let _ = writeln!(
+                s,
+                "{} vs {}: {} at once (Hotelling T², informative, not in the verdict) p = {:.2e}, z = {:.2}{}\n",
+                p.a,
+                p.b,
+                t.quantities.join(", "),
+                t.p_value,
+                t.z,
+                if t.beyond {
+                    " — beyond the tolerance"
+                } else {
+                    ""
+                }
+            );
+        }
+    }
     let _ = writeln!(s, "## Stationarity\n");
     if c.stationarity_failures.is_empty() {
         let _ = writeln!(s, "The DEM's window is stationary: its runs pass their drift tests and the EDMD replicas of its protocol agree with the EDMD's steady state.\n");
