@@ -51,7 +51,19 @@ fn three_engines_agree_on_a_small_scene_and_exit_zero() {
     // Every engine finds the reverse Brazil nut effect (heavier B at the bottom) here.
     for r in runs {
         assert_eq!(r["verdict"]["kind"], "b_at_bottom", "{r:#}");
+    }
+    // Every single run passes its drift tests. The matched ensemble's mean may still
+    // drift (its 16 replicas resolve a residual transient no single run can): the report
+    // says so in a note and the protocol check, not the flag, decides (c["stationary"]).
+    for r in &runs[..3] {
         assert_eq!(r["stationary"], true, "{r:#}");
+    }
+    if runs[3]["stationary"] != true {
+        let md = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+        assert!(
+            md.contains("replicas still drifts within the window"),
+            "{md}"
+        );
     }
     assert_eq!(runs[3]["replicas"], 16);
     // The verdict: edmd-matched vs lammps, vs liggghts, lammps vs liggghts; the steady

@@ -1769,6 +1769,11 @@ impl<
     }
     fn run_events(&mut self, n: u64) -> Result<(), EngineError> {
         for _ in 0..n {
+            // Without samples or an end (run_until has both), a bed wholly asleep has
+            // nothing left to happen: every event is at NEVER.
+            if self.q.min().1 == NEVER {
+                break;
+            }
             self.step()?;
             self.tick()?;
         }

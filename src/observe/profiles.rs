@@ -309,15 +309,26 @@ impl Observer {
         }
         if two && sums[0][4] > 0.0 && sums[1][4] > 0.0 {
             let (za, zb) = (sums[0][0] / sums[0][4], sums[1][0] / sums[1][4]);
-            self.ratio_series.push(zb / za);
-            let (mut ab, mut aa, mut bb) = (0.0, 0.0, 0.0);
-            for (_, [a, b]) in self.coarse.iter() {
-                ab += a * b;
-                aa += a * a;
-                bb += b * b;
-            }
-            self.delta_series.push(1.0 - ab / (aa * bb).sqrt());
+            self.push_pair_series(za, zb);
         }
+        self.end_frame(f);
+        Ok(())
+    }
+
+    /// Z_B/Z_A and δ of the frame just binned (δ from the coarse bins, paper Eq. 1).
+    fn push_pair_series(&mut self, za: f64, zb: f64) {
+        self.ratio_series.push(zb / za);
+        let (mut ab, mut aa, mut bb) = (0.0, 0.0, 0.0);
+        for (_, [a, b]) in self.coarse.iter() {
+            ab += a * b;
+            aa += a * a;
+            bb += b * b;
+        }
+        self.delta_series.push(1.0 - ab / (aa * bb).sqrt());
+    }
+
+    /// g(r) on its schedule and the frame count and times, after every frame.
+    fn end_frame(&mut self, f: &Frame) {
         if self.frames % self.gr_every == 0 {
             self.gr.add_frame(f, &self.binning);
         }
@@ -326,7 +337,6 @@ impl Observer {
         }
         self.t_last = f.t;
         self.frames += 1;
-        Ok(())
     }
 
     /// The accumulation as it was before the speed-ups (issue 19), kept as the
@@ -389,24 +399,9 @@ impl Observer {
             }
         }
         if ns >= 2 && cnt[0] > 0 && cnt[1] > 0 {
-            let (za, zb) = (zsum[0] / cnt[0] as f64, zsum[1] / cnt[1] as f64);
-            self.ratio_series.push(zb / za);
-            let (mut ab, mut aa, mut bb) = (0.0, 0.0, 0.0);
-            for (_, [a, b]) in self.coarse.iter() {
-                ab += a * b;
-                aa += a * a;
-                bb += b * b;
-            }
-            self.delta_series.push(1.0 - ab / (aa * bb).sqrt());
+            self.push_pair_series(zsum[0] / cnt[0] as f64, zsum[1] / cnt[1] as f64);
         }
-        if self.frames % self.gr_every == 0 {
-            self.gr.add_frame(f, &self.binning);
-        }
-        if self.frames == 0 {
-            self.t_first = f.t;
-        }
-        self.t_last = f.t;
-        self.frames += 1;
+        self.end_frame(f);
         Ok(())
     }
 

@@ -142,29 +142,36 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5706);
         let (mi, mj, ti, tj, a) = (1.0, 2.5, 1.0, 0.6, 0.7);
         let n = 400_000;
-        let mut acc = 0.0;
-        for _ in 0..n {
-            let mut v = |t: f64, m: f64| {
-                let s = (t / m).sqrt();
-                // Box–Muller: two independent standard normals.
-                let (u1, u2): (f64, f64) = (rng.gen_range(1e-300..1.0), rng.gen_range(0.0..1.0));
-                let r = (-2.0 * u1.ln()).sqrt();
-                let th = std::f64::consts::TAU * u2;
-                [s * r * th.cos(), s * r * th.sin()]
-            };
-            let (vi, vj) = (v(ti, mi), v(tj, mj));
-            let th: f64 = rng.gen_range(0.0..std::f64::consts::TAU);
-            let nn = [th.cos(), th.sin()];
-            let g = (vi[0] - vj[0]) * nn[0] + (vi[1] - vj[1]) * nn[1];
-            if g <= 0.0 {
-                continue;
+        // Σ g·ΔE_i over Maxwellian pairs (i at T_i, j at T_j) that approach along a
+        // random normal, per pair and per T_i: the Monte Carlo cooling rate of i by j.
+        let mut monte_carlo = |ti: f64, tj: f64, a: f64| {
+            let mut acc = 0.0;
+            for _ in 0..n {
+                let mut v = |t: f64, m: f64| {
+                    let s = (t / m).sqrt();
+                    // Box–Muller: two independent standard normals.
+                    let (u1, u2): (f64, f64) =
+                        (rng.gen_range(1e-300..1.0), rng.gen_range(0.0..1.0));
+                    let r = (-2.0 * u1.ln()).sqrt();
+                    let th = std::f64::consts::TAU * u2;
+                    [s * r * th.cos(), s * r * th.sin()]
+                };
+                let (vi, vj) = (v(ti, mi), v(tj, mj));
+                let th: f64 = rng.gen_range(0.0..std::f64::consts::TAU);
+                let nn = [th.cos(), th.sin()];
+                let g = (vi[0] - vj[0]) * nn[0] + (vi[1] - vj[1]) * nn[1];
+                if g <= 0.0 {
+                    continue;
+                }
+                let k = mj / (mi + mj) * (1.0 + a) * g;
+                let vi2 = [vi[0] - k * nn[0], vi[1] - k * nn[1]];
+                let de =
+                    0.5 * mi * (vi2[0].powi(2) + vi2[1].powi(2) - vi[0].powi(2) - vi[1].powi(2));
+                acc += g * de;
             }
-            let k = mj / (mi + mj) * (1.0 + a) * g;
-            let vi2 = [vi[0] - k * nn[0], vi[1] - k * nn[1]];
-            let de = 0.5 * mi * (vi2[0].powi(2) + vi2[1].powi(2) - vi[0].powi(2) - vi[1].powi(2));
-            acc += g * de;
-        }
-        let mc = -acc / n as f64 / ti;
+            -acc / n as f64 / ti
+        };
+        let mc = monte_carlo(ti, tj, a);
         // Only the j term, with the common factor fixed by one exact evaluation: the
         // ratio of the MC to the formula must not depend on the parameters, so compare
         // two parameter sets.
@@ -173,30 +180,8 @@ mod tests {
             let al = vec![vec![a, a], vec![a, a]];
             cooling_rate(&s, &[ti, tj], &al, 0)
         };
-        let mut acc2 = 0.0;
         let (ti2, tj2, a2) = (1.0, 3.0, 0.9);
-        for _ in 0..n {
-            let mut v = |t: f64, m: f64| {
-                let s = (t / m).sqrt();
-                // Box–Muller: two independent standard normals.
-                let (u1, u2): (f64, f64) = (rng.gen_range(1e-300..1.0), rng.gen_range(0.0..1.0));
-                let r = (-2.0 * u1.ln()).sqrt();
-                let th = std::f64::consts::TAU * u2;
-                [s * r * th.cos(), s * r * th.sin()]
-            };
-            let (vi, vj) = (v(ti2, mi), v(tj2, mj));
-            let th: f64 = rng.gen_range(0.0..std::f64::consts::TAU);
-            let nn = [th.cos(), th.sin()];
-            let g = (vi[0] - vj[0]) * nn[0] + (vi[1] - vj[1]) * nn[1];
-            if g <= 0.0 {
-                continue;
-            }
-            let k = mj / (mi + mj) * (1.0 + a2) * g;
-            let vi2 = [vi[0] - k * nn[0], vi[1] - k * nn[1]];
-            let de = 0.5 * mi * (vi2[0].powi(2) + vi2[1].powi(2) - vi[0].powi(2) - vi[1].powi(2));
-            acc2 += g * de;
-        }
-        let mc2 = -acc2 / n as f64 / ti2;
+        let mc2 = monte_carlo(ti2, tj2, a2);
         let (r1, r2) = (mc / theory(ti, tj, a), mc2 / theory(ti2, tj2, a2));
         // The common factor in 2D: ⟨(g·n̂)³⟩⁺ = √(2/π) s³ for a Gaussian g of variance s²
         // per component. MC noise of 4·10⁵ samples: ~1 % (measured 0.7 % and 1.0 % in a
