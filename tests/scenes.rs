@@ -439,6 +439,10 @@ fn set_overrides_by_dotted_path() {
     assert_eq!(s.top, Top::Open);
     assert_ne!(s.hash, s0.hash, "overrides change the scene hash");
     assert_eq!(s0.hash, load_with(&[]).hash, "the hash is stable");
+    // Pinned: cached runs (sweeps, reproduce, compare) are found by this hash, so a change
+    // of the scene format that keeps fig1b's physics must not change it. Absent optional
+    // keys are not hashed; update this value only when fig1b.toml itself changes.
+    assert_eq!(s0.hash, "fcd15bee6b83fa5c", "fig1b's scene hash moved");
     // A missing table is created; the last override of a key wins.
     let s = load_with(&[
         "box.top=wall",

@@ -422,6 +422,18 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
     h
 }
 
+/// Removes every `null` member of every object, recursively (the hash's canonical form).
+fn drop_nulls(v: &mut serde_json::Value) {
+    match v {
+        serde_json::Value::Object(m) => {
+            m.retain(|_, x| !x.is_null());
+            m.values_mut().for_each(drop_nulls);
+        }
+        serde_json::Value::Array(a) => a.iter_mut().for_each(drop_nulls),
+        _ => {}
+    }
+}
+
 fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
     let bad = |key: &str, msg: String| SceneError::Key {
         file: file.to_string(),
@@ -911,7 +923,11 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
     // cached run stays valid when only the comparison settings change.
     let mut hashed = raw.clone();
     hashed.compare = None;
-    let canon = serde_json::to_string(&hashed).expect("raw scene serialises");
+    // Absent optional keys are dropped before hashing, so adding a new optional key to
+    // the format does not re-key every cached run whose scene does not use it.
+    let mut value = serde_json::to_value(&hashed).expect("raw scene serialises");
+    drop_nulls(&mut value);
+    let canon = serde_json::to_string(&value).expect("raw scene serialises");
     let hash = format!("{:016x}", fnv1a(canon.as_bytes()));
     let scene = Scene {
         name: raw.name.clone().unwrap_or_else(|| "scene".into()),
