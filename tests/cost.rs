@@ -230,3 +230,34 @@ fn dem_distance_from_the_edmd_falls_with_stiffness() {
         .iter()
         .any(|x| x["method"] == "lammps" && x["quantity"] == "Z_A"));
 }
+
+/// Issue 19: one headline, printed identically wherever it appears. The checked-in study's
+/// ratios, formatted by the one formatter, must be the text of `cost.md`, of `compare`'s
+/// report of fig1b and of `reference/benchmarks.md`; a page left behind after the study
+/// changed fails here.
+#[test]
+fn the_cost_headline_reads_the_same_on_every_page() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let study: nutcracker::cost::CostStudy = serde_json::from_str(
+        &std::fs::read_to_string(root.join("reference/cost/fig1b/cost.json")).unwrap(),
+    )
+    .unwrap();
+    assert!(study.headline.len() >= 2, "one headline per DEM engine");
+    let pages = [
+        "reference/cost/fig1b/cost.md",
+        "reference/fig1b/compare/report.md",
+        "reference/benchmarks.md",
+    ];
+    for h in &study.headline {
+        let text = nutcracker::cost::headline::ratio_text(h.ratio, h.ratio_err);
+        assert!(h.line.contains(&text), "{}: line {:?}", h.engine, h.line);
+        for p in pages {
+            let page = std::fs::read_to_string(root.join(p)).unwrap();
+            assert!(
+                page.contains(&text),
+                "{p} does not print {}'s headline {text}",
+                h.engine
+            );
+        }
+    }
+}

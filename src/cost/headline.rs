@@ -460,13 +460,22 @@ pub fn refresh(c: &mut CostStudy) {
 /// One line that says what the headline is.
 pub const DEFINITION: &str = "DEM over EDMD CPU seconds to reach the same total error ε on Z_B/Z_A (statistical ⊕ soft-contact bias), ε = the EDMD reference's own error; the DEM at the softest kn whose bias bound (|slope| + 2σ of the fit against sqrt(kn_base/kn)) is ≤ ε/√2; both statistical constants measured alike; error from the constants' and the slope's errors";
 
+/// The ratio and its error as every page prints them (three significant digits), so the
+/// headline reads the same in `cost.md`, `compare`'s report and `reference/benchmarks.md`.
+pub fn ratio_text(ratio: f64, err: f64) -> String {
+    format!(
+        "{}× ± {}×",
+        super::report::secs(ratio),
+        super::report::secs(err)
+    )
+}
+
 /// The headline's one-line summary, for `compare`'s report and the cost report.
 pub fn line(h: &Headline, species: &[String]) -> String {
     format!(
-        "{}: {:.0}× ± {:.0}× the EDMD's CPU time for the same total error ε = {:.2e} on {} (statistical ⊕ soft-contact bias; DEM at kn = {:.2e}, t_c/{}, bias bound {:.1e}; DEM {:.3e} CPU s, EDMD {:.3e} CPU s)",
+        "{}: {} the EDMD's CPU time for the same total error ε = {:.2e} on {} (statistical ⊕ soft-contact bias; DEM at kn = {:.2e}, t_c/{}, bias bound {:.1e}; DEM {:.3e} CPU s, EDMD {:.3e} CPU s)",
         h.engine,
-        h.ratio,
-        h.ratio_err,
+        ratio_text(h.ratio, h.ratio_err),
         h.accuracy,
         ratio_name(species),
         h.kn,
@@ -535,6 +544,6 @@ mod tests {
             h.ratio_err > 0.1 * h.ratio && h.ratio_err < h.ratio,
             "{h:?}"
         );
-        assert!(h.line.contains(&format!("{:.0}×", h.ratio)));
+        assert!(h.line.contains(&ratio_text(h.ratio, h.ratio_err)));
     }
 }

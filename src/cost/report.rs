@@ -19,7 +19,7 @@ fn f(x: Option<f64>, d: usize) -> String {
 /// CPU seconds and time units in one format down a column: three significant digits,
 /// and from 100 on whole numbers grouped by thousands ("7 970 s", "412 000 s"), never
 /// "4.12e5" beside "7971".
-fn secs(x: f64) -> String {
+pub(crate) fn secs(x: f64) -> String {
     if !x.is_finite() || x.abs() < 100.0 {
         return g(x);
     }
@@ -193,7 +193,7 @@ fn sections(c: &CostStudy) -> Vec<Section> {
             secs(h.dem_sampling),
             secs(h.dem_cpu),
             secs(h.edmd_cpu),
-            format!("{} ± {}×", secs(h.ratio), secs(h.ratio_err)),
+            super::headline::ratio_text(h.ratio, h.ratio_err),
             format!("{:.0}×", h.per_time_unit_ratio),
         ]);
     }
@@ -203,7 +203,7 @@ fn sections(c: &CostStudy) -> Vec<Section> {
             n.push_str(&format!(" {}: {}.", h.engine, h.how));
         }
         n.push_str(&format!(" Reproduce: `{}`, then `nutcracker report DIR` (recomputes this table from DIR/cost.json).", h.command));
-        n.push_str(" DEM cost is one process on one MPI rank; on more cores, replicas run side by side at the same CPU seconds per time unit, while a second MPI rank of fig1b's deck cost 49× the CPU seconds of one on the shared, loaded 2-core machine (`scripts/dem-ranks`, reference/benchmarks.md).");
+        n.push_str(" DEM cost is one process on one MPI rank; on more cores, replicas run side by side at the same CPU seconds per time unit, while a second MPI rank does not pay: on a quiet 2-core machine fig1b's deck ran 10 units in 8.03 s wall on 1 rank and 8.77 s on 2, and two 1-rank replicas side by side 20 units in 9.36 s (`scripts/dem-ranks`, reference/benchmarks.md).");
         n
     });
     out.push(Section {
