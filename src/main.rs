@@ -103,89 +103,14 @@ Examples:
   nutcracker run reference/scenes/fig1b.toml --out runs/fig1b
   nutcracker run reference/scenes/fig1b.toml --set species.B.restitution=0.6 --replicas 8 --out runs/b06
   nutcracker run reference/scenes/fig1b.toml --engine lammps --mpi 4 --out runs/lmp")]
-    Run {
-        /// Scene file (TOML), e.g. reference/scenes/fig1b.toml
-        scene: PathBuf,
-        /// Output directory (created if needed)
-        #[arg(long, short, value_name = "DIR")]
-        out: PathBuf,
-        /// Override a scene key by its dotted path, e.g. --set species.B.restitution=0.6
-        /// (repeatable; applied in order)
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        sets: Vec<String>,
-        /// Engine that runs the scene
-        #[arg(long, value_enum, default_value_t = EngineArg::Edmd)]
-        engine: EngineArg,
-        /// Write every EVERY-th sample to OUT/dump.lammpstrj (LAMMPS dump format, for
-        /// OVITO); 0 = no dump
-        #[arg(long, value_name = "EVERY", default_value_t = 0)]
-        dump: usize,
-        /// Check all invariants every N events and fail on a violation; 0 = never
-        #[arg(long, value_name = "N", default_value_t = 0)]
-        check: u64,
-        /// Event queue of the EDMD
-        #[arg(long, value_enum, default_value_t = QueueArg::Tree)]
-        queue: QueueArg,
-        /// Generate a DEM deck even if it cannot resolve the floor or the contacts
-        #[arg(long)]
-        force: bool,
-        /// No progress bar, no summary on stdout
-        #[arg(long, short)]
-        quiet: bool,
-        /// Kill a DEM engine that runs longer than this many seconds
-        #[arg(long, value_name = "SECONDS", default_value_t = 6.0 * 3600.0, value_parser = seconds)]
-        timeout: f64,
-        /// Run LAMMPS on N MPI ranks (`mpirun -np N lmp`)
-        #[arg(long, value_name = "N", default_value_t = 1)]
-        mpi: u32,
-        /// Run K independent replicas (seeds init.seed, init.seed + 1, …) into
-        /// OUT/replicas/rNN and write their ensemble to OUT: errors from the spread of
-        /// the replicas (Student t, K − 1 degrees of freedom)
-        #[arg(long, value_name = "K", default_value_t = 1)]
-        replicas: usize,
-        /// Replicas run at once; 0 = one per core, divided by --mpi
-        #[arg(long, value_name = "N", default_value_t = 0)]
-        jobs: usize,
-    },
+    Run(RunArgs),
     /// Measure the comparison's false-alarm rate and its power: run `compare` over many
     /// seeds, as it is and with errors injected into the DEM runs (restitution, mass of
     /// the second species, floor amplitude); writes calibration.json, power.csv, power.svg.
     #[command(after_help = "\
 Example:
   nutcracker calibrate reference/scenes/calib-small.toml --seeds 20 --out calib")]
-    Calibrate {
-        /// Scene file with a [compare] section naming a DEM engine
-        scene: PathBuf,
-        /// Output directory (trials under OUT/trials, reused when complete)
-        #[arg(long, short, value_name = "DIR")]
-        out: PathBuf,
-        /// Seeds per setting
-        #[arg(long, default_value_t = 20)]
-        seeds: usize,
-        /// Seeds for one setting, ID=N (repeatable), e.g. --seeds-for none=40
-        #[arg(long = "seeds-for", value_name = "ID=N")]
-        seeds_for: Vec<String>,
-        /// Index of the first seed (init.seed = 1 + 1000 (K + k)): a later calibration
-        /// adds seeds that an earlier one did not run
-        #[arg(long = "first-seed", value_name = "K", default_value_t = 0)]
-        first_seed: u64,
-        /// Evaluate only the trials under OUT whose runs are all on disk (run nothing):
-        /// re-judge earlier runs, or merge the trials of several calibrations
-        #[arg(long)]
-        existing: bool,
-        /// Comma-separated setting ids (none, restitution-0.02, mass_B-0.1, …); default all
-        #[arg(long, value_delimiter = ',', value_name = "IDS")]
-        only: Vec<String>,
-        /// Comparisons at once; 0 = one per core
-        #[arg(long, value_name = "N", default_value_t = 0)]
-        jobs: usize,
-        /// Kill a DEM engine that runs longer than this many seconds
-        #[arg(long, value_name = "SECONDS", default_value_t = 3600.0, value_parser = seconds)]
-        timeout: f64,
-        /// No progress lines
-        #[arg(long, short)]
-        quiet: bool,
-    },
+    Calibrate(CalibrateArgs),
     /// Benchmark the event loop (collisions/s, bytes per disk) and write a CSV.
     #[command(after_help = "\
 Example:
@@ -214,40 +139,7 @@ and each engine's run under OUT/runs/.
 Examples:
   nutcracker compare reference/scenes/fig1b.toml --out cmp/fig1b
   nutcracker compare reference/scenes/fig1b.toml --engines edmd,lammps --tolerance 4 --out cmp/lmp")]
-    Compare {
-        /// Scene file (TOML), usually with a [compare] section
-        scene: PathBuf,
-        /// Override a scene key by its dotted path (repeatable; applied in order)
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        sets: Vec<String>,
-        /// Comma-separated engines (default: the scene's compare.engines, else all three)
-        #[arg(long, value_enum, value_delimiter = ',')]
-        engines: Option<Vec<EngineArg>>,
-        /// Output directory (created if needed)
-        #[arg(long, short, value_name = "DIR")]
-        out: PathBuf,
-        /// Rerun engines even when a complete run of the same scene hash exists in OUT
-        #[arg(long)]
-        fresh: bool,
-        /// Discrepancy threshold in standard errors (default: compare.tolerance, else 3)
-        #[arg(long, value_name = "SIGMAS")]
-        tolerance: Option<f64>,
-        /// Runs at once (default: the number of cores)
-        #[arg(long, value_name = "N")]
-        jobs: Option<usize>,
-        /// Print comparison.json on stdout
-        #[arg(long)]
-        json: bool,
-        /// Generate DEM decks even if they cannot resolve the floor or the contacts
-        #[arg(long)]
-        force: bool,
-        /// Kill a DEM engine that runs longer than this many seconds
-        #[arg(long, value_name = "SECONDS", default_value_t = 6.0 * 3600.0, value_parser = seconds)]
-        timeout: f64,
-        /// No progress, no summary on stdout
-        #[arg(long, short)]
-        quiet: bool,
-    },
+    Compare(CompareArgs),
     /// What accuracy costs in time: EDMD errors vs sampling, DEM distance vs kn and dt,
     /// the frontier, a recommended (kn, dt) and the speed headline; writes OUT/cost.html.
     #[command(after_help = "\
@@ -399,6 +291,123 @@ Examples:
         #[arg(long, short)]
         out: Option<PathBuf>,
     },
+}
+
+#[derive(clap::Args)]
+struct RunArgs {
+    /// Scene file (TOML), e.g. reference/scenes/fig1b.toml
+    scene: PathBuf,
+    /// Output directory (created if needed)
+    #[arg(long, short, value_name = "DIR")]
+    out: PathBuf,
+    /// Override a scene key by its dotted path, e.g. --set species.B.restitution=0.6
+    /// (repeatable; applied in order)
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+    /// Engine that runs the scene
+    #[arg(long, value_enum, default_value_t = EngineArg::Edmd)]
+    engine: EngineArg,
+    /// Write every EVERY-th sample to OUT/dump.lammpstrj (LAMMPS dump format, for
+    /// OVITO); 0 = no dump
+    #[arg(long, value_name = "EVERY", default_value_t = 0)]
+    dump: usize,
+    /// Check all invariants every N events and fail on a violation; 0 = never
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    check: u64,
+    /// Event queue of the EDMD
+    #[arg(long, value_enum, default_value_t = QueueArg::Tree)]
+    queue: QueueArg,
+    /// Generate a DEM deck even if it cannot resolve the floor or the contacts
+    #[arg(long)]
+    force: bool,
+    /// No progress bar, no summary on stdout
+    #[arg(long, short)]
+    quiet: bool,
+    /// Kill a DEM engine that runs longer than this many seconds
+    #[arg(long, value_name = "SECONDS", default_value_t = 6.0 * 3600.0, value_parser = seconds)]
+    timeout: f64,
+    /// Run LAMMPS on N MPI ranks (`mpirun -np N lmp`)
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    mpi: u32,
+    /// Run K independent replicas (seeds init.seed, init.seed + 1, …) into
+    /// OUT/replicas/rNN and write their ensemble to OUT: errors from the spread of
+    /// the replicas (Student t, K − 1 degrees of freedom)
+    #[arg(long, value_name = "K", default_value_t = 1)]
+    replicas: usize,
+    /// Replicas run at once; 0 = one per core, divided by --mpi
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    jobs: usize,
+}
+
+#[derive(clap::Args)]
+struct CalibrateArgs {
+    /// Scene file with a [compare] section naming a DEM engine
+    scene: PathBuf,
+    /// Output directory (trials under OUT/trials, reused when complete)
+    #[arg(long, short, value_name = "DIR")]
+    out: PathBuf,
+    /// Seeds per setting
+    #[arg(long, default_value_t = 20)]
+    seeds: usize,
+    /// Seeds for one setting, ID=N (repeatable), e.g. --seeds-for none=40
+    #[arg(long = "seeds-for", value_name = "ID=N")]
+    seeds_for: Vec<String>,
+    /// Index of the first seed (init.seed = 1 + 1000 (K + k)): a later calibration
+    /// adds seeds that an earlier one did not run
+    #[arg(long = "first-seed", value_name = "K", default_value_t = 0)]
+    first_seed: u64,
+    /// Evaluate only the trials under OUT whose runs are all on disk (run nothing):
+    /// re-judge earlier runs, or merge the trials of several calibrations
+    #[arg(long)]
+    existing: bool,
+    /// Comma-separated setting ids (none, restitution-0.02, mass_B-0.1, …); default all
+    #[arg(long, value_delimiter = ',', value_name = "IDS")]
+    only: Vec<String>,
+    /// Comparisons at once; 0 = one per core
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    jobs: usize,
+    /// Kill a DEM engine that runs longer than this many seconds
+    #[arg(long, value_name = "SECONDS", default_value_t = 3600.0, value_parser = seconds)]
+    timeout: f64,
+    /// No progress lines
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+#[derive(clap::Args)]
+struct CompareArgs {
+    /// Scene file (TOML), usually with a [compare] section
+    scene: PathBuf,
+    /// Override a scene key by its dotted path (repeatable; applied in order)
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+    /// Comma-separated engines (default: the scene's compare.engines, else all three)
+    #[arg(long, value_enum, value_delimiter = ',')]
+    engines: Option<Vec<EngineArg>>,
+    /// Output directory (created if needed)
+    #[arg(long, short, value_name = "DIR")]
+    out: PathBuf,
+    /// Rerun engines even when a complete run of the same scene hash exists in OUT
+    #[arg(long)]
+    fresh: bool,
+    /// Discrepancy threshold in standard errors (default: compare.tolerance, else 3)
+    #[arg(long, value_name = "SIGMAS")]
+    tolerance: Option<f64>,
+    /// Runs at once (default: the number of cores)
+    #[arg(long, value_name = "N")]
+    jobs: Option<usize>,
+    /// Print comparison.json on stdout
+    #[arg(long)]
+    json: bool,
+    /// Generate DEM decks even if they cannot resolve the floor or the contacts
+    #[arg(long)]
+    force: bool,
+    /// Kill a DEM engine that runs longer than this many seconds
+    #[arg(long, value_name = "SECONDS", default_value_t = 6.0 * 3600.0, value_parser = seconds)]
+    timeout: f64,
+    /// No progress, no summary on stdout
+    #[arg(long, short)]
+    quiet: bool,
 }
 
 #[derive(clap::Args)]
@@ -654,272 +663,21 @@ fn real_main(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Man { dir } => man(dir),
-        Cmd::Compare {
-            scene,
-            sets,
-            engines,
-            out,
-            fresh,
-            tolerance,
-            jobs,
-            json,
-            force,
-            timeout,
-            quiet,
-        } => {
-            use nutcracker::compare::harness;
-            check_out_dir("--out", &out)?;
-            let mut opts = harness::Options {
-                engines: engines.map(|v| v.iter().map(value_name).collect()),
-                tolerance,
-                fresh,
-                progress: !quiet && !json,
-                force,
-                timeout: duration(timeout),
-                ..Default::default()
-            };
-            if let Some(j) = jobs {
-                opts.jobs = j;
-            }
-            let (c, data) = harness::compare(&scene, &sets, &out, &opts)
-                .with_context(|| format!("comparing {}", scene.display()))?;
-            let text = std::fs::read_to_string(&scene).unwrap_or_default();
-            nutcracker::report::compare::write(&out, &c, &data, &text)?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&c)?);
-            } else if !quiet {
-                for e in &c.runs {
-                    let v = e.verdict.as_ref().map(|v| v.label.as_str()).unwrap_or("–");
-                    println!("{:<10} {:>8.1} s  {v}", e.label, e.wall_seconds);
-                }
-                println!("{}", c.headline);
-                for f in &c.stationarity_failures {
-                    println!("NOT STATIONARY {f}");
-                }
-                for d in &c.discrepancies {
-                    println!("DISCREPANCY [{}] {}: {}", d.kind, d.pair, d.detail);
-                }
-                println!(
-                    "report: {} (also report.md, comparison.json, comparison-profiles.csv; runs in {})",
-                    out.join("report.html").display(),
-                    out.join("runs").display()
-                );
-            }
-            if !c.agree {
-                std::process::exit(1);
-            }
-            Ok(())
-        }
-        Cmd::Run {
-            scene,
-            out,
-            sets,
-            engine,
-            dump,
-            check,
-            queue,
-            force,
-            quiet,
-            timeout,
-            mpi,
-            replicas,
-            jobs,
-        } => {
-            let engine = value_name(&engine);
-            let which: Which = engine.parse().map_err(anyhow::Error::msg)?;
-            if replicas == 0 || replicas > 10_000 {
-                anyhow::bail!("--replicas {replicas}: must be between 1 and 10000");
-            }
-            if replicas > 1 && dump > 0 {
-                anyhow::bail!("--dump with --replicas: dump one replica at a time (run it alone with --set init.seed=S)");
-            }
-            which
-                .check_mpi_ranks(mpi)
-                .map_err(|m| anyhow::anyhow!("--mpi {mpi}: {m}"))?;
-            check_out_dir("--out", &out)?;
-            let queue: QueueKind = value_name(&queue).parse().map_err(anyhow::Error::msg)?;
-            let sc = Scene::load(&scene, &sets)?;
-            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-            // Memory (and dump size) estimated before anything is allocated.
-            sc.check_demand(
-                &nutcracker::scene::limits::Demand {
-                    dem: which != Which::Edmd,
-                    dump_every: dump,
-                    replicas,
-                    jobs: if jobs == 0 { cores } else { jobs },
-                },
-                force,
-            )?;
-            let opts = run::Options {
-                sim: SimOptions {
-                    queue,
-                    check_every: check,
-                    strict: check > 0,
-                    cell_slots: None,
-                },
-                dump_every: dump,
-                force,
-                progress: !quiet,
-                timeout: duration(timeout),
-                mpi_ranks: mpi.max(1),
-                ..Default::default()
-            };
-            let jobs = if jobs == 0 {
-                (cores / mpi.max(1) as usize).max(1)
-            } else {
-                jobs
-            };
-            let s = run::run_replicas_to_dir(&sc, which, &out, opts, replicas, jobs)
-                .with_context(|| format!("running {} with {engine}", scene.display()))?;
-            if !quiet {
-                print_summary(&s);
-                let dumped = if dump > 0 { ", dump.lammpstrj" } else { "" };
-                let reps = if replicas > 1 {
-                    "; replicas in replicas/"
-                } else {
-                    ""
-                };
-                println!(
-                    "  written to {}: summary.json, profiles.csv, gr.csv{dumped}{reps}",
-                    shown(&out)
-                );
-            }
-            Ok(())
-        }
-        Cmd::Calibrate {
-            scene,
-            out,
-            seeds,
-            seeds_for,
-            first_seed,
-            existing,
-            only,
-            jobs,
-            timeout,
-            quiet,
-        } => {
-            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-            let mut per = Vec::new();
-            for s in &seeds_for {
-                let (id, n) = s
-                    .split_once('=')
-                    .ok_or_else(|| anyhow::anyhow!("--seeds-for {s}: expected ID=N"))?;
-                let n: usize = n
-                    .parse()
-                    .map_err(|e| anyhow::anyhow!("--seeds-for {s}: {e}"))?;
-                per.push((id.to_string(), n));
-            }
-            let opts = nutcracker::calibrate::Options {
-                seeds,
-                seeds_for: per,
-                first_seed,
-                existing,
-                only,
-                jobs: if jobs == 0 { cores } else { jobs },
-                progress: !quiet,
-                timeout: duration(timeout),
-            };
-            check_out_dir("--out", &out)?;
-            let c = nutcracker::calibrate::run(&scene, &out, &opts)
-                .with_context(|| format!("calibrating {}", scene.display()))?;
-            if let Some(p) = c
-                .power
-                .iter()
-                .find(|p| p.injected == "none" && p.quantity == "report")
-            {
-                println!(
-                    "false alarms at zero injection: {} of {} seeds ({:.0} %; nominal {:.1} %)",
-                    p.detections,
-                    p.seeds,
-                    100.0 * p.detection_rate,
-                    100.0 * c.nominal_false_alarm_rate
-                );
-            }
-            for p in c
-                .power
-                .iter()
-                .filter(|p| p.quantity == "report" && p.injected != "none")
-            {
-                println!(
-                    "{} {}: detected on {} of {} seeds ({:.0} %)",
-                    p.injected,
-                    p.size,
-                    p.detections,
-                    p.seeds,
-                    100.0 * p.detection_rate
-                );
-            }
-            println!(
-                "written to {}: calibration.json, power.csv, power.svg; trials in trials/",
-                out.display()
-            );
-            Ok(())
-        }
+        Cmd::Compare(a) => compare_cmd(a),
+        Cmd::Run(a) => run_cmd(a),
+        Cmd::Calibrate(a) => calibrate_cmd(a),
         Cmd::Bench {
             out,
             max_n,
             reps,
             only,
-        } => {
-            let fig = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("reference/scenes/fig1b.toml");
-            let fig = if fig.exists() {
-                fig
-            } else {
-                PathBuf::from("reference/scenes/fig1b.toml")
-            };
-            if reps == 0 {
-                anyhow::bail!("--reps 0: must be at least 1 (the median of no runs is undefined)");
-            }
-            let sc = Scene::load(&fig, &[])?;
-            let pts = nutcracker::bench::run(&sc, max_n, reps, only.as_deref(), &out)?;
-            println!("{}", nutcracker::bench::machine());
-            println!("written: {}", out.display());
-            for p in pts {
-                println!(
-                    "{:24} N={:8} {:5?} {:10.3e} coll/s {:10.3e} events/s {:6.1} B/disk computed, {:8.1} B/disk peak RSS measured",
-                    p.case, p.n, p.queue, p.collisions_per_s, p.events_per_s, p.bytes_per_disk, p.peak_rss_per_disk
-                );
-            }
-            Ok(())
-        }
+        } => bench_cmd(out, max_n, reps, only),
         Cmd::Soak {
             scene,
             collisions,
             check_every,
             json,
-        } => {
-            let path = scene.unwrap_or_else(|| {
-                let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-                    .join("reference/scenes/stress-collapse.toml");
-                if p.exists() {
-                    p
-                } else {
-                    PathBuf::from("reference/scenes/stress-collapse.toml")
-                }
-            });
-            let sc = Scene::load(&path, &[])?;
-            let opts = nutcracker::soak::SoakOptions {
-                collisions,
-                check_every,
-            };
-            let mut last = std::time::Instant::now();
-            let r = nutcracker::soak::run(&sc, &opts, &mut |r| {
-                if last.elapsed().as_secs() >= 30 {
-                    last = std::time::Instant::now();
-                    eprintln!(
-                        "soak: {:.3e} collisions, t = {:.1}, max overlap {:.2e}, {:.0} s",
-                        r.collisions as f64, r.simulated_time, r.max_overlap, r.wall_seconds
-                    );
-                }
-            })?;
-            let text = serde_json::to_string_pretty(&r)?;
-            println!("{text}");
-            if let Some(j) = json {
-                nutcracker::observe::atomic_write(&j, format!("{text}\n").as_bytes())?;
-                eprintln!("written: {}", j.display());
-            }
-            Ok(())
-        }
+        } => soak_cmd(scene, collisions, check_every, json),
         Cmd::Gen {
             engine,
             scene,
@@ -1012,6 +770,280 @@ fn real_main(cli: Cli) -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// `nutcracker compare`: the engines on one scene, the report, exit 1 on a discrepancy.
+fn compare_cmd(a: CompareArgs) -> Result<()> {
+    let CompareArgs {
+        scene,
+        sets,
+        engines,
+        out,
+        fresh,
+        tolerance,
+        jobs,
+        json,
+        force,
+        timeout,
+        quiet,
+    } = a;
+    use nutcracker::compare::harness;
+    check_out_dir("--out", &out)?;
+    let mut opts = harness::Options {
+        engines: engines.map(|v| v.iter().map(value_name).collect()),
+        tolerance,
+        fresh,
+        progress: !quiet && !json,
+        force,
+        timeout: duration(timeout),
+        ..Default::default()
+    };
+    if let Some(j) = jobs {
+        opts.jobs = j;
+    }
+    let (c, data) = harness::compare(&scene, &sets, &out, &opts)
+        .with_context(|| format!("comparing {}", scene.display()))?;
+    let text = std::fs::read_to_string(&scene).unwrap_or_default();
+    nutcracker::report::compare::write(&out, &c, &data, &text)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&c)?);
+    } else if !quiet {
+        for e in &c.runs {
+            let v = e.verdict.as_ref().map(|v| v.label.as_str()).unwrap_or("–");
+            println!("{:<10} {:>8.1} s  {v}", e.label, e.wall_seconds);
+        }
+        println!("{}", c.headline);
+        for f in &c.stationarity_failures {
+            println!("NOT STATIONARY {f}");
+        }
+        for d in &c.discrepancies {
+            println!("DISCREPANCY [{}] {}: {}", d.kind, d.pair, d.detail);
+        }
+        println!(
+            "report: {} (also report.md, comparison.json, comparison-profiles.csv; runs in {})",
+            out.join("report.html").display(),
+            out.join("runs").display()
+        );
+    }
+    if !c.agree {
+        std::process::exit(1);
+    }
+    Ok(())
+}
+
+/// `nutcracker run`: one scene, or its replicas, on one engine.
+fn run_cmd(a: RunArgs) -> Result<()> {
+    let RunArgs {
+        scene,
+        out,
+        sets,
+        engine,
+        dump,
+        check,
+        queue,
+        force,
+        quiet,
+        timeout,
+        mpi,
+        replicas,
+        jobs,
+    } = a;
+    let engine = value_name(&engine);
+    let which: Which = engine.parse().map_err(anyhow::Error::msg)?;
+    if replicas == 0 || replicas > 10_000 {
+        anyhow::bail!("--replicas {replicas}: must be between 1 and 10000");
+    }
+    if replicas > 1 && dump > 0 {
+        anyhow::bail!("--dump with --replicas: dump one replica at a time (run it alone with --set init.seed=S)");
+    }
+    which
+        .check_mpi_ranks(mpi)
+        .map_err(|m| anyhow::anyhow!("--mpi {mpi}: {m}"))?;
+    check_out_dir("--out", &out)?;
+    let queue: QueueKind = value_name(&queue).parse().map_err(anyhow::Error::msg)?;
+    let sc = Scene::load(&scene, &sets)?;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    // Memory (and dump size) estimated before anything is allocated.
+    sc.check_demand(
+        &nutcracker::scene::limits::Demand {
+            dem: which != Which::Edmd,
+            dump_every: dump,
+            replicas,
+            jobs: if jobs == 0 { cores } else { jobs },
+        },
+        force,
+    )?;
+    let opts = run::Options {
+        sim: SimOptions {
+            queue,
+            check_every: check,
+            strict: check > 0,
+            cell_slots: None,
+        },
+        dump_every: dump,
+        force,
+        progress: !quiet,
+        timeout: duration(timeout),
+        mpi_ranks: mpi.max(1),
+        ..Default::default()
+    };
+    let jobs = if jobs == 0 {
+        (cores / mpi.max(1) as usize).max(1)
+    } else {
+        jobs
+    };
+    let s = run::run_replicas_to_dir(&sc, which, &out, opts, replicas, jobs)
+        .with_context(|| format!("running {} with {engine}", scene.display()))?;
+    if !quiet {
+        print_summary(&s);
+        let dumped = if dump > 0 { ", dump.lammpstrj" } else { "" };
+        let reps = if replicas > 1 {
+            "; replicas in replicas/"
+        } else {
+            ""
+        };
+        println!(
+            "  written to {}: summary.json, profiles.csv, gr.csv{dumped}{reps}",
+            shown(&out)
+        );
+    }
+    Ok(())
+}
+
+/// `nutcracker calibrate`: false alarms and power over seeds.
+fn calibrate_cmd(a: CalibrateArgs) -> Result<()> {
+    let CalibrateArgs {
+        scene,
+        out,
+        seeds,
+        seeds_for,
+        first_seed,
+        existing,
+        only,
+        jobs,
+        timeout,
+        quiet,
+    } = a;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut per = Vec::new();
+    for s in &seeds_for {
+        let (id, n) = s
+            .split_once('=')
+            .ok_or_else(|| anyhow::anyhow!("--seeds-for {s}: expected ID=N"))?;
+        let n: usize = n
+            .parse()
+            .map_err(|e| anyhow::anyhow!("--seeds-for {s}: {e}"))?;
+        per.push((id.to_string(), n));
+    }
+    let opts = nutcracker::calibrate::Options {
+        seeds,
+        seeds_for: per,
+        first_seed,
+        existing,
+        only,
+        jobs: if jobs == 0 { cores } else { jobs },
+        progress: !quiet,
+        timeout: duration(timeout),
+    };
+    check_out_dir("--out", &out)?;
+    let c = nutcracker::calibrate::run(&scene, &out, &opts)
+        .with_context(|| format!("calibrating {}", scene.display()))?;
+    if let Some(p) = c
+        .power
+        .iter()
+        .find(|p| p.injected == "none" && p.quantity == "report")
+    {
+        println!(
+            "false alarms at zero injection: {} of {} seeds ({:.0} %; nominal {:.1} %)",
+            p.detections,
+            p.seeds,
+            100.0 * p.detection_rate,
+            100.0 * c.nominal_false_alarm_rate
+        );
+    }
+    for p in c
+        .power
+        .iter()
+        .filter(|p| p.quantity == "report" && p.injected != "none")
+    {
+        println!(
+            "{} {}: detected on {} of {} seeds ({:.0} %)",
+            p.injected,
+            p.size,
+            p.detections,
+            p.seeds,
+            100.0 * p.detection_rate
+        );
+    }
+    println!(
+        "written to {}: calibration.json, power.csv, power.svg; trials in trials/",
+        out.display()
+    );
+    Ok(())
+}
+
+/// `nutcracker bench`: the event loop's speed and memory, as a CSV.
+fn bench_cmd(out: PathBuf, max_n: usize, reps: usize, only: Option<String>) -> Result<()> {
+    let fig = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("reference/scenes/fig1b.toml");
+    let fig = if fig.exists() {
+        fig
+    } else {
+        PathBuf::from("reference/scenes/fig1b.toml")
+    };
+    if reps == 0 {
+        anyhow::bail!("--reps 0: must be at least 1 (the median of no runs is undefined)");
+    }
+    let sc = Scene::load(&fig, &[])?;
+    let pts = nutcracker::bench::run(&sc, max_n, reps, only.as_deref(), &out)?;
+    println!("{}", nutcracker::bench::machine());
+    println!("written: {}", out.display());
+    for p in pts {
+        println!(
+            "{:24} N={:8} {:5?} {:10.3e} coll/s {:10.3e} events/s {:6.1} B/disk computed, {:8.1} B/disk peak RSS measured",
+            p.case, p.n, p.queue, p.collisions_per_s, p.events_per_s, p.bytes_per_disk, p.peak_rss_per_disk
+        );
+    }
+    Ok(())
+}
+
+/// `nutcracker soak`: a long strict run, its report on stdout (and in a file).
+fn soak_cmd(
+    scene: Option<PathBuf>,
+    collisions: u64,
+    check_every: u64,
+    json: Option<PathBuf>,
+) -> Result<()> {
+    let path = scene.unwrap_or_else(|| {
+        let p =
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("reference/scenes/stress-collapse.toml");
+        if p.exists() {
+            p
+        } else {
+            PathBuf::from("reference/scenes/stress-collapse.toml")
+        }
+    });
+    let sc = Scene::load(&path, &[])?;
+    let opts = nutcracker::soak::SoakOptions {
+        collisions,
+        check_every,
+    };
+    let mut last = std::time::Instant::now();
+    let r = nutcracker::soak::run(&sc, &opts, &mut |r| {
+        if last.elapsed().as_secs() >= 30 {
+            last = std::time::Instant::now();
+            eprintln!(
+                "soak: {:.3e} collisions, t = {:.1}, max overlap {:.2e}, {:.0} s",
+                r.collisions as f64, r.simulated_time, r.max_overlap, r.wall_seconds
+            );
+        }
+    })?;
+    let text = serde_json::to_string_pretty(&r)?;
+    println!("{text}");
+    if let Some(j) = json {
+        nutcracker::observe::atomic_write(&j, format!("{text}\n").as_bytes())?;
+        eprintln!("written: {}", j.display());
+    }
+    Ok(())
 }
 
 /// The job settings; the binary defaults to `nutcracker` from the nodes' PATH when this

@@ -434,31 +434,41 @@ fn drop_nulls(v: &mut serde_json::Value) {
     }
 }
 
-fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
-    let bad = |key: &str, msg: String| SceneError::Key {
-        file: file.to_string(),
-        key: key.to_string(),
-        msg,
-    };
-    let pos = |key: &str, v: f64| -> Result<f64, SceneError> {
+/// Errors that name the scene file and a key, and the value checks the sections share.
+struct Keys<'a> {
+    file: &'a str,
+}
+
+impl Keys<'_> {
+    fn bad(&self, key: &str, msg: String) -> SceneError {
+        SceneError::Key {
+            file: self.file.to_string(),
+            key: key.to_string(),
+            msg,
+        }
+    }
+
+    fn pos(&self, key: &str, v: f64) -> Result<f64, SceneError> {
         if v.is_finite() && v > 0.0 {
             Ok(v)
         } else {
-            Err(bad(key, format!("must be a positive number, got {v}")))
+            Err(self.bad(key, format!("must be a positive number, got {v}")))
         }
-    };
-    let nonneg = |key: &str, v: f64| -> Result<f64, SceneError> {
+    }
+
+    fn nonneg(&self, key: &str, v: f64) -> Result<f64, SceneError> {
         if v.is_finite() && v >= 0.0 {
             Ok(v)
         } else {
-            Err(bad(key, format!("must be zero or positive, got {v}")))
+            Err(self.bad(key, format!("must be zero or positive, got {v}")))
         }
-    };
-    let rest = |key: &str, v: f64| -> Result<f64, SceneError> {
+    }
+
+    fn rest(&self, key: &str, v: f64) -> Result<f64, SceneError> {
         if !(v.is_finite() && v > 0.0 && v <= 1.0) {
-            Err(bad(key, format!("restitution must lie in (0, 1], got {v}")))
+            Err(self.bad(key, format!("restitution must lie in (0, 1], got {v}")))
         } else if v < limits::MIN_RESTITUTION {
-            Err(bad(
+            Err(self.bad(
                 key,
                 format!(
                     "restitution {} is below {:e}: the DEM decks cannot damp a contact that hard \
@@ -472,10 +482,13 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
         } else {
             Ok(v)
         }
-    };
+    }
+}
 
+fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
+    let ck = &Keys { file };
     if raw.version != 1 {
-        return Err(bad(
+        return Err(ck.bad(
             "version",
             format!(
                 "unsupported scene version {}; this nutcracker reads version 1",
@@ -483,11 +496,47 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
             ),
         ));
     }
-    let width = pos("box.width", raw.box_.width)?;
+    let (width, top) = read_box(ck, &raw)?;
+    let gravity = ck.nonneg("gravity", raw.gravity.unwrap_or(0.0))?;
+    let floor = read_floor(ck, &raw, top, gravity)?;
+    let species = read_species(ck, &raw)?;
+    let pr = read_pairs(ck, &raw, &species)?;
+    let (tc, rest_time) = read_collapse(ck, &raw, &floor, gravity, &species)?;
+    let init = read_init(ck, &raw)?;
+    let run = read_run(ck, &raw, &species)?;
+    let dem = read_dem(ck, &raw)?;
+    check_initial_region(ck, width, top, &floor, &species, &init)?;
+    let compare = validate_compare(raw.compare.as_ref(), ck)?;
+    let hash = scene_hash(&raw);
+    let scene = Scene {
+        name: raw.name.clone().unwrap_or_else(|| "scene".into()),
+        width,
+        top,
+        gravity,
+        floor,
+        species,
+        pair_restitution: pr,
+        tc,
+        rest_time,
+        init,
+        run,
+        dem,
+        compare,
+        hash,
+        raw,
+        sets: Vec::new(),
+    };
+    limits::check(&scene).map_err(|(key, msg)| ck.bad(&key, msg))?;
+    Ok(scene)
+}
+
+/// The `[box]` table: its width and top.
+fn read_box(ck: &Keys, raw: &RawScene) -> Result<(f64, Top), SceneError> {
+    let width = ck.pos("box.width", raw.box_.width)?;
     let top = match raw.box_.top.as_deref().unwrap_or("open") {
         "open" => {
             if raw.box_.height.is_some() {
-                return Err(bad(
+                return Err(ck.bad(
                     "box.height",
                     "an open top takes no height (set box.top = \"wall\" for a ceiling)".into(),
                 ));
@@ -495,40 +544,48 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
             Top::Open
         }
         "wall" => Top::Wall {
-            height: pos(
+            height: ck.pos(
                 "box.height",
-                raw.box_
-                    .height
-                    .ok_or_else(|| bad("box.height", "required when box.top = \"wall\"".into()))?,
+                raw.box_.height.ok_or_else(|| {
+                    ck.bad("box.height", "required when box.top = \"wall\"".into())
+                })?,
             )?,
         },
         "periodic" => Top::Periodic {
-            height: pos(
+            height: ck.pos(
                 "box.height",
                 raw.box_.height.ok_or_else(|| {
-                    bad("box.height", "required when box.top = \"periodic\"".into())
+                    ck.bad("box.height", "required when box.top = \"periodic\"".into())
                 })?,
             )?,
         },
         other => {
-            return Err(bad(
+            return Err(ck.bad(
                 "box.top",
                 format!("unknown top `{other}`; expected \"open\", \"wall\" or \"periodic\""),
             ))
         }
     };
-    let gravity = nonneg("gravity", raw.gravity.unwrap_or(0.0))?;
+    Ok((width, top))
+}
 
+/// The `[floor]` table, which a periodic box must not have (nor gravity).
+fn read_floor(
+    ck: &Keys,
+    raw: &RawScene,
+    top: Top,
+    gravity: f64,
+) -> Result<Option<Floor>, SceneError> {
     let floor = match (&raw.floor, top) {
         (Some(_), Top::Periodic { .. }) => {
-            return Err(bad(
+            return Err(ck.bad(
                 "floor",
                 "a periodic box (box.top = \"periodic\") has no floor".into(),
             ))
         }
         (None, Top::Periodic { .. }) => None,
         (None, _) => {
-            return Err(bad(
+            return Err(ck.bad(
                 "floor",
                 "missing: a box with a floor needs a [floor] table (or box.top = \"periodic\")"
                     .into(),
@@ -540,7 +597,7 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
                 "sine" => Waveform::Sine,
                 "biparabolic" | "bi-parabolic" => Waveform::Biparabolic,
                 other => {
-                    return Err(bad(
+                    return Err(ck.bad(
                         "floor.waveform",
                         format!(
                             "unknown waveform `{other}`; expected \"static\", \"sine\" or \"biparabolic\""
@@ -551,7 +608,7 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
             let (amplitude, omega) = if waveform == Waveform::Static {
                 if let Some(a) = f.amplitude {
                     if a != 0.0 {
-                        return Err(bad(
+                        return Err(ck.bad(
                             "floor.amplitude",
                             "a static floor has no amplitude (remove it or choose a waveform)"
                                 .into(),
@@ -561,48 +618,49 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
                 (
                     0.0,
                     f.omega
-                        .map(|w| pos("floor.omega", w))
+                        .map(|w| ck.pos("floor.omega", w))
                         .transpose()?
                         .unwrap_or(1.0),
                 )
             } else {
-                let a = f
-                    .amplitude
-                    .ok_or_else(|| bad("floor.amplitude", "required for a moving floor".into()))?;
+                let a = f.amplitude.ok_or_else(|| {
+                    ck.bad("floor.amplitude", "required for a moving floor".into())
+                })?;
                 if !(a.is_finite() && a >= 0.0) {
-                    return Err(bad(
+                    return Err(ck.bad(
                         "floor.amplitude",
                         format!("must be zero or positive, got {a}"),
                     ));
                 }
                 let w = f
                     .omega
-                    .ok_or_else(|| bad("floor.omega", "required for a moving floor".into()))?;
-                (a, pos("floor.omega", w)?)
+                    .ok_or_else(|| ck.bad("floor.omega", "required for a moving floor".into()))?;
+                (a, ck.pos("floor.omega", w)?)
             };
             Some(Floor {
                 waveform,
                 amplitude,
                 omega,
-                restitution: rest("floor.restitution", f.restitution.unwrap_or(1.0))?,
+                restitution: ck.rest("floor.restitution", f.restitution.unwrap_or(1.0))?,
             })
         }
     };
     if matches!(top, Top::Periodic { .. }) && gravity != 0.0 {
-        return Err(bad(
+        return Err(ck.bad(
             "gravity",
             "a periodic box (box.top = \"periodic\") cannot have gravity".into(),
         ));
     }
+    Ok(floor)
+}
 
+/// The `[[species]]` tables.
+fn read_species(ck: &Keys, raw: &RawScene) -> Result<Vec<Species>, SceneError> {
     if raw.species.is_empty() {
-        return Err(bad(
-            "species",
-            "at least one [[species]] is required".into(),
-        ));
+        return Err(ck.bad("species", "at least one [[species]] is required".into()));
     }
     if raw.species.len() > 8 {
-        return Err(bad("species", "at most 8 species are supported".into()));
+        return Err(ck.bad("species", "at most 8 species are supported".into()));
     }
     let mut species = Vec::new();
     for (i, s) in raw.species.iter().enumerate() {
@@ -612,19 +670,16 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
                 .chars()
                 .any(|c| !c.is_ascii_alphanumeric() && c != '_')
         {
-            return Err(bad(
+            return Err(ck.bad(
                 &k("name"),
                 format!("`{}` is not a valid name (letters, digits, _)", s.name),
             ));
         }
         if species.iter().any(|o: &Species| o.name == s.name) {
-            return Err(bad(
-                &k("name"),
-                format!("duplicate species name `{}`", s.name),
-            ));
+            return Err(ck.bad(&k("name"), format!("duplicate species name `{}`", s.name)));
         }
         if s.count <= 0 {
-            return Err(bad(
+            return Err(ck.bad(
                 &k("count"),
                 format!("must be a positive integer, got {}", s.count),
             ));
@@ -637,7 +692,7 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
             .sum::<i128>()
             + s.count as i128;
         if total > MAX_DISKS as i128 {
-            return Err(bad(
+            return Err(ck.bad(
                 &k("count"),
                 format!("{total} disks in all is more than the supported {MAX_DISKS}"),
             ));
@@ -645,12 +700,17 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
         species.push(Species {
             name: s.name.clone(),
             count: s.count as usize,
-            diameter: pos(&k("diameter"), s.diameter)?,
-            mass: pos(&k("mass"), s.mass)?,
-            restitution: rest(&k("restitution"), s.restitution)?,
+            diameter: ck.pos(&k("diameter"), s.diameter)?,
+            mass: ck.pos(&k("mass"), s.mass)?,
+            restitution: ck.rest(&k("restitution"), s.restitution)?,
         });
     }
-    check_species_sizes(&species, &bad)?;
+    check_species_sizes(&species, ck)?;
+    Ok(species)
+}
+
+/// Pair restitutions: the mean of the two species' unless a `[[pair]]` gives it.
+fn read_pairs(ck: &Keys, raw: &RawScene, species: &[Species]) -> Result<Vec<Vec<f64>>, SceneError> {
     let ns = species.len();
     let mut pr = vec![vec![0.0; ns]; ns];
     for i in 0..ns {
@@ -661,13 +721,13 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
     for (p, pair) in raw.pair.iter().enumerate() {
         let key = format!("pair[{p}].species");
         if pair.species.len() != 2 {
-            return Err(bad(&key, "must name exactly two species".into()));
+            return Err(ck.bad(&key, "must name exactly two species".into()));
         }
         let idx = |n: &str| {
             species
                 .iter()
                 .position(|s| s.name == n)
-                .ok_or_else(|| bad(&key, format!("no species named `{n}`")))
+                .ok_or_else(|| ck.bad(&key, format!("no species named `{n}`")))
         };
         let (a, b) = (idx(&pair.species[0])?, idx(&pair.species[1])?);
         if let Some(q) = raw.pair[..p].iter().position(|o| {
@@ -675,7 +735,7 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
             let (x, y) = (pair.species[0].as_str(), pair.species[1].as_str());
             (n(0), n(1)) == (Some(x), Some(y)) || (n(0), n(1)) == (Some(y), Some(x))
         }) {
-            return Err(bad(
+            return Err(ck.bad(
                 &key,
                 format!(
                     "the pair {}-{} is already given by pair[{q}]",
@@ -683,16 +743,26 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
                 ),
             ));
         }
-        let r = rest(&format!("pair[{p}].restitution"), pair.restitution)?;
+        let r = ck.rest(&format!("pair[{p}].restitution"), pair.restitution)?;
         pr[a][b] = r;
         pr[b][a] = r;
     }
+    Ok(pr)
+}
 
+/// The `[collapse]` table: (tc, rest_time).
+fn read_collapse(
+    ck: &Keys,
+    raw: &RawScene,
+    floor: &Option<Floor>,
+    gravity: f64,
+    species: &[Species],
+) -> Result<(f64, f64), SceneError> {
     let c = raw.collapse.clone().unwrap_or(raw::RawCollapse {
         tc: None,
         rest_time: None,
     });
-    let tc = nonneg("collapse.tc", c.tc.unwrap_or(0.0))?;
+    let tc = ck.nonneg("collapse.tc", c.tc.unwrap_or(0.0))?;
     // The simulator puts disks to rest on a static or bi-parabolic inelastic floor, but
     // not on a sine floor: there, only the TC model stops the infinite bounce sequence.
     if let Some(f) = &floor {
@@ -702,7 +772,7 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
             && f.restitution < 1.0
             && tc == 0.0
         {
-            return Err(bad(
+            return Err(ck.bad(
                 "collapse.tc",
                 format!(
                     "a sine floor with floor.restitution < 1 needs collapse.tc > 0 (e.g. 1e-4): \
@@ -713,7 +783,7 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
             ));
         }
     }
-    let rest_time = nonneg(
+    let rest_time = ck.nonneg(
         "collapse.rest_time",
         c.rest_time.unwrap_or(if tc > 0.0 { tc } else { 1e-6 }),
     )?;
@@ -730,7 +800,7 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
             .fold(f64::INFINITY, f64::min);
         let limit = 1e-2 * (smin / gravity).sqrt();
         if rest_time > limit {
-            return Err(bad(
+            return Err(ck.bad(
                 "collapse.rest_time",
                 format!(
                     "must be at most {limit:.3e} (a hundredth of the free-fall time over the \
@@ -741,7 +811,11 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
             ));
         }
     }
+    Ok((tc, rest_time))
+}
 
+/// The `[init]` table.
+fn read_init(ck: &Keys, raw: &RawScene) -> Result<Init, SceneError> {
     let i = raw.init.clone().unwrap_or(raw::RawInit {
         seed: None,
         temperature: None,
@@ -750,12 +824,12 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
     });
     let init = Init {
         seed: i.seed.unwrap_or(1),
-        temperature: nonneg("init.temperature", i.temperature.unwrap_or(1.0))?,
-        height: i.height.map(|h| pos("init.height", h)).transpose()?,
+        temperature: ck.nonneg("init.temperature", i.temperature.unwrap_or(1.0))?,
+        height: i.height.map(|h| ck.pos("init.height", h)).transpose()?,
         spacing: {
-            let s = pos("init.spacing", i.spacing.unwrap_or(1.05))?;
+            let s = ck.pos("init.spacing", i.spacing.unwrap_or(1.05))?;
             if s < 1.0 {
-                return Err(bad(
+                return Err(ck.bad(
                     "init.spacing",
                     format!("must be at least 1 (disks would overlap), got {s}"),
                 ));
@@ -763,19 +837,23 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
             s
         },
     };
+    Ok(init)
+}
 
+/// The `[run]` table.
+fn read_run(ck: &Keys, raw: &RawScene, species: &[Species]) -> Result<Run, SceneError> {
     let r = &raw.run;
     let sigma_min = species
         .iter()
         .map(|s| s.diameter)
         .fold(f64::INFINITY, f64::min);
-    let warmup = nonneg("run.warmup", r.warmup)?;
+    let warmup = ck.nonneg("run.warmup", r.warmup)?;
     let auto_warmup = match r.equilibrate.as_deref() {
         // An explicit "fixed" may keep a ceiling from the file (compare's DEM runs).
         Some("fixed") => None,
         None => {
             if r.max_warmup.is_some() {
-                return Err(bad(
+                return Err(ck.bad(
                     "run.max_warmup",
                     "only with run.equilibrate = \"auto\"".into(),
                 ));
@@ -785,7 +863,7 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
         Some("auto") => {
             let m = r.max_warmup.unwrap_or((10.0 * warmup).max(2000.0));
             if !(m.is_finite() && m >= warmup && m > 0.0) {
-                return Err(bad(
+                return Err(ck.bad(
                     "run.max_warmup",
                     format!("must be a finite number of at least run.warmup = {warmup}, got {m}"),
                 ));
@@ -793,7 +871,7 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
             Some(m)
         }
         Some(o) => {
-            return Err(bad(
+            return Err(ck.bad(
                 "run.equilibrate",
                 format!("must be \"fixed\" or \"auto\", got \"{o}\""),
             ))
@@ -803,27 +881,27 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
         warmup,
         auto_warmup,
         sampling: {
-            let s = nonneg("run.sampling", r.sampling)?;
+            let s = ck.nonneg("run.sampling", r.sampling)?;
             if s == 0.0 {
-                return Err(bad(
+                return Err(ck.bad(
                     "run.sampling",
                     "must be positive: a run without samples has no profiles to report".into(),
                 ));
             }
             s
         },
-        interval: pos("run.interval", r.interval)?,
-        bin_width: pos("run.bin_width", r.bin_width.unwrap_or(0.5 * sigma_min))?,
+        interval: ck.pos("run.interval", r.interval)?,
+        bin_width: ck.pos("run.bin_width", r.bin_width.unwrap_or(0.5 * sigma_min))?,
         blocks: match r.blocks.unwrap_or(20) {
             b if b >= 2 => b as usize,
-            b => return Err(bad("run.blocks", format!("must be at least 2, got {b}"))),
+            b => return Err(ck.bad("run.blocks", format!("must be at least 2, got {b}"))),
         },
-        gr_rmax: pos("run.gr_rmax", r.gr_rmax.unwrap_or(5.0 * sigma_min))?,
-        gr_bin: pos("run.gr_bin", r.gr_bin.unwrap_or(0.05 * sigma_min))?,
+        gr_rmax: ck.pos("run.gr_rmax", r.gr_rmax.unwrap_or(5.0 * sigma_min))?,
+        gr_bin: ck.pos("run.gr_bin", r.gr_bin.unwrap_or(0.05 * sigma_min))?,
         gr_every: r.gr_every.unwrap_or(10).max(1) as usize,
     };
     if run.sampling > 0.0 && run.sampling / run.interval < run.blocks as f64 {
-        return Err(bad(
+        return Err(ck.bad(
             "run.interval",
             format!(
                 "sampling {} / interval {} gives fewer samples than run.blocks = {}",
@@ -831,18 +909,23 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
             ),
         ));
     }
+    Ok(run)
+}
+
+/// The `[dem]` table.
+fn read_dem(ck: &Keys, raw: &RawScene) -> Result<Dem, SceneError> {
     let d = raw.dem.clone().unwrap_or(raw::RawDem {
         kn: None,
         steps_per_contact: None,
         restitution_offset: None,
     });
     let dem = Dem {
-        kn: pos("dem.kn", d.kn.unwrap_or(1e6))?,
-        steps_per_contact: pos("dem.steps_per_contact", d.steps_per_contact.unwrap_or(50.0))?,
+        kn: ck.pos("dem.kn", d.kn.unwrap_or(1e6))?,
+        steps_per_contact: ck.pos("dem.steps_per_contact", d.steps_per_contact.unwrap_or(50.0))?,
         restitution_offset: {
             let o = d.restitution_offset.unwrap_or(0.0);
             if !(o.is_finite() && o.abs() <= 1.0) {
-                return Err(bad(
+                return Err(ck.bad(
                     "dem.restitution_offset",
                     format!("must be a number from -1 to 1 (it shifts a restitution in (0, 1]), got {o}"),
                 ));
@@ -851,7 +934,7 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
         },
     };
     if !(1.0..=1e6).contains(&dem.steps_per_contact) {
-        return Err(bad(
+        return Err(ck.bad(
             "dem.steps_per_contact",
             format!(
                 "must lie in [1, 1e6]: fewer than one step cannot resolve a contact, more make a \
@@ -860,12 +943,23 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
             ),
         ));
     }
+    Ok(dem)
+}
 
+/// The initial lattice fits the box and the initial region.
+fn check_initial_region(
+    ck: &Keys,
+    width: f64,
+    top: Top,
+    floor: &Option<Floor>,
+    species: &[Species],
+    init: &Init,
+) -> Result<(), SceneError> {
     // Capacity of the initial region: a lattice of spacing `spacing`·σ_max.
     let n: usize = species.iter().map(|s| s.count).sum();
     let smax = species.iter().map(|s| s.diameter).fold(0.0, f64::max);
     if smax >= width {
-        return Err(bad(
+        return Err(ck.bad(
             "box.width",
             format!("width {width} must exceed the largest diameter {smax}"),
         ));
@@ -873,7 +967,7 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
     // The initial lattice needs at least one column (else `initial_state` divides by 0).
     if init.spacing * smax > width {
         let key = limits::odd(&[("init.spacing", init.spacing), ("box.width", width / smax)]);
-        return Err(bad(
+        return Err(ck.bad(
             key,
             format!(
                 "a lattice row of spacing init.spacing · σ_max = {} does not fit box.width = {width}: \
@@ -900,7 +994,7 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
             matches!(top, Top::Periodic { .. }),
         );
         if n > cap {
-            return Err(bad(
+            return Err(ck.bad(
                 what,
                 format!(
                     "{n} disks do not fit the initial region ({width} × {region_h}): a lattice of spacing {:.4} holds {cap}",
@@ -911,14 +1005,14 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
     }
     if let (Top::Wall { height }, Some(h)) = (top, init.height) {
         if h > height {
-            return Err(bad(
-                "init.height",
-                format!("{h} exceeds box.height {height}"),
-            ));
+            return Err(ck.bad("init.height", format!("{h} exceeds box.height {height}")));
         }
     }
+    Ok(())
+}
 
-    let compare = validate_compare(raw.compare.as_ref(), &bad)?;
+/// The scene's hash: FNV-1a of the canonical raw scene without `[compare]`.
+fn scene_hash(raw: &RawScene) -> String {
     // The [compare] section changes no run's result, so it stays out of the hash: a
     // cached run stays valid when only the comparison settings change.
     let mut hashed = raw.clone();
@@ -928,39 +1022,16 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
     let mut value = serde_json::to_value(&hashed).expect("raw scene serialises");
     drop_nulls(&mut value);
     let canon = serde_json::to_string(&value).expect("raw scene serialises");
-    let hash = format!("{:016x}", fnv1a(canon.as_bytes()));
-    let scene = Scene {
-        name: raw.name.clone().unwrap_or_else(|| "scene".into()),
-        width,
-        top,
-        gravity,
-        floor,
-        species,
-        pair_restitution: pr,
-        tc,
-        rest_time,
-        init,
-        run,
-        dem,
-        compare,
-        hash,
-        raw,
-        sets: Vec::new(),
-    };
-    limits::check(&scene).map_err(|(key, msg)| bad(&key, msg))?;
-    Ok(scene)
+    format!("{:016x}", fnv1a(canon.as_bytes()))
 }
 
 /// Diameters whose squares are normal doubles and whose ratio the cell grid handles;
 /// masses within a ratio double precision resolves.
-fn check_species_sizes(
-    species: &[Species],
-    bad: &dyn Fn(&str, String) -> SceneError,
-) -> Result<(), SceneError> {
+fn check_species_sizes(species: &[Species], ck: &Keys) -> Result<(), SceneError> {
     let (lo, hi) = limits::DIAMETER_RANGE;
     for (i, s) in species.iter().enumerate() {
         if !(lo..=hi).contains(&s.diameter) {
-            return Err(bad(
+            return Err(ck.bad(
                 &format!("species[{i}].diameter"),
                 format!(
                     "{} is outside [{lo:e}, {hi:e}]: collision times solve |Δr|² = σ², and σ² \
@@ -973,7 +1044,7 @@ fn check_species_sizes(
     let (lo, hi) = limits::MASS_RANGE;
     for (i, s) in species.iter().enumerate() {
         if !(lo..=hi).contains(&s.mass) {
-            return Err(bad(
+            return Err(ck.bad(
                 &format!("species[{i}].mass"),
                 format!(
                     "{} is outside [{lo:e}, {hi:e}]: kinetic and potential energies (½ m v²,                      m g z, summed over the disks) must stay finite doubles",
@@ -1016,7 +1087,7 @@ fn check_species_sizes(
             let ka = format!("species[{a}].{what}");
             let kb = format!("species[{b}].{what}");
             let key = limits::odd(&[(&ka, f(&species[a])), (&kb, f(&species[b]))]);
-            return Err(bad(
+            return Err(ck.bad(
                 key,
                 format!(
                     "{} / {} = {} exceeds {limit:e}: {why}",
@@ -1030,28 +1101,22 @@ fn check_species_sizes(
     Ok(())
 }
 
-fn validate_compare(
-    c: Option<&raw::RawCompare>,
-    bad: &dyn Fn(&str, String) -> SceneError,
-) -> Result<CompareSpec, SceneError> {
+fn validate_compare(c: Option<&raw::RawCompare>, ck: &Keys) -> Result<CompareSpec, SceneError> {
     let mut spec = CompareSpec::default();
     let Some(c) = c else { return Ok(spec) };
     if let Some(e) = &c.engines {
         if e.is_empty() {
-            return Err(bad(
-                "compare.engines",
-                "must name at least one engine".into(),
-            ));
+            return Err(ck.bad("compare.engines", "must name at least one engine".into()));
         }
         for (i, name) in e.iter().enumerate() {
             if !["edmd", "lammps", "liggghts"].contains(&name.as_str()) {
-                return Err(bad(
+                return Err(ck.bad(
                     &format!("compare.engines[{i}]"),
                     format!("unknown engine `{name}` (edmd, lammps, liggghts)"),
                 ));
             }
             if e[..i].contains(name) {
-                return Err(bad(
+                return Err(ck.bad(
                     &format!("compare.engines[{i}]"),
                     format!("`{name}` given twice"),
                 ));
@@ -1061,7 +1126,7 @@ fn validate_compare(
     }
     if let Some(t) = c.tolerance {
         if !(t.is_finite() && t > 0.0) {
-            return Err(bad(
+            return Err(ck.bad(
                 "compare.tolerance",
                 format!("must be a positive number, got {t}"),
             ));
@@ -1074,13 +1139,13 @@ fn validate_compare(
     ] {
         for (i, s) in list.iter().flatten().enumerate() {
             if !s.contains('=') {
-                return Err(bad(
+                return Err(ck.bad(
                     &format!("{what}[{i}]"),
                     format!("expected KEY=VALUE, got `{s}`"),
                 ));
             }
             if s.trim_start().starts_with("compare.") {
-                return Err(bad(
+                return Err(ck.bad(
                     &format!("{what}[{i}]"),
                     "cannot override the [compare] section".into(),
                 ));
@@ -1108,7 +1173,7 @@ fn validate_compare(
     ] {
         if let Some(v) = v {
             if v < lo || v > hi {
-                return Err(bad(
+                return Err(ck.bad(
                     key,
                     format!("must be an integer from {lo} to {hi}, got {v}"),
                 ));

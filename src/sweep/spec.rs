@@ -147,11 +147,7 @@ impl Sweep {
 
     pub fn from_str(text: &str, path: &Path, extra_sets: &[String]) -> Result<Sweep, SweepError> {
         let file = path.display().to_string();
-        let key_err = |key: &str, msg: String| SweepError::Key {
-            file: file.clone(),
-            key: key.to_string(),
-            msg,
-        };
+        let key_err = |key: &str, msg: String| key_error(&file, key, msg);
         let root: toml::Table = toml::from_str(text).map_err(|e| SweepError::Parse {
             file: file.clone(),
             msg: e.to_string().lines().next().unwrap_or("").to_string(),
@@ -256,191 +252,24 @@ impl Sweep {
         sets.extend(extra_sets.iter().cloned());
 
         // Axes: each is a list of (key, value) rows of equal length.
-        let mut axes: Vec<Vec<Vec<(String, toml::Value)>>> = Vec::new();
-        let mut keys: Vec<String> = Vec::new();
-        let seen = |k: &str, at: &str, keys: &mut Vec<String>| -> Result<(), SweepError> {
-            if keys.iter().any(|x| x == k) {
-                return Err(key_err(at, format!("`{k}` is swept twice")));
-            }
-            keys.push(k.to_string());
-            Ok(())
-        };
-        match root.get("grid") {
-            None => {}
-            Some(toml::Value::Table(t)) => {
-                for (k, v) in t {
-                    let at = format!("grid.{k}");
-                    let vals = values(v, &at, &file)?;
-                    seen(k, &at, &mut keys)?;
-                    axes.push(vals.into_iter().map(|x| vec![(k.clone(), x)]).collect());
-                }
-            }
-            Some(_) => return Err(key_err("grid", "must be a table of KEY = values".into())),
-        }
-        match root.get("zip") {
-            None => {}
-            Some(toml::Value::Array(groups)) => {
-                for (g, group) in groups.iter().enumerate() {
-                    let t = group.as_table().ok_or_else(|| {
-                        key_err(&format!("zip[{g}]"), "must be a table [[zip]]".into())
-                    })?;
-                    if t.is_empty() {
-                        return Err(key_err(&format!("zip[{g}]"), "is empty".into()));
-                    }
-                    let mut cols: Vec<(String, Vec<toml::Value>)> = Vec::new();
-                    for (k, v) in t {
-                        let at = format!("zip[{g}].{k}");
-                        let vals = values(v, &at, &file)?;
-                        if let Some((k0, v0)) = cols.first() {
-                            if v0.len() != vals.len() {
-                                return Err(key_err(
-                                    &at,
-                                    format!(
-                                        "has {} values but `{k0}` in the same zip group has {}",
-                                        vals.len(),
-                                        v0.len()
-                                    ),
-                                ));
-                            }
-                        }
-                        seen(k, &at, &mut keys)?;
-                        cols.push((k.clone(), vals));
-                    }
-                    let n = cols[0].1.len();
-                    axes.push(
-                        (0..n)
-                            .map(|i| {
-                                cols.iter()
-                                    .map(|(k, v)| (k.clone(), v[i].clone()))
-                                    .collect()
-                            })
-                            .collect(),
-                    );
-                }
-            }
-            Some(_) => return Err(key_err("zip", "must be an array of tables [[zip]]".into())),
-        }
+        let (axes, keys) = read_axes(&root, &file)?;
 
-        // Replicas renumber init.seed: a swept seed would make replicas of one point
-        // the same runs as other points, counted as independent.
-        if replicas > 1 {
-            if let Some(k) = keys.iter().find(|k| k.as_str() == "init.seed") {
-                let at = axes_key(&root, k);
-                return Err(key_err(
-                    &at,
-                    format!(
-                        "init.seed is swept and replicas = {replicas} renumbers it too: points \
-                         would repeat each other's runs and count as independent (sweep the \
-                         seed or use replicas, not both)"
-                    ),
-                ));
-            }
-        }
-        // Points are built eagerly, each with its scene: bound their number first (in
-        // f64, as a product of axis lengths can overflow).
-        let n_points = axes.iter().map(|a| a.len() as f64).product::<f64>() * replicas as f64;
-        if !(n_points <= crate::scene::limits::MAX_SWEEP_POINTS) {
-            let key = if replicas as f64 > n_points.sqrt() {
-                "replicas"
-            } else if root.contains_key("grid") {
-                "grid"
-            } else {
-                "zip"
-            };
-            return Err(key_err(
-                key,
-                format!(
-                    "the sweep has {} points (about {} of memory for their scenes); at most {}",
-                    crate::scene::limits::sci(n_points),
-                    crate::scene::limits::bytes(
-                        n_points * crate::scene::limits::BYTES_PER_SWEEP_POINT
-                    ),
-                    crate::scene::limits::MAX_SWEEP_POINTS
-                ),
-            ));
-        }
+        check_points(&root, &file, &axes, &keys, replicas)?;
         let scene_name = scene_file.display().to_string();
         let base = Scene::from_str(&scene_text, &scene_name, &sets)
             .map_err(|e| key_err("scene", e.to_string()))?;
         let species = base.species.iter().map(|s| s.name.clone()).collect();
 
         // Cartesian product, the last axis fastest, then replicas innermost.
-        let mut combos: Vec<Vec<(String, toml::Value)>> = vec![vec![]];
-        for axis in &axes {
-            let mut next = Vec::with_capacity(combos.len() * axis.len());
-            for c in &combos {
-                for row in axis {
-                    let mut c2 = c.clone();
-                    c2.extend(row.iter().cloned());
-                    next.push(c2);
-                }
-            }
-            combos = next;
-        }
-        let total = combos.len() * replicas as usize;
-        let width = (total.max(1) - 1).to_string().len().max(4);
-        let mut points = Vec::with_capacity(total);
-        for combo in combos {
-            let mut psets = sets.clone();
-            psets.extend(combo.iter().map(|(k, v)| format!("{k}={}", literal(v))));
-            let at_seed = Scene::from_str(&scene_text, &scene_name, &psets);
-            for r in 0..replicas {
-                let index = points.len();
-                let id = format!("p{index:0width$}");
-                let keys_label = combo
-                    .iter()
-                    .map(|(k, v)| format!("{k}={v}"))
-                    .collect::<Vec<_>>()
-                    .join(", ");
-                let perr = |msg: String| SweepError::Point {
-                    file: file.clone(),
-                    point: id.clone(),
-                    keys: keys_label.clone(),
-                    msg,
-                };
-                let s0 = at_seed.as_ref().map_err(|e| perr(e.to_string()))?;
-                // Seeds are TOML integers (i64): refuse rather than fail to parse one.
-                let seed = s0
-                    .init
-                    .seed
-                    .checked_add(r)
-                    .filter(|&s| s <= crate::scene::MAX_SEED)
-                    .ok_or_else(|| {
-                        key_err(
-                            "replicas",
-                            format!(
-                                "seeds init.seed = {} to init.seed + {} exceed {} (scene seeds are \
-                                 64-bit signed TOML integers)",
-                                s0.init.seed,
-                                replicas - 1,
-                                crate::scene::MAX_SEED
-                            ),
-                        )
-                    })?;
-                let mut fsets = psets.clone();
-                fsets.push(format!("init.seed={seed}"));
-                let scene = Scene::from_str(&scene_text, &scene_name, &fsets)
-                    .map_err(|e| perr(e.to_string()))?;
-                // Memory estimated before any point runs (sweeps have no --force).
-                scene
-                    .check_demand(
-                        &crate::scene::limits::Demand {
-                            dem: engine != crate::run::Which::Edmd,
-                            ..Default::default()
-                        },
-                        false,
-                    )
-                    .map_err(|e| perr(e.to_string()))?;
-                points.push(Point {
-                    index,
-                    id,
-                    keys: combo.clone(),
-                    seed,
-                    sets: fsets,
-                    scene,
-                });
-            }
-        }
+        let points = build_points(
+            &file,
+            &axes,
+            &sets,
+            &scene_text,
+            &scene_name,
+            replicas,
+            engine,
+        )?;
         Ok(Sweep {
             name,
             description,
@@ -457,6 +286,229 @@ impl Sweep {
             point_replicas: 1,
         })
     }
+}
+
+/// One swept axis: rows of (key, value), all of one length.
+type Axis = Vec<Vec<(String, toml::Value)>>;
+
+/// An error at `key` of the sweep file `file`.
+fn key_error(file: &str, key: &str, msg: String) -> SweepError {
+    SweepError::Key {
+        file: file.to_string(),
+        key: key.to_string(),
+        msg,
+    }
+}
+
+/// The swept axes (`[grid]` keys and `[[zip]]` groups), each a list of (key, value) rows
+/// of equal length, and the swept keys in order.
+fn read_axes(root: &toml::Table, file: &str) -> Result<(Vec<Axis>, Vec<String>), SweepError> {
+    let key_err = |key: &str, msg: String| key_error(file, key, msg);
+    let mut axes: Vec<Axis> = Vec::new();
+    let mut keys: Vec<String> = Vec::new();
+    let seen = |k: &str, at: &str, keys: &mut Vec<String>| -> Result<(), SweepError> {
+        if keys.iter().any(|x| x == k) {
+            return Err(key_err(at, format!("`{k}` is swept twice")));
+        }
+        keys.push(k.to_string());
+        Ok(())
+    };
+    match root.get("grid") {
+        None => {}
+        Some(toml::Value::Table(t)) => {
+            for (k, v) in t {
+                let at = format!("grid.{k}");
+                let vals = values(v, &at, file)?;
+                seen(k, &at, &mut keys)?;
+                axes.push(vals.into_iter().map(|x| vec![(k.clone(), x)]).collect());
+            }
+        }
+        Some(_) => return Err(key_err("grid", "must be a table of KEY = values".into())),
+    }
+    match root.get("zip") {
+        None => {}
+        Some(toml::Value::Array(groups)) => {
+            for (g, group) in groups.iter().enumerate() {
+                let t = group.as_table().ok_or_else(|| {
+                    key_err(&format!("zip[{g}]"), "must be a table [[zip]]".into())
+                })?;
+                if t.is_empty() {
+                    return Err(key_err(&format!("zip[{g}]"), "is empty".into()));
+                }
+                let mut cols: Vec<(String, Vec<toml::Value>)> = Vec::new();
+                for (k, v) in t {
+                    let at = format!("zip[{g}].{k}");
+                    let vals = values(v, &at, file)?;
+                    if let Some((k0, v0)) = cols.first() {
+                        if v0.len() != vals.len() {
+                            return Err(key_err(
+                                &at,
+                                format!(
+                                    "has {} values but `{k0}` in the same zip group has {}",
+                                    vals.len(),
+                                    v0.len()
+                                ),
+                            ));
+                        }
+                    }
+                    seen(k, &at, &mut keys)?;
+                    cols.push((k.clone(), vals));
+                }
+                let n = cols[0].1.len();
+                axes.push(
+                    (0..n)
+                        .map(|i| {
+                            cols.iter()
+                                .map(|(k, v)| (k.clone(), v[i].clone()))
+                                .collect()
+                        })
+                        .collect(),
+                );
+            }
+        }
+        Some(_) => return Err(key_err("zip", "must be an array of tables [[zip]]".into())),
+    }
+
+    Ok((axes, keys))
+}
+
+/// A swept seed with replicas is refused, and so is a sweep with too many points.
+fn check_points(
+    root: &toml::Table,
+    file: &str,
+    axes: &[Axis],
+    keys: &[String],
+    replicas: u64,
+) -> Result<(), SweepError> {
+    let key_err = |key: &str, msg: String| key_error(file, key, msg);
+    // Replicas renumber init.seed: a swept seed would make replicas of one point
+    // the same runs as other points, counted as independent.
+    if replicas > 1 {
+        if let Some(k) = keys.iter().find(|k| k.as_str() == "init.seed") {
+            let at = axes_key(root, k);
+            return Err(key_err(
+                &at,
+                format!(
+                    "init.seed is swept and replicas = {replicas} renumbers it too: points \
+                     would repeat each other's runs and count as independent (sweep the \
+                     seed or use replicas, not both)"
+                ),
+            ));
+        }
+    }
+    // Points are built eagerly, each with its scene: bound their number first (in
+    // f64, as a product of axis lengths can overflow).
+    let n_points = axes.iter().map(|a| a.len() as f64).product::<f64>() * replicas as f64;
+    if !(n_points <= crate::scene::limits::MAX_SWEEP_POINTS) {
+        let key = if replicas as f64 > n_points.sqrt() {
+            "replicas"
+        } else if root.contains_key("grid") {
+            "grid"
+        } else {
+            "zip"
+        };
+        return Err(key_err(
+            key,
+            format!(
+                "the sweep has {} points (about {} of memory for their scenes); at most {}",
+                crate::scene::limits::sci(n_points),
+                crate::scene::limits::bytes(n_points * crate::scene::limits::BYTES_PER_SWEEP_POINT),
+                crate::scene::limits::MAX_SWEEP_POINTS
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The points: the Cartesian product of the axes, the last axis fastest, then replicas
+/// innermost, each with its scene.
+fn build_points(
+    file: &str,
+    axes: &[Axis],
+    sets: &[String],
+    scene_text: &str,
+    scene_name: &str,
+    replicas: u64,
+    engine: crate::run::Which,
+) -> Result<Vec<Point>, SweepError> {
+    let key_err = |key: &str, msg: String| key_error(file, key, msg);
+    let mut combos: Vec<Vec<(String, toml::Value)>> = vec![vec![]];
+    for axis in axes {
+        let mut next = Vec::with_capacity(combos.len() * axis.len());
+        for c in &combos {
+            for row in axis {
+                let mut c2 = c.clone();
+                c2.extend(row.iter().cloned());
+                next.push(c2);
+            }
+        }
+        combos = next;
+    }
+    let total = combos.len() * replicas as usize;
+    let width = (total.max(1) - 1).to_string().len().max(4);
+    let mut points = Vec::with_capacity(total);
+    for combo in combos {
+        let mut psets = sets.to_vec();
+        psets.extend(combo.iter().map(|(k, v)| format!("{k}={}", literal(v))));
+        let at_seed = Scene::from_str(scene_text, scene_name, &psets);
+        for r in 0..replicas {
+            let index = points.len();
+            let id = format!("p{index:0width$}");
+            let keys_label = combo
+                .iter()
+                .map(|(k, v)| format!("{k}={v}"))
+                .collect::<Vec<_>>()
+                .join(", ");
+            let perr = |msg: String| SweepError::Point {
+                file: file.to_string(),
+                point: id.clone(),
+                keys: keys_label.clone(),
+                msg,
+            };
+            let s0 = at_seed.as_ref().map_err(|e| perr(e.to_string()))?;
+            // Seeds are TOML integers (i64): refuse rather than fail to parse one.
+            let seed = s0
+                .init
+                .seed
+                .checked_add(r)
+                .filter(|&s| s <= crate::scene::MAX_SEED)
+                .ok_or_else(|| {
+                    key_err(
+                        "replicas",
+                        format!(
+                            "seeds init.seed = {} to init.seed + {} exceed {} (scene seeds are \
+                             64-bit signed TOML integers)",
+                            s0.init.seed,
+                            replicas - 1,
+                            crate::scene::MAX_SEED
+                        ),
+                    )
+                })?;
+            let mut fsets = psets.clone();
+            fsets.push(format!("init.seed={seed}"));
+            let scene =
+                Scene::from_str(scene_text, scene_name, &fsets).map_err(|e| perr(e.to_string()))?;
+            // Memory estimated before any point runs (sweeps have no --force).
+            scene
+                .check_demand(
+                    &crate::scene::limits::Demand {
+                        dem: engine != crate::run::Which::Edmd,
+                        ..Default::default()
+                    },
+                    false,
+                )
+                .map_err(|e| perr(e.to_string()))?;
+            points.push(Point {
+                index,
+                id,
+                keys: combo.clone(),
+                seed,
+                sets: fsets,
+                scene,
+            });
+        }
+    }
+    Ok(points)
 }
 
 /// Where a swept key was given: `grid.KEY` or the zip group holding it.
@@ -481,11 +533,7 @@ fn axes_key(root: &toml::Table, k: &str) -> String {
 
 /// The values of one swept key: a non-empty list of scalars or `{from, to, steps}`.
 fn values(v: &toml::Value, at: &str, file: &str) -> Result<Vec<toml::Value>, SweepError> {
-    let err = |msg: String| SweepError::Key {
-        file: file.to_string(),
-        key: at.to_string(),
-        msg,
-    };
+    let err = |msg: String| key_error(file, at, msg);
     match v {
         toml::Value::Array(a) => {
             if a.is_empty() {
