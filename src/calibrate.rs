@@ -285,10 +285,61 @@ pub fn run(file: &Path, out: &Path, opts: &Options) -> Result<Calibration, Calib
     // Interleave settings so an interrupted calibration has a bit of every one.
     let mut jobs_list = jobs_list;
     jobs_list.sort_by_key(|&(i, s)| (s, i));
+    let total = jobs_list_len(&chosen, &count_for);
+    let results = run_trials(file, out, opts, &chosen, jobs_list, &file_engines, total);
+    if crate::interrupt::requested() {
+        return Err(CalibrateError::Interrupted);
+    }
+    let mut trials = Vec::new();
+    for r in results {
+        trials.push(r?);
+    }
+    trials.sort_by(|a, b| a.setting.cmp(&b.setting).then(a.seed.cmp(&b.seed)));
+    let (power, fa) = power_rows(&chosen, &trials);
+    let tol = scene.compare.tolerance;
+    // The family-wise rate the report itself promises (comparison.json
+    // `family_false_alarm_rate`), the same for every trial of the scene.
+    let nominal = trials.iter().map(|t| t.nominal).fold(0.0, f64::max);
+    let cal = Calibration {
+        nutcracker_version: crate::VERSION.into(),
+        git_commit: crate::cost::machine::git_commit(file.parent().unwrap_or(Path::new("."))),
+        scene_file: file.display().to_string(),
+        scene_name: scene.name.clone(),
+        scene_hash: scene.hash.clone(),
+        engines: scene.compare.engines.clone(),
+        tolerance: tol,
+        dem_replicas: scene.compare.dem_replicas,
+        matched_replicas: scene.compare.matched_replicas,
+        seeds: opts.seeds,
+        nominal_false_alarm_rate: nominal,
+        false_alarm_rate: fa.map(|(k, n)| k as f64 / n.max(1) as f64),
+        false_alarms: fa.map(|(k, _)| k),
+        false_alarm_interval: fa.map(|(k, n)| wilson(k, n)),
+        power,
+        settings: chosen,
+        trials,
+        machine: format!("{:?}", crate::cost::machine::machine()),
+        wall_seconds: start.elapsed().as_secs_f64(),
+        method: METHOD.into(),
+    };
+    write(out, &cal)?;
+    Ok(cal)
+}
+
+/// Runs the trials (setting index, seed) on `opts.jobs` threads, the last first, until
+/// done or interrupted; with `opts.existing`, only those whose runs are all on disk.
+fn run_trials(
+    file: &Path,
+    out: &Path,
+    opts: &Options,
+    chosen: &[Setting],
+    jobs_list: Vec<(usize, u64)>,
+    file_engines: &[String],
+    total: usize,
+) -> Vec<Result<Trial, CalibrateError>> {
     let queue = Mutex::new(jobs_list.into_iter().rev().collect::<Vec<_>>());
     let results: Mutex<Vec<Result<Trial, CalibrateError>>> = Mutex::new(Vec::new());
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let total = jobs_list_len(&chosen, &count_for);
     std::thread::scope(|sc| {
         for _ in 0..opts.jobs.max(1) {
             sc.spawn(|| loop {
@@ -302,7 +353,7 @@ pub fn run(file: &Path, out: &Path, opts: &Options) -> Result<Calibration, Calib
                     .join("trials")
                     .join(st.id())
                     .join(format!("seed-{seed}"));
-                if opts.existing && !on_disk(&dir, &file_engines) {
+                if opts.existing && !on_disk(&dir, file_engines) {
                     continue;
                 }
                 let o = harness::Options {
@@ -338,17 +389,15 @@ pub fn run(file: &Path, out: &Path, opts: &Options) -> Result<Calibration, Calib
             });
         }
     });
-    if crate::interrupt::requested() {
-        return Err(CalibrateError::Interrupted);
-    }
-    let mut trials = Vec::new();
-    for r in results.into_inner().expect("results") {
-        trials.push(r?);
-    }
-    trials.sort_by(|a, b| a.setting.cmp(&b.setting).then(a.seed.cmp(&b.seed)));
+    results.into_inner().expect("results")
+}
+
+/// Detection rates per setting and quantity (every quantity ever flagged, plus the
+/// report), and the report's false alarms at zero injection (detections, seeds).
+fn power_rows(chosen: &[Setting], trials: &[Trial]) -> (Vec<PowerRow>, Option<(usize, usize)>) {
     // Quantities: every one ever flagged, plus the report.
     let mut quantities: Vec<String> = vec!["report".into()];
-    for t in &trials {
+    for t in trials {
         for q in &t.flagged {
             if !quantities.contains(q) {
                 quantities.push(q.clone());
@@ -357,7 +406,7 @@ pub fn run(file: &Path, out: &Path, opts: &Options) -> Result<Calibration, Calib
     }
     let mut power = Vec::new();
     let mut fa = None;
-    for st in &chosen {
+    for st in chosen {
         let ts: Vec<&Trial> = trials.iter().filter(|t| t.setting == st.id()).collect();
         let n = ts.len();
         for q in &quantities {
@@ -384,34 +433,7 @@ pub fn run(file: &Path, out: &Path, opts: &Options) -> Result<Calibration, Calib
             });
         }
     }
-    let tol = scene.compare.tolerance;
-    // The family-wise rate the report itself promises (comparison.json
-    // `family_false_alarm_rate`), the same for every trial of the scene.
-    let nominal = trials.iter().map(|t| t.nominal).fold(0.0, f64::max);
-    let cal = Calibration {
-        nutcracker_version: crate::VERSION.into(),
-        git_commit: crate::cost::machine::git_commit(file.parent().unwrap_or(Path::new("."))),
-        scene_file: file.display().to_string(),
-        scene_name: scene.name.clone(),
-        scene_hash: scene.hash.clone(),
-        engines: scene.compare.engines.clone(),
-        tolerance: tol,
-        dem_replicas: scene.compare.dem_replicas,
-        matched_replicas: scene.compare.matched_replicas,
-        seeds: opts.seeds,
-        nominal_false_alarm_rate: nominal,
-        false_alarm_rate: fa.map(|(k, n)| k as f64 / n.max(1) as f64),
-        false_alarms: fa.map(|(k, _)| k),
-        false_alarm_interval: fa.map(|(k, n)| wilson(k, n)),
-        power,
-        settings: chosen,
-        trials,
-        machine: format!("{:?}", crate::cost::machine::machine()),
-        wall_seconds: start.elapsed().as_secs_f64(),
-        method: METHOD.into(),
-    };
-    write(out, &cal)?;
-    Ok(cal)
+    (power, fa)
 }
 
 /// `calibration.json`, `power.csv` (injected,size,quantity,detection_rate,detections,

@@ -229,6 +229,131 @@ pub fn compare(
             "tolerance must be a positive number, got {tol}"
         )));
     }
+    let (tasks, use_twin) = plan_tasks(file, sets, &scene, &engines, &opts.inject)?;
+    let runs_dir = out.join("runs");
+    std::fs::create_dir_all(&runs_dir).map_err(|e| OutputError::io(&runs_dir, e))?;
+    let reused = run_tasks(&tasks, &runs_dir, opts)?;
+    let data: Vec<RunData> = tasks
+        .iter()
+        .map(|t| RunData::load(&runs_dir.join(&t.label)))
+        .collect::<Result<_, _>>()?;
+    let idx = |l: &str| tasks.iter().position(|t| t.label == l);
+    let reference = if use_twin {
+        idx("edmd-twin")
+    } else {
+        idx("edmd")
+    };
+    let matched_idx = idx("edmd-matched");
+    let mut notes = lower_bound_notes(&data);
+    let (verdict_counts, matched_reps) = matched_verdicts(&runs_dir, &tasks, matched_idx);
+    let entries = run_entries(&tasks, &data, &reused, matched_idx, &verdict_counts);
+    let dem_idx: Vec<usize> = (0..tasks.len())
+        .filter(|&k| matches!(tasks[k].which, Which::Dem(_)))
+        .collect();
+    let pairs = steady_state_pairs(&tasks, &data, reference, &dem_idx, tol, &matched_reps);
+    let matched = matched_pairs(&tasks, &data, matched_idx, &dem_idx, tol, &matched_reps);
+    let mut stationarity_failures = Vec::new();
+    let protocol_check = protocol_check(
+        &tasks,
+        &data,
+        reference,
+        matched_idx,
+        tol,
+        &matched_reps,
+        &mut stationarity_failures,
+    );
+    let drift_tests = dem_drift(
+        &tasks,
+        &data,
+        &dem_idx,
+        &runs_dir,
+        &matched_reps,
+        tol,
+        &mut stationarity_failures,
+    );
+    let twin_check = twin_check(
+        &tasks,
+        &data,
+        idx("edmd"),
+        idx("edmd-twin"),
+        tol,
+        &matched_reps,
+        &mut notes,
+    );
+    let k_matched = matched_idx.map_or(0, |m| data[m].replicas);
+    let (mut discrepancies, explained) = judge_pairs(
+        &matched,
+        &entries,
+        &verdict_counts,
+        k_matched,
+        data.first().map_or(&[][..], |d| &d.species),
+        tol,
+        &mut notes,
+    );
+    if let Some(t) = &twin_check {
+        twin_discrepancies(t, &mut discrepancies);
+    }
+    let mdd = verdict_power(&matched);
+    let tests: usize = matched
+        .iter()
+        .map(|p| p.scalars.len() + p.profiles.len())
+        .sum::<usize>()
+        + matched.len()
+        + drift_tests
+        + protocol_check.as_ref().map_or(0, |p| p.scalars.len());
+    let a1 = alpha(tol);
+    let family = 1.0 - (1.0 - a1).powi(tests as i32);
+    let stationary = stationarity_failures.is_empty();
+    let headline = headline_text(
+        &matched,
+        &mdd,
+        &discrepancies,
+        &stationarity_failures,
+        k_matched,
+        tol,
+    );
+    let c = Comparison {
+        nutcracker_version: crate::VERSION.into(),
+        scene_file: file.display().to_string(),
+        scene_name: scene.name.clone(),
+        scene_hash: scene.hash.clone(),
+        command_sets: sets.to_vec(),
+        twin_sets: if use_twin { spec.twin.clone() } else { vec![] },
+        dem_sets: spec.dem.clone(),
+        tolerance: tol,
+        agree: discrepancies.is_empty() && stationary,
+        runs: entries,
+        twin_check,
+        matched,
+        protocol_check,
+        stationary,
+        stationarity_failures,
+        mdd,
+        headline,
+        tests,
+        family_false_alarm_rate: family,
+        pairs,
+        discrepancies,
+        explained,
+        notes,
+        method: METHOD.into(),
+        wall_seconds: t0.elapsed().as_secs_f64(),
+        species: scene.species.iter().map(|s| s.name.clone()).collect(),
+    };
+    Ok((c, data))
+}
+
+/// The runs of a comparison: each DEM engine (on the twin when the scene names one), the
+/// EDMD on the scene, on the twin, and the matched replicas of the DEM's protocol; and
+/// whether the twin is used.
+fn plan_tasks(
+    file: &Path,
+    sets: &[String],
+    scene: &Scene,
+    engines: &[String],
+    inject: &[String],
+) -> Result<(Vec<Task>, bool), CompareError> {
+    let spec = &scene.compare;
     let dem: Vec<&String> = engines.iter().filter(|e| *e != "edmd").collect();
     let use_twin = !spec.twin.is_empty() && !dem.is_empty();
     let mut twin_sets: Vec<String> = sets.to_vec();
@@ -242,7 +367,7 @@ pub fn compare(
     }
     dem_sets.extend(spec.dem.iter().cloned());
     let mut injected_sets = dem_sets.clone();
-    injected_sets.extend(opts.inject.iter().cloned());
+    injected_sets.extend(inject.iter().cloned());
     let mut tasks = Vec::new();
     for e in &dem {
         tasks.push(Task {
@@ -295,8 +420,12 @@ pub fn compare(
             });
         }
     }
-    let runs_dir = out.join("runs");
-    std::fs::create_dir_all(&runs_dir).map_err(|e| OutputError::io(&runs_dir, e))?;
+    Ok((tasks, use_twin))
+}
+
+/// Runs the tasks on `opts.jobs` threads, longest first; for each, whether an earlier
+/// complete run was reused.
+fn run_tasks(tasks: &[Task], runs_dir: &Path, opts: &Options) -> Result<Vec<bool>, CompareError> {
     let multi = indicatif::MultiProgress::new();
     if !opts.progress {
         multi.set_draw_target(indicatif::ProgressDrawTarget::hidden());
@@ -326,19 +455,14 @@ pub fn compare(
             }
         }
     }
-    let data: Vec<RunData> = tasks
-        .iter()
-        .map(|t| RunData::load(&runs_dir.join(&t.label)))
-        .collect::<Result<_, _>>()?;
-    let idx = |l: &str| tasks.iter().position(|t| t.label == l);
-    let reference = if use_twin {
-        idx("edmd-twin")
-    } else {
-        idx("edmd")
-    };
-    let matched_idx = idx("edmd-matched");
+    Ok(reused)
+}
+
+/// Notes on single runs whose windows are too short for their errors to be more than
+/// lower bounds.
+fn lower_bound_notes(data: &[RunData]) -> Vec<String> {
     let mut notes = Vec::new();
-    for d in &data {
+    for d in data {
         let lb: Vec<&str> = d
             .stationarity
             .iter()
@@ -354,6 +478,15 @@ pub fn compare(
             ));
         }
     }
+    notes
+}
+
+/// The matched replicas one by one, and how many of them gave each verdict.
+fn matched_verdicts(
+    runs_dir: &Path,
+    tasks: &[Task],
+    matched_idx: Option<usize>,
+) -> (Vec<(String, usize)>, Vec<RunData>) {
     // The matched replicas, one by one: their verdicts and their bin correlations.
     let mut verdict_counts: Vec<(String, usize)> = Vec::new();
     let mut matched_reps: Vec<RunData> = Vec::new();
@@ -376,6 +509,17 @@ pub fn compare(
             }
         }
     }
+    (verdict_counts, matched_reps)
+}
+
+/// The report's entry for each run, with its verdict.
+fn run_entries(
+    tasks: &[Task],
+    data: &[RunData],
+    reused: &[bool],
+    matched_idx: Option<usize>,
+    verdict_counts: &[(String, usize)],
+) -> Vec<RunEntry> {
     // Runs and their verdicts.
     let mut entries = Vec::new();
     for (k, t) in tasks.iter().enumerate() {
@@ -390,32 +534,7 @@ pub fn compare(
         } else {
             None
         };
-        let mut deficit = Vec::new();
-        if let (Which::Dem(_), Some(f)) = (t.which, t.scene.floor.as_ref()) {
-            if f.moving() {
-                let kn = t.scene.dem.kn;
-                let dt = d
-                    .deck
-                    .as_ref()
-                    .and_then(|p| p.get("dt"))
-                    .and_then(|v| v.as_f64())
-                    .unwrap_or(0.0);
-                if dt > 0.0 {
-                    let speed = f.amplitude * f.omega;
-                    for sp in &t.scene.species {
-                        deficit.push(floor_energy_deficit(
-                            f,
-                            t.scene.gravity,
-                            sp.mass,
-                            kn,
-                            dt,
-                            &[0.5 * speed, speed, 2.0 * speed],
-                            64,
-                        ));
-                    }
-                }
-            }
-        }
+        let deficit = floor_deficits(t, d);
         entries.push(RunEntry {
             label: t.label.clone(),
             engine: d.engine.clone(),
@@ -434,20 +553,60 @@ pub fn compare(
             drifting: d.drifting(),
             verdict: v,
             verdict_counts: if Some(k) == matched_idx {
-                verdict_counts.clone()
+                verdict_counts.to_vec()
             } else {
                 vec![]
             },
             floor_energy_deficit: deficit,
         });
     }
-    let dem_idx: Vec<usize> = (0..tasks.len())
-        .filter(|&k| matches!(tasks[k].which, Which::Dem(_)))
-        .collect();
-    // Steady state (informative): each DEM engine against the long EDMD run.
+    entries
+}
+
+/// The soft floor's energy deficit per species for a DEM run on a moving floor (empty
+/// otherwise).
+fn floor_deficits(t: &Task, d: &RunData) -> Vec<f64> {
+    let mut deficit = Vec::new();
+    if let (Which::Dem(_), Some(f)) = (t.which, t.scene.floor.as_ref()) {
+        if f.moving() {
+            let kn = t.scene.dem.kn;
+            let dt = d
+                .deck
+                .as_ref()
+                .and_then(|p| p.get("dt"))
+                .and_then(|v| v.as_f64())
+                .unwrap_or(0.0);
+            if dt > 0.0 {
+                let speed = f.amplitude * f.omega;
+                for sp in &t.scene.species {
+                    deficit.push(floor_energy_deficit(
+                        f,
+                        t.scene.gravity,
+                        sp.mass,
+                        kn,
+                        dt,
+                        &[0.5 * speed, speed, 2.0 * speed],
+                        64,
+                    ));
+                }
+            }
+        }
+    }
+    deficit
+}
+
+/// Steady state (informative): each DEM engine against the long EDMD run.
+fn steady_state_pairs(
+    tasks: &[Task],
+    data: &[RunData],
+    reference: Option<usize>,
+    dem_idx: &[usize],
+    tol: f64,
+    matched_reps: &[RunData],
+) -> Vec<PairComparison> {
     let mut pairs = Vec::new();
     if let Some(r) = reference {
-        for &k in &dem_idx {
+        for &k in dem_idx {
             pairs.push(compare_runs_with(
                 &data[r],
                 &data[k],
@@ -455,19 +614,31 @@ pub fn compare(
                 &tasks[k].label,
                 f64::NEG_INFINITY,
                 tol,
-                &matched_reps,
+                matched_reps,
             ));
         }
     }
-    // The verdict: matched protocol.
+    pairs
+}
+
+/// The verdict's pairs: each DEM engine against the matched replicas, and the DEM
+/// engines against each other.
+fn matched_pairs(
+    tasks: &[Task],
+    data: &[RunData],
+    matched_idx: Option<usize>,
+    dem_idx: &[usize],
+    tol: f64,
+    matched_reps: &[RunData],
+) -> Vec<PairComparison> {
     let mut matched = Vec::new();
     if let Some(m) = matched_idx {
-        for &k in &dem_idx {
+        for &k in dem_idx {
             matched.push(compare_matched(
                 &data[m],
                 &data[k],
                 &data[m],
-                &matched_reps,
+                matched_reps,
                 &tasks[m].label,
                 &tasks[k].label,
                 tol,
@@ -479,7 +650,7 @@ pub fn compare(
                     &data[i],
                     &data[j],
                     &data[m],
-                    &matched_reps,
+                    matched_reps,
                     &tasks[i].label,
                     &tasks[j].label,
                     tol,
@@ -487,9 +658,21 @@ pub fn compare(
             }
         }
     }
-    // Is the DEM's window in the steady state? The matched ensemble against the long run.
-    let mut stationarity_failures = Vec::new();
-    let protocol_check = match (reference, matched_idx) {
+    matched
+}
+
+/// Whether the DEM's window is in the steady state: the matched ensemble against the long
+/// run (a failure is added to `failures`).
+fn protocol_check(
+    tasks: &[Task],
+    data: &[RunData],
+    reference: Option<usize>,
+    matched_idx: Option<usize>,
+    tol: f64,
+    matched_reps: &[RunData],
+    stationarity_failures: &mut Vec<String>,
+) -> Option<PairComparison> {
+    match (reference, matched_idx) {
         (Some(r), Some(m)) => {
             let pc = compare_runs_with(
                 &data[r],
@@ -498,7 +681,7 @@ pub fn compare(
                 &tasks[m].label,
                 f64::NEG_INFINITY,
                 tol,
-                &matched_reps,
+                matched_reps,
             );
             let off: Vec<String> = pc
                 .scalars
@@ -524,7 +707,20 @@ pub fn compare(
             Some(pc)
         }
         _ => None,
-    };
+    }
+}
+
+/// Each DEM run's drift against the drift of the matched replicas in the same window
+/// (failures are added to `stationarity_failures`); the number of tests made.
+fn dem_drift(
+    tasks: &[Task],
+    data: &[RunData],
+    dem_idx: &[usize],
+    runs_dir: &Path,
+    matched_reps: &[RunData],
+    tol: f64,
+    stationarity_failures: &mut Vec<String>,
+) -> usize {
     // A DEM run's own drift test is judged against the drift that the matched replicas
     // show in the same window (a prediction interval of drift_z): τ estimated from one
     // short window is too noisy to trust |drift_z| ≤ 3 by itself. Like is compared with
@@ -534,7 +730,7 @@ pub fn compare(
     // distributed as one run's: on 20 null seeds of calib-small its spread was 1.16–1.32
     // of the replicas' (one false alarm at z = 4.3), each run's 0.96–1.17.
     let mut drift_tests = 0usize;
-    for &k in &dem_idx {
+    for &k in dem_idx {
         let d = &data[k];
         let singles = load_replicas(&runs_dir.join(&tasks[k].label));
         let runs: Vec<&RunData> = if singles.is_empty() {
@@ -588,10 +784,24 @@ pub fn compare(
             ));
         }
     }
+    drift_tests
+}
+
+/// The scene against its twin, above the layer the floor's amplitude shapes (a note says
+/// where).
+fn twin_check(
+    tasks: &[Task],
+    data: &[RunData],
+    edmd: Option<usize>,
+    edmd_twin: Option<usize>,
+    tol: f64,
+    matched_reps: &[RunData],
+    notes: &mut Vec<String>,
+) -> Option<PairComparison> {
     // The floor's amplitude shapes the first layer of disks directly (their centres
     // spread over ±A around σ/2), so the twin check leaves out z < 2 A_max + σ_max; on
     // fig1b the bins below z = 1.5 differ by up to 20σ there and agree above.
-    let twin_check = match (idx("edmd"), idx("edmd-twin")) {
+    match (edmd, edmd_twin) {
         (Some(a), Some(b)) => {
             let amp = |s: &Scene| s.floor.as_ref().map_or(0.0, |f| f.amplitude);
             let z_min = 2.0 * amp(&tasks[a].scene).max(amp(&tasks[b].scene))
@@ -610,16 +820,28 @@ pub fn compare(
                 "edmd-twin",
                 z_min,
                 tol,
-                &matched_reps,
+                matched_reps,
             ))
         }
         _ => None,
-    };
+    }
+}
+
+/// The discrepancies of the verdict's pairs (verdicts, scalars, profiles) and those the
+/// soft-contact bias explains; informative findings are added to `notes`.
+fn judge_pairs(
+    matched: &[PairComparison],
+    entries: &[RunEntry],
+    verdict_counts: &[(String, usize)],
+    k_matched: usize,
+    species: &[String],
+    tol: f64,
+    notes: &mut Vec<String>,
+) -> (Vec<Discrepancy>, Vec<Discrepancy>) {
     let mut discrepancies = Vec::new();
     let mut explained = Vec::new();
     let entry = |l: &str| entries.iter().find(|e| e.label == l);
-    let k_matched = matched_idx.map_or(0, |m| data[m].replicas);
-    for p in &matched {
+    for p in matched {
         let name = format!("{} vs {}", p.a, p.b);
         if let (Some(va), Some(vb)) = (
             entry(&p.a).and_then(|e| e.verdict.as_ref()),
@@ -668,8 +890,7 @@ pub fn compare(
                     s.name, s.a.value, s.a.stderr, s.b.value, s.b.stderr, s.z, s.t, s.dof, s.mdd
                 ),
             };
-            let sp = data[0]
-                .species
+            let sp = species
                 .iter()
                 .position(|n| s.name == format!("Z_{n}") || s.name == format!("T_{n} (mean)"));
             let bias = match (dem_entry, sp) {
@@ -731,31 +952,37 @@ pub fn compare(
             ));
         }
     }
-    if let Some(t) = &twin_check {
-        for s in t.scalars.iter().filter(|s| s.beyond) {
-            discrepancies.push(Discrepancy {
-                kind: "twin".into(),
-                pair: "edmd vs edmd-twin".into(),
-                what: s.name.clone(),
-                detail: format!(
-                    "the twin scene differs from the scene: {} = {:.4} ± {:.4} vs {:.4} ± {:.4} (z = {:.2}); DEM results speak for the twin only",
-                    s.name, s.a.value, s.a.stderr, s.b.value, s.b.stderr, s.z
-                ),
-            });
-        }
-        for pr in t.profiles.iter().filter(|x| x.beyond) {
-            discrepancies.push(Discrepancy {
-                kind: "twin".into(),
-                pair: "edmd vs edmd-twin".into(),
-                what: pr.name.clone(),
-                detail: format!(
-                    "the twin's profile differs: z_χ = {:.2} over {} bins",
-                    pr.z_chi2, pr.bins
-                ),
-            });
-        }
+    (discrepancies, explained)
+}
+
+/// The twin check's differences, as discrepancies of kind "twin".
+fn twin_discrepancies(t: &PairComparison, discrepancies: &mut Vec<Discrepancy>) {
+    for s in t.scalars.iter().filter(|s| s.beyond) {
+        discrepancies.push(Discrepancy {
+            kind: "twin".into(),
+            pair: "edmd vs edmd-twin".into(),
+            what: s.name.clone(),
+            detail: format!(
+                "the twin scene differs from the scene: {} = {:.4} ± {:.4} vs {:.4} ± {:.4} (z = {:.2}); DEM results speak for the twin only",
+                s.name, s.a.value, s.a.stderr, s.b.value, s.b.stderr, s.z
+            ),
+        });
     }
-    // Power of the verdict: the matched EDMD-vs-engine pairs.
+    for pr in t.profiles.iter().filter(|x| x.beyond) {
+        discrepancies.push(Discrepancy {
+            kind: "twin".into(),
+            pair: "edmd vs edmd-twin".into(),
+            what: pr.name.clone(),
+            detail: format!(
+                "the twin's profile differs: z_χ = {:.2} over {} bins",
+                pr.z_chi2, pr.bins
+            ),
+        });
+    }
+}
+
+/// Power of the verdict: what the matched EDMD-vs-engine pairs could have detected.
+fn verdict_power(matched: &[PairComparison]) -> Vec<Mdd> {
     let mut mdd = Vec::new();
     for p in matched.iter().filter(|p| p.a == "edmd-matched") {
         for s in &p.scalars {
@@ -775,53 +1002,7 @@ pub fn compare(
             });
         }
     }
-    let tests: usize = matched
-        .iter()
-        .map(|p| p.scalars.len() + p.profiles.len())
-        .sum::<usize>()
-        + matched.len()
-        + drift_tests
-        + protocol_check.as_ref().map_or(0, |p| p.scalars.len());
-    let a1 = alpha(tol);
-    let family = 1.0 - (1.0 - a1).powi(tests as i32);
-    let stationary = stationarity_failures.is_empty();
-    let headline = headline_text(
-        &matched,
-        &mdd,
-        &discrepancies,
-        &stationarity_failures,
-        k_matched,
-        tol,
-    );
-    let c = Comparison {
-        nutcracker_version: crate::VERSION.into(),
-        scene_file: file.display().to_string(),
-        scene_name: scene.name.clone(),
-        scene_hash: scene.hash.clone(),
-        command_sets: sets.to_vec(),
-        twin_sets: if use_twin { spec.twin.clone() } else { vec![] },
-        dem_sets: spec.dem.clone(),
-        tolerance: tol,
-        agree: discrepancies.is_empty() && stationary,
-        runs: entries,
-        twin_check,
-        matched,
-        protocol_check,
-        stationary,
-        stationarity_failures,
-        mdd,
-        headline,
-        tests,
-        family_false_alarm_rate: family,
-        pairs,
-        discrepancies,
-        explained,
-        notes,
-        method: METHOD.into(),
-        wall_seconds: t0.elapsed().as_secs_f64(),
-        species: scene.species.iter().map(|s| s.name.clone()).collect(),
-    };
-    Ok((c, data))
+    mdd
 }
 
 /// The first line of every report: the verdict, and what it could have detected.

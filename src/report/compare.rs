@@ -205,6 +205,23 @@ pub fn markdown(c: &Comparison, data: &[RunData]) -> String {
             );
         }
     }
+    md_stationarity(&mut s, c);
+    md_power(&mut s, c);
+    md_discrepancies(&mut s, c);
+    md_verdicts(&mut s, c);
+    md_results(&mut s, c, data);
+    md_pairs(&mut s, c);
+    md_runs_and_method(&mut s, c);
+    let _ = writeln!(
+        s,
+        "\nScene `{}` (hash {}), nutcracker {}, comparison wall time {:.0} s.",
+        c.scene_file, c.scene_hash, c.nutcracker_version, c.wall_seconds
+    );
+    s
+}
+
+/// The stationarity section: failures, or why the window is stationary; a table of runs.
+fn md_stationarity(s: &mut String, c: &Comparison) {
     let _ = writeln!(s, "## Stationarity\n");
     if c.stationarity_failures.is_empty() {
         let _ = writeln!(s, "The DEM's window is stationary: its runs pass their drift tests and the EDMD replicas of its protocol agree with the EDMD's steady state.\n");
@@ -247,6 +264,10 @@ pub fn markdown(c: &Comparison, data: &[RunData]) -> String {
         );
     }
     s.push('\n');
+}
+
+/// What the comparison can detect: the minimal detectable differences by engine.
+fn md_power(s: &mut String, c: &Comparison) {
     if !c.mdd.is_empty() {
         let mut engines: Vec<&str> = Vec::new();
         for m in &c.mdd {
@@ -289,6 +310,10 @@ pub fn markdown(c: &Comparison, data: &[RunData]) -> String {
         }
         s.push('\n');
     }
+}
+
+/// The discrepancies, and those the soft-contact bias explains.
+fn md_discrepancies(s: &mut String, c: &Comparison) {
     let _ = writeln!(s, "## Discrepancies\n");
     if c.discrepancies.is_empty() {
         let _ = writeln!(s, "None.\n");
@@ -309,6 +334,10 @@ pub fn markdown(c: &Comparison, data: &[RunData]) -> String {
         }
         s.push('\n');
     }
+}
+
+/// Each run's segregation verdict.
+fn md_verdicts(s: &mut String, c: &Comparison) {
     let _ = writeln!(
         s,
         "## Verdicts\n\n| run | scene | verdict | confidence | detail |\n|---|---|---|---|---|"
@@ -349,6 +378,10 @@ pub fn markdown(c: &Comparison, data: &[RunData]) -> String {
             }
         }
     }
+}
+
+/// Every quantity of every run, value ± error and interval.
+fn md_results(s: &mut String, c: &Comparison, data: &[RunData]) {
     let _ = writeln!(s, "\n## Results (value ± standard error, 95% interval)\n");
     let mut h = "| quantity |".to_string();
     let mut sep = "|---|".to_string();
@@ -370,6 +403,10 @@ pub fn markdown(c: &Comparison, data: &[RunData]) -> String {
         s.push('\n');
     }
     s.push('\n');
+}
+
+/// The pair tables: twin check, matched protocol, protocol check, steady state.
+fn md_pairs(s: &mut String, c: &Comparison) {
     if let Some(t) = &c.twin_check {
         let _ = writeln!(
             s,
@@ -408,6 +445,11 @@ pub fn markdown(c: &Comparison, data: &[RunData]) -> String {
     for p in &c.pairs {
         s.push_str(&pair_table_md(p, c.tolerance));
     }
+}
+
+/// The runs (engine, scene, overrides, time, deck), what DEM precision costs, the method
+/// and the notes.
+fn md_runs_and_method(s: &mut String, c: &Comparison) {
     let _ = writeln!(s, "## Runs\n\n| run | engine | scene | overrides | sampling | wall time | reused | deck |\n|---|---|---|---|---|---|---|---|");
     for e in &c.runs {
         let _ = writeln!(
@@ -453,12 +495,6 @@ pub fn markdown(c: &Comparison, data: &[RunData]) -> String {
             );
         }
     }
-    let _ = writeln!(
-        s,
-        "\nScene `{}` (hash {}), nutcracker {}, comparison wall time {:.0} s.",
-        c.scene_file, c.scene_hash, c.nutcracker_version, c.wall_seconds
-    );
-    s
 }
 
 /// A temperature bin is drawn when it rests on enough samples: at least

@@ -739,52 +739,63 @@ fn species_params(dir: &Path) -> Result<Vec<(f64, f64, f64)>, String> {
         .collect()
 }
 
+/// What a profile check collects over the points: the measurements, the target they are
+/// judged against, notes, and the judgements of checks that make several per point.
+struct Tally {
+    ms: Vec<(String, Estimate)>,
+    target: Target,
+    notes: Vec<String>,
+    extra: Vec<One>,
+}
+
+/// `l: ` for a label `l`, nothing for none.
+fn colon_prefix(l: &str) -> String {
+    if l.is_empty() {
+        String::new()
+    } else {
+        format!("{l}: ")
+    }
+}
+
+/// `s` prefixed by a point's label (when there is one).
+fn labelled(label: &str, s: &str) -> String {
+    if label.is_empty() {
+        s.to_string()
+    } else {
+        format!("{label} {s}")
+    }
+}
+
 fn profile_check(
     pts: &[PointResult],
     vary: &[String],
     check: &Check,
 ) -> Result<Evaluation, String> {
-    let mut ms: Vec<(String, Estimate)> = Vec::new();
-    let mut target = Target::Above(0.0);
-    let mut notes: Vec<String> = Vec::new();
-    let mut extra: Vec<One> = Vec::new();
+    let mut acc = Tally {
+        ms: Vec::new(),
+        target: Target::Above(0.0),
+        notes: Vec::new(),
+        extra: Vec::new(),
+    };
     for p in pts {
         let pr = read_profiles(&p.dir.join("profiles.csv"))?;
         let label = short(p, vary);
-        let lab = |s: &str| {
-            if label.is_empty() {
-                s.to_string()
-            } else {
-                format!("{label} {s}")
-            }
-        };
+        let lab = |s: &str| labelled(&label, s);
         match check {
             Check::DensityPeak { z, z_tol, n, n_tol } => {
-                let zp = profile_number(
-                    &p.dir,
-                    &pr,
-                    |q| q.z[q.peak(|b| q.total(b).value)],
-                    pr.dz(),
-                    &mut notes,
-                );
-                let b = pr.peak(|b| pr.total(b).value);
-                let np = pr.total(b);
-                extra.push(judge(zp, Target::Near(*z, *z_tol)));
-                extra.push(judge(np, Target::Near(*n, *n_tol)));
-                ms.push((lab("z_max"), zp));
-                ms.push((lab("n_max"), np));
-                notes.push("peak of a 5-bin moving average of n_A + n_B".into());
+                density_peak(p, &pr, &label, *z, *z_tol, *n, *n_tol, &mut acc)
             }
+
             Check::PeakOrder => {
                 let d = profile_number(
                     &p.dir,
                     &pr,
                     |q| q.z[q.peak(|b| q.n[1][b].value)] - q.z[q.peak(|b| q.n[0][b].value)],
                     pr.dz() * 2f64.sqrt(),
-                    &mut notes,
+                    &mut acc.notes,
                 );
-                target = Target::Below(0.0);
-                ms.push((lab("z_max,B − z_max,A"), d));
+                acc.target = Target::Below(0.0);
+                acc.ms.push((lab("z_max,B − z_max,A"), d));
             }
             Check::PeakOffset => {
                 // T_A's minimum over the bins below the density maximum's … top: the
@@ -799,166 +810,33 @@ fn profile_check(
                     });
                     q.z[b] - q.z[q.peak(|b| q.total(b).value)]
                 };
-                let d = profile_number(&p.dir, &pr, tmin, pr.dz() * 2f64.sqrt(), &mut notes);
-                target = Target::Above(0.0);
-                ms.push((lab("z_Tmin − z_nmax"), d));
+                let d = profile_number(&p.dir, &pr, tmin, pr.dz() * 2f64.sqrt(), &mut acc.notes);
+                acc.target = Target::Above(0.0);
+                acc.ms.push((lab("z_Tmin − z_nmax"), d));
             }
             Check::DensityMax { species, value } => {
                 let k = usize::from(species == "B");
                 let b = pr.peak(|b| pr.n[k][b].value);
-                target = Target::Above(*value);
-                ms.push((lab(&format!("max n_{species}")), pr.n[k][b]));
-                notes.push(format!("5-bin moving-average peak at z = {:.2}", pr.z[b]));
+                acc.target = Target::Above(*value);
+                acc.ms.push((lab(&format!("max n_{species}")), pr.n[k][b]));
+                acc.notes
+                    .push(format!("5-bin moving-average peak at z = {:.2}", pr.z[b]));
             }
-            Check::Narrower => {
-                let spread = |q: &Profiles, k: usize| {
-                    let w: f64 = q.n[k].iter().map(|e| e.value).sum();
-                    let m =
-                        q.z.iter()
-                            .zip(&q.n[k])
-                            .map(|(z, e)| z * e.value)
-                            .sum::<f64>()
-                            / w;
-                    (q.z.iter()
-                        .zip(&q.n[k])
-                        .map(|(z, e)| (z - m).powi(2) * e.value)
-                        .sum::<f64>()
-                        / w)
-                        .sqrt()
-                };
-                let r = profile_number(
-                    &p.dir,
-                    &pr,
-                    |q| spread(q, 1) / spread(q, 0),
-                    f64::NAN,
-                    &mut notes,
-                );
-                target = Target::Below(1.0);
-                ms.push((lab("spread_B/spread_A"), r));
-                notes.push("spread = sqrt(⟨(z − Z)²⟩) over the density profile".into());
-            }
+            Check::Narrower => narrower(p, &pr, &label, &mut acc),
+
             Check::RatioTheory {
                 from,
                 to,
                 tol,
                 outside,
-            } => {
-                let par = species_params(&p.dir)?;
-                let (a, b) = (par[0], par[1]);
-                // Bins whose temperatures rest on too few samples (as the figures mask
-                // them) have no say: a bin a B disk crossed once has T_B ≈ 0 ± ~0.
-                let ok = |e: Estimate| {
-                    let m = crate::report::compare::mask_few_samples(e);
-                    m.value.is_finite() && m.stderr > 0.0
-                };
-                let bins: Vec<usize> = (0..pr.z.len())
-                    .filter(|&i| {
-                        pr.z[i] >= *from
-                            && pr.z[i] <= *to
-                            && pr.ratio[i].value.is_finite()
-                            && ok(pr.t[0][i])
-                            && ok(pr.t[1][i])
-                            && pr.n[1][i].value > 0.0
-                    })
-                    .collect();
-                if bins.is_empty() {
-                    return Err(format!("no bin with both species in z ∈ [{from}, {to}]"));
-                }
-                // Plain mean of (measured − theory) over the bins, errors as independent
-                // (inverse-variance weights would hand the verdict to the bins with the
-                // fewest collisions, whose errors are the least trustworthy).
-                let (mut sw, mut sd, mut st, mut se) = (0.0, 0.0, 0.0, 0.0);
-                for &i in &bins {
-                    let th = super::kinetic::temperature_ratio(
-                        [
-                            super::kinetic::Sp {
-                                n: pr.n[0][i].value,
-                                mass: a.0,
-                                diameter: a.1,
-                            },
-                            super::kinetic::Sp {
-                                n: pr.n[1][i].value,
-                                mass: b.0,
-                                diameter: b.1,
-                            },
-                        ],
-                        super::kinetic::pair_alpha(a.2, b.2),
-                    )
-                    .ok_or("kinetic theory: no solution")?;
-                    sw += 1.0;
-                    sd += pr.ratio[i].value - th;
-                    st += th;
-                    se += pr.ratio[i].stderr.powi(2);
-                }
-                let d = Estimate::new(sd / sw, se.sqrt() / sw);
-                // The complement of a band is judged by the same interval rule: inside
-                // the band (pass of "≈") is a fail of "outside", and vice versa.
-                let o = judge(d, Target::Near(0.0, *tol));
-                extra.push(if *outside {
-                    match o {
-                        One::Pass => One::Fail,
-                        One::Fail => One::Pass,
-                        u => u,
-                    }
-                } else {
-                    o
-                });
-                ms.push((lab("T_B/T_A − theory"), d));
-                notes.push(format!(
-                    "{}kinetic theory (Garzó & Dufty 1999, dilute, Maxwellian) T_B/T_A = {:.3} over {} bins with z ∈ [{from}, {to}]",
-                    if label.is_empty() { String::new() } else { format!("{label}: ") },
-                    st / sw,
-                    bins.len()
-                ));
-            }
+            } => ratio_theory(p, &pr, &label, *from, *to, *tol, *outside, &mut acc)?,
+
             Check::GrContactPeak { pair, at, ratio } => {
-                let f = |d: &Path, pos: bool| {
-                    let (r, g) = read_gr(&d.join("gr.csv"), pair).ok()?;
-                    gr_contact(&r, &g, *at).map(|(x, h)| if pos { x } else { h })
-                };
-                match (
-                    over_replicas(&p.dir, |d| f(d, true)),
-                    over_replicas(&p.dir, |d| f(d, false)),
-                ) {
-                    (Some(x), Some(h)) => {
-                        extra.push(judge(x, Target::Near(*at + 0.1, 0.15)));
-                        extra.push(judge(h, Target::Above(*ratio)));
-                        ms.push((lab(&format!("g_{pair} peak at r")), x));
-                        ms.push((lab("peak / next shell"), h));
-                    }
-                    _ => {
-                        extra.push(One::Unclear);
-                        notes.push("g(r) needs ≥ 2 replicas for an error".into());
-                        if let (Some(x), Some(h)) = (f(&p.dir, true), f(&p.dir, false)) {
-                            ms.push((
-                                lab(&format!("g_{pair} peak at r")),
-                                Estimate::new(x, f64::NAN),
-                            ));
-                            ms.push((lab("peak / next shell"), Estimate::new(h, f64::NAN)));
-                        }
-                    }
-                }
+                gr_contact_peak(p, &label, pair, *at, *ratio, &mut acc)
             }
-            Check::GrSplitPeak { pair, at } => {
-                let f = |d: &Path| {
-                    let (r, g) = read_gr(&d.join("gr.csv"), pair).ok()?;
-                    gr_split(&r, &g, *at)
-                };
-                target = Target::Above(0.0);
-                match over_replicas(&p.dir, f) {
-                    Some(e) => ms.push((lab("second-peak split depth"), e)),
-                    None => {
-                        notes.push("g(r) needs ≥ 2 replicas for an error".into());
-                        ms.push((
-                            lab("second-peak split depth"),
-                            Estimate::new(f(&p.dir).unwrap_or(f64::NAN), f64::NAN),
-                        ));
-                    }
-                }
-                notes.push(format!(
-                    "maxima of g_{pair} in r ∈ [1.60, 1.82]·{at} and [1.92, 2.10]·{at} above the minimum in [1.78, 1.96]·{at}"
-                ));
-            }
+
+            Check::GrSplitPeak { pair, at } => gr_split_peak(p, &label, pair, *at, &mut acc),
+
             Check::TemperatureSlope {
                 from,
                 to,
@@ -969,82 +847,37 @@ fn profile_check(
                 let s = pr
                     .slope(&pr.t[k], *from, *to)
                     .ok_or_else(|| format!("fewer than 3 bins in z ∈ [{from}, {to}]"))?;
-                target = if *sign > 0.0 {
+                acc.target = if *sign > 0.0 {
                     Target::Above(0.0)
                 } else {
                     Target::Below(0.0)
                 };
-                ms.push((lab(if k == 1 { "dT_B/dz" } else { "dT_A/dz" }), s));
+                acc.ms
+                    .push((lab(if k == 1 { "dT_B/dz" } else { "dT_A/dz" }), s));
             }
             Check::RatioFlat { from, to, tol } => {
-                let s = pr
-                    .slope(&pr.ratio, *from, *to)
-                    .ok_or_else(|| format!("fewer than 3 bins in z ∈ [{from}, {to}]"))?;
-                let sel: Vec<Estimate> =
-                    pr.z.iter()
-                        .zip(&pr.ratio)
-                        .filter(|(z, _)| **z >= *from && **z <= *to)
-                        .map(|(_, e)| *e)
-                        .collect();
-                // Bins without a defined ratio (NaN: too few samples) have no say.
-                let sel: Vec<Estimate> = sel.into_iter().filter(|e| e.value.is_finite()).collect();
-                let mean = sel.iter().map(|e| e.value).sum::<f64>() / sel.len() as f64;
-                let rel = Estimate::new(
-                    s.value * (to - from) / mean,
-                    s.stderr * (to - from) / mean.abs(),
-                );
-                target = Target::Near(0.0, *tol);
-                ms.push((lab("relative change of T_B/T_A"), rel));
-                notes.push(format!("mean T_B/T_A there {mean:.3}"));
+                ratio_flat(&pr, &label, *from, *to, *tol, &mut acc)?
             }
+
             Check::DensityBelow { from, value } => {
                 let b = (0..pr.z.len())
                     .filter(|&b| pr.z[b] >= *from)
                     .max_by(|&a, &c| pr.total(a).value.total_cmp(&pr.total(c).value))
                     .ok_or_else(|| format!("no bins above z = {from}"))?;
-                target = Target::Below(*value);
-                ms.push((lab(&format!("max n at z ≥ {from}")), pr.total(b)));
+                acc.target = Target::Below(*value);
+                acc.ms
+                    .push((lab(&format!("max n at z ≥ {from}")), pr.total(b)));
             }
-            Check::ColderB { min_density } => {
-                target = Target::Below(1.0);
-                // n_B rescaled by N_A/N_B (as in the paper's Fig. 1), so that a tracer
-                // species' bins qualify where it is as present as A.
-                let sum = |k: usize| pr.n[k].iter().map(|e| e.value).sum::<f64>();
-                let scale = sum(0) / sum(1).max(f64::MIN_POSITIVE);
-                let bins: Vec<usize> = (0..pr.z.len())
-                    .filter(|&b| {
-                        pr.n[0][b].value >= *min_density
-                            && pr.n[1][b].value * scale >= *min_density
-                            && pr.ratio[b].stderr > 0.0
-                    })
-                    .collect();
-                let worst = bins
-                    .iter()
-                    .copied()
-                    .max_by(|&a, &c| {
-                        let s = |b: usize| (pr.ratio[b].value - 1.0) / pr.ratio[b].stderr;
-                        s(a).total_cmp(&s(c))
-                    })
-                    .ok_or_else(|| "no bin holds both species".to_string())?;
-                let above = bins.iter().filter(|&&b| pr.ratio[b].value >= 1.0).count();
-                notes.push(format!(
-                    "{}{} of {} bins with n_A, n_B ≥ {min_density} have T_B/T_A ≥ 1; worst at z = {:.2}",
-                    if label.is_empty() { String::new() } else { format!("{label}: ") },
-                    above,
-                    bins.len(),
-                    pr.z[worst]
-                ));
-                for &b in &bins {
-                    extra.push(judge(pr.ratio[b], Target::Below(1.0)));
-                }
-                ms.push((lab("worst bin T_B/T_A"), pr.ratio[worst]));
-            }
+            Check::ColderB { min_density } => colder_b(&pr, &label, *min_density, &mut acc)?,
+
             Check::Sandwich => {
                 let (lo, hi) = (pr.quantile(0, 0.25), pr.quantile(0, 0.75));
-                target = Target::Above(0.25);
-                ms.push((lab("B below A's lower quartile"), pr.fraction(1, lo, false)));
-                ms.push((lab("B above A's upper quartile"), pr.fraction(1, hi, true)));
-                notes.push(format!(
+                acc.target = Target::Above(0.25);
+                acc.ms
+                    .push((lab("B below A's lower quartile"), pr.fraction(1, lo, false)));
+                acc.ms
+                    .push((lab("B above A's upper quartile"), pr.fraction(1, hi, true)));
+                acc.notes.push(format!(
                     "A's quartiles z = {lo:.2}, {hi:.2}; 0.25 each if B were distributed like A"
                 ));
             }
@@ -1053,6 +886,12 @@ fn profile_check(
     }
     // Checks with several judgements per point (every bin, both peak coordinates)
     // collected them in `extra`; the rest judge what they report.
+    let Tally {
+        ms,
+        target,
+        mut notes,
+        extra,
+    } = acc;
     let ones: Vec<One> = if extra.is_empty() {
         ms.iter().map(|(_, m)| judge(*m, target)).collect()
     } else {
@@ -1064,6 +903,273 @@ fn profile_check(
         ours: list(&ms),
         note: notes.join("; "),
     })
+}
+/// `density_peak`: the height and value of the total density's peak.
+fn density_peak(
+    p: &PointResult,
+    pr: &Profiles,
+    label: &str,
+    z: f64,
+    z_tol: f64,
+    n: f64,
+    n_tol: f64,
+    acc: &mut Tally,
+) {
+    let lab = |s: &str| labelled(label, s);
+    let zp = profile_number(
+        &p.dir,
+        pr,
+        |q| q.z[q.peak(|b| q.total(b).value)],
+        pr.dz(),
+        &mut acc.notes,
+    );
+    let b = pr.peak(|b| pr.total(b).value);
+    let np = pr.total(b);
+    acc.extra.push(judge(zp, Target::Near(z, z_tol)));
+    acc.extra.push(judge(np, Target::Near(n, n_tol)));
+    acc.ms.push((lab("z_max"), zp));
+    acc.ms.push((lab("n_max"), np));
+    acc.notes
+        .push("peak of a 5-bin moving average of n_A + n_B".into());
+}
+/// `ratio_flat`: the relative change of T_B/T_A over [from, to].
+fn ratio_flat(
+    pr: &Profiles,
+    label: &str,
+    from: f64,
+    to: f64,
+    tol: f64,
+    acc: &mut Tally,
+) -> Result<(), String> {
+    let lab = |s: &str| labelled(label, s);
+    let s = pr
+        .slope(&pr.ratio, from, to)
+        .ok_or_else(|| format!("fewer than 3 bins in z ∈ [{from}, {to}]"))?;
+    let sel: Vec<Estimate> =
+        pr.z.iter()
+            .zip(&pr.ratio)
+            .filter(|(z, _)| **z >= from && **z <= to)
+            .map(|(_, e)| *e)
+            .collect();
+    // Bins without a defined ratio (NaN: too few samples) have no say.
+    let sel: Vec<Estimate> = sel.into_iter().filter(|e| e.value.is_finite()).collect();
+    let mean = sel.iter().map(|e| e.value).sum::<f64>() / sel.len() as f64;
+    let rel = Estimate::new(
+        s.value * (to - from) / mean,
+        s.stderr * (to - from) / mean.abs(),
+    );
+    acc.target = Target::Near(0.0, tol);
+    acc.ms.push((lab("relative change of T_B/T_A"), rel));
+    acc.notes.push(format!("mean T_B/T_A there {mean:.3}"));
+    Ok(())
+}
+
+/// `gr_split_peak`: the depth of the split second peak of g(r).
+fn gr_split_peak(p: &PointResult, label: &str, pair: &str, at: f64, acc: &mut Tally) {
+    let lab = |s: &str| labelled(label, s);
+    let f = |d: &Path| {
+        let (r, g) = read_gr(&d.join("gr.csv"), pair).ok()?;
+        gr_split(&r, &g, at)
+    };
+    acc.target = Target::Above(0.0);
+    match over_replicas(&p.dir, f) {
+        Some(e) => acc.ms.push((lab("second-peak split depth"), e)),
+        None => {
+            acc.notes
+                .push("g(r) needs ≥ 2 replicas for an error".into());
+            acc.ms.push((
+                lab("second-peak split depth"),
+                Estimate::new(f(&p.dir).unwrap_or(f64::NAN), f64::NAN),
+            ));
+        }
+    }
+    acc.notes.push(format!(
+        "maxima of g_{pair} in r ∈ [1.60, 1.82]·{at} and [1.92, 2.10]·{at} above the minimum in [1.78, 1.96]·{at}"
+    ));
+}
+
+/// `narrower`: the spread of B's heights against A's.
+fn narrower(p: &PointResult, pr: &Profiles, label: &str, acc: &mut Tally) {
+    let lab = |s: &str| labelled(label, s);
+    let spread = |q: &Profiles, k: usize| {
+        let w: f64 = q.n[k].iter().map(|e| e.value).sum();
+        let m =
+            q.z.iter()
+                .zip(&q.n[k])
+                .map(|(z, e)| z * e.value)
+                .sum::<f64>()
+                / w;
+        (q.z.iter()
+            .zip(&q.n[k])
+            .map(|(z, e)| (z - m).powi(2) * e.value)
+            .sum::<f64>()
+            / w)
+            .sqrt()
+    };
+    let r = profile_number(
+        &p.dir,
+        &pr,
+        |q| spread(q, 1) / spread(q, 0),
+        f64::NAN,
+        &mut acc.notes,
+    );
+    acc.target = Target::Below(1.0);
+    acc.ms.push((lab("spread_B/spread_A"), r));
+    acc.notes
+        .push("spread = sqrt(⟨(z − Z)²⟩) over the density profile".into());
+}
+
+/// `ratio_theory`: T_B/T_A against kinetic theory over the bins in [from, to].
+fn ratio_theory(
+    p: &PointResult,
+    pr: &Profiles,
+    label: &str,
+    from: f64,
+    to: f64,
+    tol: f64,
+    outside: bool,
+    acc: &mut Tally,
+) -> Result<(), String> {
+    let lab = |s: &str| labelled(label, s);
+    let par = species_params(&p.dir)?;
+    let (a, b) = (par[0], par[1]);
+    // Bins whose temperatures rest on too few samples (as the figures mask
+    // them) have no say: a bin a B disk crossed once has T_B ≈ 0 ± ~0.
+    let ok = |e: Estimate| {
+        let m = crate::report::compare::mask_few_samples(e);
+        m.value.is_finite() && m.stderr > 0.0
+    };
+    let bins: Vec<usize> = (0..pr.z.len())
+        .filter(|&i| {
+            pr.z[i] >= from
+                && pr.z[i] <= to
+                && pr.ratio[i].value.is_finite()
+                && ok(pr.t[0][i])
+                && ok(pr.t[1][i])
+                && pr.n[1][i].value > 0.0
+        })
+        .collect();
+    if bins.is_empty() {
+        return Err(format!("no bin with both species in z ∈ [{from}, {to}]"));
+    }
+    // Plain mean of (measured − theory) over the bins, errors as independent
+    // (inverse-variance weights would hand the verdict to the bins with the
+    // fewest collisions, whose errors are the least trustworthy).
+    let (mut sw, mut sd, mut st, mut se) = (0.0, 0.0, 0.0, 0.0);
+    for &i in &bins {
+        let th = super::kinetic::temperature_ratio(
+            [
+                super::kinetic::Sp {
+                    n: pr.n[0][i].value,
+                    mass: a.0,
+                    diameter: a.1,
+                },
+                super::kinetic::Sp {
+                    n: pr.n[1][i].value,
+                    mass: b.0,
+                    diameter: b.1,
+                },
+            ],
+            super::kinetic::pair_alpha(a.2, b.2),
+        )
+        .ok_or("kinetic theory: no solution")?;
+        sw += 1.0;
+        sd += pr.ratio[i].value - th;
+        st += th;
+        se += pr.ratio[i].stderr.powi(2);
+    }
+    let d = Estimate::new(sd / sw, se.sqrt() / sw);
+    // The complement of a band is judged by the same interval rule: inside
+    // the band (pass of "≈") is a fail of "outside", and vice versa.
+    let o = judge(d, Target::Near(0.0, tol));
+    acc.extra.push(if outside {
+        match o {
+            One::Pass => One::Fail,
+            One::Fail => One::Pass,
+            u => u,
+        }
+    } else {
+        o
+    });
+    acc.ms.push((lab("T_B/T_A − theory"), d));
+    acc.notes.push(format!(
+        "{}kinetic theory (Garzó & Dufty 1999, dilute, Maxwellian) T_B/T_A = {:.3} over {} bins with z ∈ [{from}, {to}]",
+        colon_prefix(&label),
+        st / sw,
+        bins.len()
+    ));
+    Ok(())
+}
+
+/// `gr_contact_peak`: the contact peak of g(r) and its height over the next shell.
+fn gr_contact_peak(p: &PointResult, label: &str, pair: &str, at: f64, ratio: f64, acc: &mut Tally) {
+    let lab = |s: &str| labelled(label, s);
+    let f = |d: &Path, pos: bool| {
+        let (r, g) = read_gr(&d.join("gr.csv"), pair).ok()?;
+        gr_contact(&r, &g, at).map(|(x, h)| if pos { x } else { h })
+    };
+    match (
+        over_replicas(&p.dir, |d| f(d, true)),
+        over_replicas(&p.dir, |d| f(d, false)),
+    ) {
+        (Some(x), Some(h)) => {
+            acc.extra.push(judge(x, Target::Near(at + 0.1, 0.15)));
+            acc.extra.push(judge(h, Target::Above(ratio)));
+            acc.ms.push((lab(&format!("g_{pair} peak at r")), x));
+            acc.ms.push((lab("peak / next shell"), h));
+        }
+        _ => {
+            acc.extra.push(One::Unclear);
+            acc.notes
+                .push("g(r) needs ≥ 2 replicas for an error".into());
+            if let (Some(x), Some(h)) = (f(&p.dir, true), f(&p.dir, false)) {
+                acc.ms.push((
+                    lab(&format!("g_{pair} peak at r")),
+                    Estimate::new(x, f64::NAN),
+                ));
+                acc.ms
+                    .push((lab("peak / next shell"), Estimate::new(h, f64::NAN)));
+            }
+        }
+    }
+}
+
+/// `colder_b`: T_B/T_A < 1 in every bin that holds both species.
+fn colder_b(pr: &Profiles, label: &str, min_density: f64, acc: &mut Tally) -> Result<(), String> {
+    let lab = |s: &str| labelled(label, s);
+    acc.target = Target::Below(1.0);
+    // n_B rescaled by N_A/N_B (as in the paper's Fig. 1), so that a tracer
+    // species' bins qualify where it is as present as A.
+    let sum = |k: usize| pr.n[k].iter().map(|e| e.value).sum::<f64>();
+    let scale = sum(0) / sum(1).max(f64::MIN_POSITIVE);
+    let bins: Vec<usize> = (0..pr.z.len())
+        .filter(|&b| {
+            pr.n[0][b].value >= min_density
+                && pr.n[1][b].value * scale >= min_density
+                && pr.ratio[b].stderr > 0.0
+        })
+        .collect();
+    let worst = bins
+        .iter()
+        .copied()
+        .max_by(|&a, &c| {
+            let s = |b: usize| (pr.ratio[b].value - 1.0) / pr.ratio[b].stderr;
+            s(a).total_cmp(&s(c))
+        })
+        .ok_or_else(|| "no bin holds both species".to_string())?;
+    let above = bins.iter().filter(|&&b| pr.ratio[b].value >= 1.0).count();
+    acc.notes.push(format!(
+        "{}{} of {} bins with n_A, n_B ≥ {min_density} have T_B/T_A ≥ 1; worst at z = {:.2}",
+        colon_prefix(&label),
+        above,
+        bins.len(),
+        pr.z[worst]
+    ));
+    for &b in &bins {
+        acc.extra.push(judge(pr.ratio[b], Target::Below(1.0)));
+    }
+    acc.ms.push((lab("worst bin T_B/T_A"), pr.ratio[worst]));
+    Ok(())
 }
 
 fn keys(v: &[String]) -> Vec<&str> {
@@ -1128,194 +1234,27 @@ pub fn evaluate(
             along,
             group_by,
             sign,
-        } => {
-            let ss = derive::series(&pts, along, &keys(group_by), |p| quantity.of(p));
-            let mut ms = Vec::new();
-            for s in &ss {
-                for i in 1..s.x.len() {
-                    let (a, b) = (s.y[i - 1], s.y[i]);
-                    let d = Estimate::new(
-                        b.value - a.value,
-                        (a.stderr.powi(2) + b.stderr.powi(2)).sqrt(),
-                    );
-                    let g = series_label(s, group_by);
-                    ms.push((
-                        format!(
-                            "{}{}{}→{}",
-                            g,
-                            if g.is_empty() { "" } else { " " },
-                            s.x[i - 1],
-                            s.x[i]
-                        ),
-                        d,
-                    ));
-                }
-            }
-            let t = if *sign > 0.0 {
-                Target::Above(0.0)
-            } else {
-                Target::Below(0.0)
-            };
-            evaluate_all(
-                ms,
-                t,
-                format!(
-                    "differences of {} between neighbouring {}",
-                    quantity.name(),
-                    short_key(along)
-                ),
-            )
-        }
+        } => trend(&pts, *quantity, along, group_by, *sign),
+
         Check::Crossing {
             along,
             group_by,
             value,
             tol,
-        } => {
-            let cs = derive::critical(&pts, along, &keys(group_by));
-            let mut ms = Vec::new();
-            let mut ones = Vec::new();
-            let mut notes = Vec::new();
-            for (s, c) in &cs {
-                let g = series_label(s, group_by);
-                match c {
-                    Some(c) => {
-                        let e = bracketed(c, s);
-                        ones.push(judge(e, Target::Near(*value, *tol)));
-                        notes.push(format!(
-                            "{}bracket [{}, {}]",
-                            if g.is_empty() {
-                                String::new()
-                            } else {
-                                format!("{g}: ")
-                            },
-                            s.x[c.lo],
-                            s.x.get(c.lo + 1).unwrap_or(&f64::NAN)
-                        ));
-                        ms.push((g, e));
-                    }
-                    None => {
-                        ones.push(no_crossing(s));
-                        notes.push(format!(
-                            "{}no crossing of Z_B − Z_A in {} ∈ [{}, {}]",
-                            if g.is_empty() {
-                                String::new()
-                            } else {
-                                format!("{g}: ")
-                            },
-                            short_key(along),
-                            s.x.first().unwrap_or(&f64::NAN),
-                            s.x.last().unwrap_or(&f64::NAN)
-                        ));
-                    }
-                }
-            }
-            notes.push("linear interpolation of Z_B − Z_A between the bracketing points; its ±2σ interval spans the whole bracket (a grid error: refine the grid around the crossing to narrow it)".into());
-            Evaluation {
-                outcome: combine(&ones),
-                ours: if ms.is_empty() {
-                    "no crossing".into()
-                } else {
-                    list(&ms)
-                },
-                note: notes.join("; "),
-            }
-        }
+        } => crossing(&pts, along, group_by, *value, *tol),
+
         Check::CrossingExists {
             along,
             group_by,
             below,
-        } => {
-            let cs = derive::critical(&pts, along, &keys(group_by));
-            let mut ms = Vec::new();
-            let mut ones = Vec::new();
-            for (s, c) in &cs {
-                match c {
-                    Some(c) => {
-                        let e = bracketed(c, s);
-                        // A crossing exists when points lie clearly on both sides of Z_A = Z_B.
-                        let side = |sg: f64| {
-                            s.y.iter().any(|y| {
-                                judge(Estimate::new(sg * y.value, y.stderr), Target::Above(0.0))
-                                    == One::Pass
-                            })
-                        };
-                        let both = if side(1.0) && side(-1.0) {
-                            One::Pass
-                        } else {
-                            One::Unclear
-                        };
-                        ones.push(match below {
-                            Some(b) => match judge(e, Target::Below(*b)) {
-                                One::Pass => both,
-                                o => o,
-                            },
-                            None => both,
-                        });
-                        ms.push((series_label(s, group_by), e));
-                    }
-                    None => {
-                        ones.push(no_crossing(s));
-                        ms.push((series_label(s, group_by), Estimate::new(f64::NAN, f64::NAN)));
-                    }
-                }
-            }
-            Evaluation {
-                outcome: combine(&ones),
-                ours: list(&ms).replace("NaN ± NaN", "none in range"),
-                note: format!("critical {} where Z_A = Z_B", short_key(along)),
-            }
-        }
+        } => crossing_exists(&pts, along, group_by, *below),
+
         Check::CrossingTrend {
             along,
             group_by,
             sign,
-        } => {
-            let cs = derive::critical(&pts, along, &[group_by.as_str()]);
-            let found: Vec<(f64, Estimate)> = cs
-                .iter()
-                .filter_map(|(s, c)| c.as_ref().map(|c| (s.group[0], bracketed(c, s))))
-                .collect();
-            let mut ms = Vec::new();
-            for w in found.windows(2) {
-                ms.push((
-                    format!("{}={}→{}", short_key(group_by), w[0].0, w[1].0),
-                    Estimate::new(
-                        w[1].1.value - w[0].1.value,
-                        (w[0].1.stderr.powi(2) + w[1].1.stderr.powi(2)).sqrt(),
-                    ),
-                ));
-            }
-            let t = if *sign > 0.0 {
-                Target::Above(0.0)
-            } else {
-                Target::Below(0.0)
-            };
-            let mut e = evaluate_all(
-                ms,
-                t,
-                format!(
-                    "critical {}: {}",
-                    short_key(along),
-                    found
-                        .iter()
-                        .map(|(g, c)| format!("{}={g}: {}", short_key(group_by), pm(*c)))
-                        .collect::<Vec<_>>()
-                        .join("; ")
-                ),
-            );
-            if found.len() < cs.len() {
-                e.note.push_str(&format!(
-                    "; {} of {} groups have no crossing in range",
-                    cs.len() - found.len(),
-                    cs.len()
-                ));
-                if e.outcome == Outcome::Reproduced {
-                    e.outcome = Outcome::Inconclusive;
-                }
-            }
-            e
-        }
+        } => crossing_trend(&pts, along, group_by, *sign),
+
         Check::Min {
             quantity,
             value,
@@ -1361,189 +1300,405 @@ pub fn evaluate(
                 ),
             )
         }
-        Check::AboveControl { quantity } => {
-            let by = claim
-                .control
-                .as_ref()
-                .map(|c| c.match_on.clone())
-                .unwrap_or_default();
-            let mut ms = Vec::new();
-            let mut notes = Vec::new();
-            for p in &pts {
-                let Some(v) = quantity.of(p) else { continue };
-                let c = control.iter().find(|c| {
-                    by.iter().all(|k| match (c.num(k), p.num(k)) {
-                        (Some(a), Some(b)) => (a - b).abs() < 1e-9,
-                        // Not varied by the claim's sweep: pinned by the control's select.
-                        (_, None) => true,
-                        _ => false,
-                    })
-                });
-                match c.and_then(|c| quantity.of(c)) {
-                    Some(cv) => ms.push((
-                        short(p, &vary),
-                        Estimate::new(
-                            v.value - cv.value,
-                            (v.stderr.powi(2) + cv.stderr.powi(2)).sqrt(),
-                        ),
-                    )),
-                    None => {
-                        notes.push(format!("{}: no control point", short(p, &vary)));
-                        ms.push((short(p, &vary), Estimate::new(f64::NAN, f64::NAN)));
-                    }
-                }
-            }
-            let floor: Vec<String> = control
-                .iter()
-                .filter_map(|c| {
-                    quantity.of(c).map(|e| {
-                        format!(
-                            "{}: {}",
-                            by.iter()
-                                .map(|k| format!(
-                                    "{}={}",
-                                    short_key(k),
-                                    c.num(k).unwrap_or(f64::NAN)
-                                ))
-                                .collect::<Vec<_>>()
-                                .join(","),
-                            pm(e)
-                        )
-                    })
-                })
-                .collect();
-            notes.push(format!(
-                "{} minus its noise floor (control α_B = α_A: {})",
-                quantity.name(),
-                if floor.is_empty() {
-                    "not run".into()
-                } else {
-                    floor.join("; ")
-                }
-            ));
-            evaluate_all(ms, Target::Above(0.0), notes.join("; "))
-        }
-        Check::Steady => {
-            let ones: Vec<One> = pts
-                .iter()
-                .map(|p| match p.stationary {
-                    Some(true) => One::Pass,
-                    _ => One::Unclear,
-                })
-                .collect();
-            Evaluation {
-                outcome: combine(&ones),
-                ours: pts
-                    .iter()
-                    .map(|p| {
-                        format!(
-                            "{}{}",
-                            {
-                                let l = short(p, &vary);
-                                if l.is_empty() { String::new() } else { format!("{l}: ") }
-                            },
-                            match p.stationary {
-                                Some(true) => "steady",
-                                Some(false) => "not steady within run.max_warmup",
-                                None => "not measured (fixed warm-up)",
-                            }
-                        )
-                    })
-                    .collect::<Vec<_>>()
-                    .join("; "),
-                note: "a steady state is the paper's reason for a finite centre of mass; a point not steady within its ceiling leaves the claim open (it does not show divergence)".into(),
-            }
-        }
+        Check::AboveControl { quantity } => above_control(&pts, *quantity, &vary, claim, control),
+
+        Check::Steady => steady(&pts, &vary),
+
         Check::Accelerating {
             quantity,
             along,
             group_by,
-        } => {
-            let ss = derive::series(&pts, along, &keys(group_by), |p| quantity.of(p));
-            let mut ms = Vec::new();
-            for s in &ss {
-                let g = series_label(s, group_by);
-                for i in 1..s.x.len() {
-                    let (a, b) = (s.y[i - 1], s.y[i]);
-                    ms.push((
-                        format!("{g} Δ {}→{}", s.x[i - 1], s.x[i]),
-                        Estimate::new(
-                            b.value - a.value,
-                            (a.stderr.powi(2) + b.stderr.powi(2)).sqrt(),
-                        ),
-                    ));
-                }
-                for i in 2..s.x.len() {
-                    // Slope change on a possibly uneven grid.
-                    let (x0, x1, x2) = (s.x[i - 2], s.x[i - 1], s.x[i]);
-                    let (y0, y1, y2) = (s.y[i - 2], s.y[i - 1], s.y[i]);
-                    let (h1, h2) = (x1 - x0, x2 - x1);
-                    let v = (y2.value - y1.value) / h2 - (y1.value - y0.value) / h1;
-                    let e = ((y2.stderr / h2).powi(2)
-                        + (y1.stderr * (1.0 / h1 + 1.0 / h2)).powi(2)
-                        + (y0.stderr / h1).powi(2))
-                    .sqrt();
-                    ms.push((format!("{g} slope change at {x1}"), Estimate::new(v, e)));
-                }
-            }
-            evaluate_all(
-                ms,
-                Target::Above(0.0),
-                format!(
-                    "{} rising ever faster along {}: first differences and slope changes > 0",
-                    quantity.name(),
-                    short_key(along)
-                ),
-            )
-        }
+        } => accelerating(&pts, *quantity, along, group_by),
+
         Check::MinAtCrossing {
             quantity,
             along,
             group_by,
-        } => {
-            let cs = derive::critical(&pts, along, &keys(group_by));
-            let qs = derive::series(&pts, along, &keys(group_by), |p| quantity.of(p));
-            let mut ms = Vec::new();
-            let mut ones = Vec::new();
-            let mut notes = Vec::new();
-            for ((s, c), q) in cs.iter().zip(&qs) {
-                let g = series_label(s, group_by);
-                let Some(c) = c else {
-                    ones.push(One::Unclear);
-                    notes.push(format!("{g}: no crossing in range"));
-                    continue;
-                };
-                let Some(i) = (0..q.x.len()).min_by(|&a, &b| q.y[a].value.total_cmp(&q.y[b].value))
-                else {
-                    continue;
-                };
-                // The minimum is only known to a grid point: the tolerance is the grid
-                // spacing beside it (the farther neighbour).
-                let h = [i.checked_sub(1), Some(i + 1)]
-                    .iter()
-                    .flatten()
-                    .filter_map(|&j| q.x.get(j).map(|x| (x - q.x[i]).abs()))
-                    .fold(0.0, f64::max);
-                let d = Estimate::new(q.x[i] - c.x, c.stderr);
-                ones.push(judge(d, Target::Near(0.0, h)));
-                ms.push((format!("{g} argmin − crossing"), d));
-                notes.push(format!(
-                    "{g}: min {} {} at {}, crossing {}; grid spacing {h}",
-                    quantity.name(),
-                    pm(q.y[i]),
-                    q.x[i],
-                    pm(Estimate::new(c.x, c.stderr))
-                ));
-            }
-            Evaluation {
-                outcome: combine(&ones),
-                ours: list(&ms),
-                note: notes.join("; "),
-            }
-        }
+        } => min_at_crossing(&pts, *quantity, along, group_by),
+
         Check::Note { .. } => unreachable!("handled above"),
         c => profile_check(&pts, &vary, c)?,
     })
+}
+
+/// `trend`: the differences between neighbouring points of each group have the sign.
+fn trend(
+    pts: &[PointResult],
+    quantity: Quantity,
+    along: &str,
+    group_by: &[String],
+    sign: f64,
+) -> Evaluation {
+    let ss = derive::series(pts, along, &keys(group_by), |p| quantity.of(p));
+    let mut ms = Vec::new();
+    for s in &ss {
+        for i in 1..s.x.len() {
+            let (a, b) = (s.y[i - 1], s.y[i]);
+            let d = Estimate::new(
+                b.value - a.value,
+                (a.stderr.powi(2) + b.stderr.powi(2)).sqrt(),
+            );
+            let g = series_label(s, group_by);
+            ms.push((
+                format!(
+                    "{}{}{}→{}",
+                    g,
+                    if g.is_empty() { "" } else { " " },
+                    s.x[i - 1],
+                    s.x[i]
+                ),
+                d,
+            ));
+        }
+    }
+    let t = if sign > 0.0 {
+        Target::Above(0.0)
+    } else {
+        Target::Below(0.0)
+    };
+    evaluate_all(
+        ms,
+        t,
+        format!(
+            "differences of {} between neighbouring {}",
+            quantity.name(),
+            short_key(along)
+        ),
+    )
+}
+
+/// `crossing`: each group's Z_A = Z_B crossing ≈ value ± tol.
+fn crossing(
+    pts: &[PointResult],
+    along: &str,
+    group_by: &[String],
+    value: f64,
+    tol: f64,
+) -> Evaluation {
+    let cs = derive::critical(pts, along, &keys(group_by));
+    let mut ms = Vec::new();
+    let mut ones = Vec::new();
+    let mut notes = Vec::new();
+    for (s, c) in &cs {
+        let g = series_label(s, group_by);
+        match c {
+            Some(c) => {
+                let e = bracketed(c, s);
+                ones.push(judge(e, Target::Near(value, tol)));
+                notes.push(format!(
+                    "{}bracket [{}, {}]",
+                    colon_prefix(&g),
+                    s.x[c.lo],
+                    s.x.get(c.lo + 1).unwrap_or(&f64::NAN)
+                ));
+                ms.push((g, e));
+            }
+            None => {
+                ones.push(no_crossing(s));
+                notes.push(format!(
+                    "{}no crossing of Z_B − Z_A in {} ∈ [{}, {}]",
+                    colon_prefix(&g),
+                    short_key(along),
+                    s.x.first().unwrap_or(&f64::NAN),
+                    s.x.last().unwrap_or(&f64::NAN)
+                ));
+            }
+        }
+    }
+    notes.push("linear interpolation of Z_B − Z_A between the bracketing points; its ±2σ interval spans the whole bracket (a grid error: refine the grid around the crossing to narrow it)".into());
+    Evaluation {
+        outcome: combine(&ones),
+        ours: if ms.is_empty() {
+            "no crossing".into()
+        } else {
+            list(&ms)
+        },
+        note: notes.join("; "),
+    }
+}
+
+/// `crossing_exists`: each group has a crossing, below `below` if given.
+fn crossing_exists(
+    pts: &[PointResult],
+    along: &str,
+    group_by: &[String],
+    below: Option<f64>,
+) -> Evaluation {
+    let cs = derive::critical(pts, along, &keys(group_by));
+    let mut ms = Vec::new();
+    let mut ones = Vec::new();
+    for (s, c) in &cs {
+        match c {
+            Some(c) => {
+                let e = bracketed(c, s);
+                // A crossing exists when points lie clearly on both sides of Z_A = Z_B.
+                let side = |sg: f64| {
+                    s.y.iter().any(|y| {
+                        judge(Estimate::new(sg * y.value, y.stderr), Target::Above(0.0))
+                            == One::Pass
+                    })
+                };
+                let both = if side(1.0) && side(-1.0) {
+                    One::Pass
+                } else {
+                    One::Unclear
+                };
+                ones.push(match below {
+                    Some(b) => match judge(e, Target::Below(b)) {
+                        One::Pass => both,
+                        o => o,
+                    },
+                    None => both,
+                });
+                ms.push((series_label(s, group_by), e));
+            }
+            None => {
+                ones.push(no_crossing(s));
+                ms.push((series_label(s, group_by), Estimate::new(f64::NAN, f64::NAN)));
+            }
+        }
+    }
+    Evaluation {
+        outcome: combine(&ones),
+        ours: list(&ms).replace("NaN ± NaN", "none in range"),
+        note: format!("critical {} where Z_A = Z_B", short_key(along)),
+    }
+}
+
+/// `crossing_trend`: the crossing moves with `group_by` in the sign's direction.
+fn crossing_trend(pts: &[PointResult], along: &str, group_by: &str, sign: f64) -> Evaluation {
+    let cs = derive::critical(pts, along, &[group_by]);
+    let found: Vec<(f64, Estimate)> = cs
+        .iter()
+        .filter_map(|(s, c)| c.as_ref().map(|c| (s.group[0], bracketed(c, s))))
+        .collect();
+    let mut ms = Vec::new();
+    for w in found.windows(2) {
+        ms.push((
+            format!("{}={}→{}", short_key(group_by), w[0].0, w[1].0),
+            Estimate::new(
+                w[1].1.value - w[0].1.value,
+                (w[0].1.stderr.powi(2) + w[1].1.stderr.powi(2)).sqrt(),
+            ),
+        ));
+    }
+    let t = if sign > 0.0 {
+        Target::Above(0.0)
+    } else {
+        Target::Below(0.0)
+    };
+    let mut e = evaluate_all(
+        ms,
+        t,
+        format!(
+            "critical {}: {}",
+            short_key(along),
+            found
+                .iter()
+                .map(|(g, c)| format!("{}={g}: {}", short_key(group_by), pm(*c)))
+                .collect::<Vec<_>>()
+                .join("; ")
+        ),
+    );
+    if found.len() < cs.len() {
+        e.note.push_str(&format!(
+            "; {} of {} groups have no crossing in range",
+            cs.len() - found.len(),
+            cs.len()
+        ));
+        if e.outcome == Outcome::Reproduced {
+            e.outcome = Outcome::Inconclusive;
+        }
+    }
+    e
+}
+
+/// `above_control`: every point exceeds its control point.
+fn above_control(
+    pts: &[PointResult],
+    quantity: Quantity,
+    vary: &[String],
+    claim: &Claim,
+    control: &[PointResult],
+) -> Evaluation {
+    let by = claim
+        .control
+        .as_ref()
+        .map(|c| c.match_on.clone())
+        .unwrap_or_default();
+    let mut ms = Vec::new();
+    let mut notes = Vec::new();
+    for p in pts {
+        let Some(v) = quantity.of(p) else { continue };
+        let c = control.iter().find(|c| {
+            by.iter().all(|k| match (c.num(k), p.num(k)) {
+                (Some(a), Some(b)) => (a - b).abs() < 1e-9,
+                // Not varied by the claim's sweep: pinned by the control's select.
+                (_, None) => true,
+                _ => false,
+            })
+        });
+        match c.and_then(|c| quantity.of(c)) {
+            Some(cv) => ms.push((
+                short(p, vary),
+                Estimate::new(
+                    v.value - cv.value,
+                    (v.stderr.powi(2) + cv.stderr.powi(2)).sqrt(),
+                ),
+            )),
+            None => {
+                notes.push(format!("{}: no control point", short(p, vary)));
+                ms.push((short(p, vary), Estimate::new(f64::NAN, f64::NAN)));
+            }
+        }
+    }
+    let floor: Vec<String> = control
+        .iter()
+        .filter_map(|c| {
+            quantity.of(c).map(|e| {
+                format!(
+                    "{}: {}",
+                    by.iter()
+                        .map(|k| format!("{}={}", short_key(k), c.num(k).unwrap_or(f64::NAN)))
+                        .collect::<Vec<_>>()
+                        .join(","),
+                    pm(e)
+                )
+            })
+        })
+        .collect();
+    notes.push(format!(
+        "{} minus its noise floor (control α_B = α_A: {})",
+        quantity.name(),
+        if floor.is_empty() {
+            "not run".into()
+        } else {
+            floor.join("; ")
+        }
+    ));
+    evaluate_all(ms, Target::Above(0.0), notes.join("; "))
+}
+
+/// `steady`: every point reached its steady state.
+fn steady(pts: &[PointResult], vary: &[String]) -> Evaluation {
+    let ones: Vec<One> = pts
+        .iter()
+        .map(|p| match p.stationary {
+            Some(true) => One::Pass,
+            _ => One::Unclear,
+        })
+        .collect();
+    Evaluation {
+        outcome: combine(&ones),
+        ours: pts
+            .iter()
+            .map(|p| {
+                format!(
+                    "{}{}",
+                    colon_prefix(&short(p, vary)),
+                    match p.stationary {
+                        Some(true) => "steady",
+                        Some(false) => "not steady within run.max_warmup",
+                        None => "not measured (fixed warm-up)",
+                    }
+                )
+            })
+            .collect::<Vec<_>>()
+            .join("; "),
+        note: "a steady state is the paper's reason for a finite centre of mass; a point not steady within its ceiling leaves the claim open (it does not show divergence)".into(),
+    }
+}
+
+/// `accelerating`: first differences and slope changes > 0 along each group.
+fn accelerating(
+    pts: &[PointResult],
+    quantity: Quantity,
+    along: &str,
+    group_by: &[String],
+) -> Evaluation {
+    let ss = derive::series(pts, along, &keys(group_by), |p| quantity.of(p));
+    let mut ms = Vec::new();
+    for s in &ss {
+        let g = series_label(s, group_by);
+        for i in 1..s.x.len() {
+            let (a, b) = (s.y[i - 1], s.y[i]);
+            ms.push((
+                format!("{g} Δ {}→{}", s.x[i - 1], s.x[i]),
+                Estimate::new(
+                    b.value - a.value,
+                    (a.stderr.powi(2) + b.stderr.powi(2)).sqrt(),
+                ),
+            ));
+        }
+        for i in 2..s.x.len() {
+            // Slope change on a possibly uneven grid.
+            let (x0, x1, x2) = (s.x[i - 2], s.x[i - 1], s.x[i]);
+            let (y0, y1, y2) = (s.y[i - 2], s.y[i - 1], s.y[i]);
+            let (h1, h2) = (x1 - x0, x2 - x1);
+            let v = (y2.value - y1.value) / h2 - (y1.value - y0.value) / h1;
+            let e = ((y2.stderr / h2).powi(2)
+                + (y1.stderr * (1.0 / h1 + 1.0 / h2)).powi(2)
+                + (y0.stderr / h1).powi(2))
+            .sqrt();
+            ms.push((format!("{g} slope change at {x1}"), Estimate::new(v, e)));
+        }
+    }
+    evaluate_all(
+        ms,
+        Target::Above(0.0),
+        format!(
+            "{} rising ever faster along {}: first differences and slope changes > 0",
+            quantity.name(),
+            short_key(along)
+        ),
+    )
+}
+
+/// `min_at_crossing`: each group's minimum lies at its crossing, to the grid spacing.
+fn min_at_crossing(
+    pts: &[PointResult],
+    quantity: Quantity,
+    along: &str,
+    group_by: &[String],
+) -> Evaluation {
+    let cs = derive::critical(pts, along, &keys(group_by));
+    let qs = derive::series(pts, along, &keys(group_by), |p| quantity.of(p));
+    let mut ms = Vec::new();
+    let mut ones = Vec::new();
+    let mut notes = Vec::new();
+    for ((s, c), q) in cs.iter().zip(&qs) {
+        let g = series_label(s, group_by);
+        let Some(c) = c else {
+            ones.push(One::Unclear);
+            notes.push(format!("{g}: no crossing in range"));
+            continue;
+        };
+        let Some(i) = (0..q.x.len()).min_by(|&a, &b| q.y[a].value.total_cmp(&q.y[b].value)) else {
+            continue;
+        };
+        // The minimum is only known to a grid point: the tolerance is the grid
+        // spacing beside it (the farther neighbour).
+        let h = [i.checked_sub(1), Some(i + 1)]
+            .iter()
+            .flatten()
+            .filter_map(|&j| q.x.get(j).map(|x| (x - q.x[i]).abs()))
+            .fold(0.0, f64::max);
+        let d = Estimate::new(q.x[i] - c.x, c.stderr);
+        ones.push(judge(d, Target::Near(0.0, h)));
+        ms.push((format!("{g} argmin − crossing"), d));
+        notes.push(format!(
+            "{g}: min {} {} at {}, crossing {}; grid spacing {h}",
+            quantity.name(),
+            pm(q.y[i]),
+            q.x[i],
+            pm(Estimate::new(c.x, c.stderr))
+        ));
+    }
+    Evaluation {
+        outcome: combine(&ones),
+        ours: list(&ms),
+        note: notes.join("; "),
+    }
 }
 
 /// A crossing as a measurement whose ±kσ interval covers the whole bracket between the

@@ -739,30 +739,7 @@ fn write_report(
     } else {
         &cf.mode.full
     };
-    let mut compute = 0.0;
-    let mut n_points = 0;
-    let mut n_done = 0;
-    let mut sweep_lines = Vec::new();
-    for j in jobs {
-        let Some(sw) = &j.loaded else { continue };
-        let (pts, missing) = collect(sw, &j.dir);
-        let c: f64 = pts
-            .iter()
-            .map(|p| p.wall_seconds)
-            .filter(|w| w.is_finite())
-            .sum();
-        compute += c;
-        n_points += sw.points.len();
-        n_done += pts.len();
-        sweep_lines.push(format!(
-            "| {} | {} | {} | {} | {:.0} |",
-            j.sweep,
-            j.reading,
-            sw.points.len(),
-            sw.points.len() - missing.len(),
-            c
-        ));
-    }
+    let (compute, n_points, n_done, sweep_lines) = sweep_summary(jobs);
     let date = crate::cost::machine::now_utc();
     let mut md = String::new();
     md.push_str("# Brito & Soto (2009): claims checked by nutcracker\n\n");
@@ -800,33 +777,8 @@ fn write_report(
     ));
     // Per claim (issue 15): a claim's verdict is that of its baseline reading (the
     // scenes' choice of the open conventions); the other readings are listed beside it.
-    let per_claim: Vec<(&Claim, Vec<&Row>)> = cf
-        .claim
-        .iter()
-        .map(|c| {
-            (
-                c,
-                rows.iter()
-                    .filter(|r| r.claim.id == c.id)
-                    .collect::<Vec<_>>(),
-            )
-        })
-        .filter(|(_, rs)| !rs.is_empty())
-        .collect();
-    let is_note = |c: &Claim| matches!(c.check, Check::Note { .. });
-    let verdict_of = |rs: &[&Row]| {
-        rs.iter()
-            .find(|r| r.reading == "baseline")
-            .or(rs.first())
-            .map(|r| r.eval.outcome)
-            .unwrap_or(Outcome::Inconclusive)
-    };
-    let ccount = |o: Outcome| {
-        per_claim
-            .iter()
-            .filter(|(c, rs)| !is_note(c) && verdict_of(rs) == o)
-            .count()
-    };
+    let per_claim = claims_with_rows(cf, rows);
+    let ccount = |o: Outcome| count_verdicts(&per_claim, o);
     let n_notes = per_claim.iter().filter(|(c, _)| is_note(c)).count();
     md.push_str(&format!(
         "- Verdicts per claim (baseline reading): {} reproduced, {} not reproduced, {} inconclusive, of {} measured claims; plus {} recorded inconsistencies of the paper (not measurable). {} claim × reading rows in all.\n",
@@ -837,6 +789,143 @@ fn write_report(
         n_notes,
         rows.len()
     ));
+    md_rule_and_errors(&mut md, mode);
+    md_readings(&mut md, cf);
+    let figs = figures(cf, jobs);
+    md_claims(&mut md, &per_claim, &figs);
+    md.push_str("## Sweeps\n\n| sweep | reading | points | finished | compute [s] |\n|---|---|---|---|---|\n");
+    for l in &sweep_lines {
+        md.push_str(l);
+        md.push('\n');
+    }
+    md.push_str("\nEach sweep's `points.csv` (keys, seed, Z_i ± err, Z_B/Z_A ± err, δ ± err, verdict, wall time, stationary, warm-up used, replicas) is in `sweeps/<sweep>--<reading>/`.\n");
+    if !figs.is_empty() {
+        let fdir = out.join("figures");
+        std::fs::create_dir_all(&fdir)
+            .map_err(|e| crate::observe::output::OutputError::io(&fdir, e))?;
+        for f in &figs {
+            atomic_write(&fdir.join(&f.name), f.svg.as_bytes())?;
+        }
+    }
+    atomic_write(&out.join("report.md"), md.as_bytes())?;
+
+    let groups = html_groups(rows, figs);
+    let html = html::render(
+        "report",
+        include_str!("../report/templates/reproduce.html"),
+        Page {
+            version: crate::VERSION,
+            commit: commit.clone(),
+            dirty,
+            date: date.clone(),
+            mode: if opts.quick { "quick" } else { "full" },
+            n_done,
+            n_points,
+            compute: format!("{compute:.0}"),
+            counts: [
+                ccount(Outcome::Reproduced),
+                ccount(Outcome::NotReproduced),
+                ccount(Outcome::Inconclusive),
+            ],
+            groups,
+        },
+    )?;
+    atomic_write(&out.join("report.html"), html.as_bytes())?;
+
+    write_json(
+        &out.join("claims.json"),
+        &json!({
+            "nutcracker_version": crate::VERSION,
+            "commit": commit,
+            "dirty": dirty,
+            "date": date,
+            "mode": if opts.quick { "quick" } else { "full" },
+            "sets": mode.sets,
+            "jobs": opts.sweep.jobs,
+            "interrupted": interrupted,
+            "wall_seconds": wall,
+            "compute_seconds": compute,
+            "points": n_points,
+            "points_finished": n_done,
+            "rows": rows.iter().map(|r| json!({
+                "claim": r.claim.id, "reading": r.reading, "sweep": r.claim.sweep,
+                "paper": r.claim.paper, "ours": r.eval.ours,
+                "verdict": r.eval.outcome.to_string(), "note": r.eval.note,
+            })).collect::<Vec<_>>(),
+        }),
+    )?;
+    Ok(())
+}
+
+/// Over the sweeps: the compute time (sum of the points' wall times), the points, the
+/// finished points and one table row per sweep.
+fn sweep_summary(jobs: &[Job]) -> (f64, usize, usize, Vec<String>) {
+    let mut compute = 0.0;
+    let mut n_points = 0;
+    let mut n_done = 0;
+    let mut sweep_lines = Vec::new();
+    for j in jobs {
+        let Some(sw) = &j.loaded else { continue };
+        let (pts, missing) = collect(sw, &j.dir);
+        let c: f64 = pts
+            .iter()
+            .map(|p| p.wall_seconds)
+            .filter(|w| w.is_finite())
+            .sum();
+        compute += c;
+        n_points += sw.points.len();
+        n_done += pts.len();
+        sweep_lines.push(format!(
+            "| {} | {} | {} | {} | {:.0} |",
+            j.sweep,
+            j.reading,
+            sw.points.len(),
+            sw.points.len() - missing.len(),
+            c
+        ));
+    }
+    (compute, n_points, n_done, sweep_lines)
+}
+
+/// Each claim with its rows (one per reading), claims without rows left out.
+fn claims_with_rows<'a>(cf: &'a ClaimsFile, rows: &'a [Row]) -> Vec<(&'a Claim, Vec<&'a Row>)> {
+    cf.claim
+        .iter()
+        .map(|c| {
+            (
+                c,
+                rows.iter()
+                    .filter(|r| r.claim.id == c.id)
+                    .collect::<Vec<_>>(),
+            )
+        })
+        .filter(|(_, rs)| !rs.is_empty())
+        .collect()
+}
+
+fn is_note(c: &Claim) -> bool {
+    matches!(c.check, Check::Note { .. })
+}
+
+/// A claim's verdict: that of its baseline reading (else of its first).
+fn verdict_of(rs: &[&Row]) -> Outcome {
+    rs.iter()
+        .find(|r| r.reading == "baseline")
+        .or(rs.first())
+        .map(|r| r.eval.outcome)
+        .unwrap_or(Outcome::Inconclusive)
+}
+
+/// How many measured claims have the verdict `o`.
+fn count_verdicts(per_claim: &[(&Claim, Vec<&Row>)], o: Outcome) -> usize {
+    per_claim
+        .iter()
+        .filter(|(c, rs)| !is_note(c) && verdict_of(rs) == o)
+        .count()
+}
+
+/// The judging rule and where the errors come from.
+fn md_rule_and_errors(md: &mut String, mode: &claims::Mode) {
     md.push_str(&format!(
         "- Rule (the only one): a measurement x ± σ is reproduced when its whole ±{s}σ interval lies inside the region the paper allows \
          (≈ v: |x − v| + {s}σ ≤ tol; > v: x − {s}σ > v), not reproduced when the whole interval lies outside it \
@@ -858,6 +947,10 @@ fn write_report(
             "block-averaging standard errors of one run per point (too small where blocks are shorter than the correlation time); peak positions carry a bin width, a resolution".into()
         }
     ));
+}
+
+/// The readings of the paper's open conventions and their overrides.
+fn md_readings(md: &mut String, cf: &ClaimsFile) {
     md.push_str("## Readings of the open conventions\n\n");
     for r in &cf.reading {
         md.push_str(&format!(
@@ -871,10 +964,13 @@ fn write_report(
             }
         ));
     }
-    let figs = figures(cf, jobs);
+}
+
+/// The claims, sweep by sweep, each sweep followed by its figures.
+fn md_claims(md: &mut String, per_claim: &[(&Claim, Vec<&Row>)], figs: &[Figure]) {
     md.push_str("\n## Claims, by sweep, with the figures that show them\n\n");
     let mut sweeps_seen: Vec<&str> = vec![];
-    for (c, _) in &per_claim {
+    for (c, _) in per_claim {
         if !sweeps_seen.contains(&c.sweep.as_str()) {
             sweeps_seen.push(&c.sweep);
         }
@@ -929,23 +1025,10 @@ fn write_report(
             md.push('\n');
         }
     }
-    md.push_str("## Sweeps\n\n| sweep | reading | points | finished | compute [s] |\n|---|---|---|---|---|\n");
-    for l in &sweep_lines {
-        md.push_str(l);
-        md.push('\n');
-    }
-    md.push_str("\nEach sweep's `points.csv` (keys, seed, Z_i ± err, Z_B/Z_A ± err, δ ± err, verdict, wall time, stationary, warm-up used, replicas) is in `sweeps/<sweep>--<reading>/`.\n");
-    if !figs.is_empty() {
-        let fdir = out.join("figures");
-        std::fs::create_dir_all(&fdir)
-            .map_err(|e| crate::observe::output::OutputError::io(&fdir, e))?;
-        for f in &figs {
-            atomic_write(&fdir.join(&f.name), f.svg.as_bytes())?;
-        }
-    }
-    atomic_write(&out.join("report.md"), md.as_bytes())?;
+}
 
-    // Each sweep's claims, then the figures that show them.
+/// Each sweep's claims, then the figures that show them.
+fn html_groups(rows: &[Row], figs: Vec<Figure>) -> Vec<Group> {
     let mut groups: Vec<Group> = vec![];
     for r in rows {
         let class = match r.eval.outcome {
@@ -983,49 +1066,5 @@ fn write_report(
             }),
         }
     }
-    let html = html::render(
-        "report",
-        include_str!("../report/templates/reproduce.html"),
-        Page {
-            version: crate::VERSION,
-            commit: commit.clone(),
-            dirty,
-            date: date.clone(),
-            mode: if opts.quick { "quick" } else { "full" },
-            n_done,
-            n_points,
-            compute: format!("{compute:.0}"),
-            counts: [
-                ccount(Outcome::Reproduced),
-                ccount(Outcome::NotReproduced),
-                ccount(Outcome::Inconclusive),
-            ],
-            groups,
-        },
-    )?;
-    atomic_write(&out.join("report.html"), html.as_bytes())?;
-
-    write_json(
-        &out.join("claims.json"),
-        &json!({
-            "nutcracker_version": crate::VERSION,
-            "commit": commit,
-            "dirty": dirty,
-            "date": date,
-            "mode": if opts.quick { "quick" } else { "full" },
-            "sets": mode.sets,
-            "jobs": opts.sweep.jobs,
-            "interrupted": interrupted,
-            "wall_seconds": wall,
-            "compute_seconds": compute,
-            "points": n_points,
-            "points_finished": n_done,
-            "rows": rows.iter().map(|r| json!({
-                "claim": r.claim.id, "reading": r.reading, "sweep": r.claim.sweep,
-                "paper": r.claim.paper, "ours": r.eval.ours,
-                "verdict": r.eval.outcome.to_string(), "note": r.eval.note,
-            })).collect::<Vec<_>>(),
-        }),
-    )?;
-    Ok(())
+    groups
 }
