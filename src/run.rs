@@ -311,44 +311,7 @@ pub fn run(
                 b.flush().map_err(|e| RunError::Io(format!("dump: {e}")))?;
             }
             pb.finish_and_clear();
-            let n = scene.n_total() as f64;
-            let span = o.stats.sim_time.max(f64::MIN_POSITIVE);
-            let mut extra = Map::new();
-            extra.insert("collisions".into(), json!(o.stats.collisions));
-            extra.insert("events".into(), json!(o.stats.events));
-            extra.insert("events_total".into(), json!(o.stats.events.total()));
-            extra.insert(
-                "events_per_time_unit".into(),
-                json!(o.stats.events.total() as f64 / span),
-            );
-            extra.insert(
-                "collisions_per_second".into(),
-                json!(o.stats.collisions as f64 / o.wall_seconds.max(1e-9)),
-            );
-            extra.insert("max_overlap".into(), json!(o.stats.max_overlap));
-            extra.insert("overlap_checks".into(), json!(o.stats.overlap_checks));
-            extra.insert("tc_elastic_collisions".into(), json!(o.stats.tc_elastic));
-            extra.insert("tc".into(), json!(scene.tc));
-            extra.insert("rest_time".into(), json!(scene.rest_time));
-            extra.insert("simulated_time".into(), json!(o.stats.sim_time));
-            if let Some(r) = &o.stats.resting {
-                extra.insert("resting".into(), json!(r));
-            }
-            extra.insert("warmup_used".into(), json!(o.warmup));
-            if let Some(ok) = o.equilibrated {
-                extra.insert("equilibrated".into(), json!(ok));
-                if !ok {
-                    extra.insert(
-                        "equilibration".into(),
-                        json!(format!(
-                            "not stationary after {} time units (run.max_warmup): Z_i or T_i still drift; the samples that follow hold the transient",
-                            o.warmup
-                        )),
-                    );
-                }
-            }
-            extra.insert("code_path".into(), json!(o.variant));
-            extra.insert("bytes_per_disk".into(), json!(o.bytes as f64 / n));
+            let extra = edmd_extra(scene, &o);
             (
                 EngineInfo {
                     engine: "edmd".into(),
@@ -359,62 +322,7 @@ pub fn run(
                 k,
             )
         }
-        Which::Dem(e) => {
-            let pb = bar(
-                1000,
-                opts.progress,
-                opts.label.as_deref().unwrap_or(e.name()),
-                opts.multi.as_ref(),
-            );
-            let mut prog = |p: runner::Progress| {
-                if p.total_steps > 0 {
-                    pb.set_position(1000 * p.step / p.total_steps);
-                }
-            };
-            let ro = runner::RunOptions {
-                timeout: opts.timeout,
-                gen: engines::GenOptions { force: opts.force },
-                progress: Some(&mut prog),
-                mpi_ranks: opts.mpi_ranks,
-                ..Default::default()
-            };
-            let res = runner::run(e, scene, ro)?;
-            pb.finish_and_clear();
-            // The first frame is the end of the warm-up; samples follow it, as in the EDMD.
-            let mut writer = dump
-                .as_mut()
-                .map(|(f, _)| DumpWriter::new(std::io::BufWriter::new(f.as_file_mut()), scene));
-            for f in res.frames.iter().skip(1) {
-                obs.add_frame(f)
-                    .map_err(|e| RunError::Observe(e.to_string()))?;
-                if let Some(w) = writer.as_mut() {
-                    if k % opts.dump_every == 0 {
-                        w.write_frame(k as u64, f, &DumpBox::for_scene(scene, f))
-                            .map_err(|e| RunError::Io(format!("dump: {e}")))?;
-                    }
-                }
-                k += 1;
-            }
-            if let Some(w) = writer {
-                w.into_inner()
-                    .flush()
-                    .map_err(|e| RunError::Io(format!("dump: {e}")))?;
-            }
-            let mut extra = Map::new();
-            extra.insert("deck".into(), json!(res.meta.params));
-            extra.insert("steps".into(), json!(res.meta.steps));
-            extra.insert("binary".into(), json!(res.meta.binary));
-            extra.insert("mpi_ranks".into(), json!(res.meta.mpi_ranks));
-            (
-                EngineInfo {
-                    engine: e.name().into(),
-                    engine_version: res.meta.engine_version.clone(),
-                    wall_seconds: res.meta.wall_seconds,
-                    extra,
-                },
-                k,
-            )
-        }
+        Which::Dem(e) => run_dem(e, scene, opts, &mut obs, &mut dump)?,
     };
     if let Some(e) = err {
         return Err(RunError::Observe(e));
@@ -435,4 +343,114 @@ pub fn run(
         );
     }
     Ok((obs.finish(), info))
+}
+
+/// The EDMD's own record in the summary: event counts and rates, overlaps, the TC and
+/// resting state, the warm-up used and the code path.
+fn edmd_extra(scene: &Scene, o: &engine::RunOutcome) -> Map<String, Value> {
+    let n = scene.n_total() as f64;
+    let span = o.stats.sim_time.max(f64::MIN_POSITIVE);
+    let mut extra = Map::new();
+    extra.insert("collisions".into(), json!(o.stats.collisions));
+    extra.insert("events".into(), json!(o.stats.events));
+    extra.insert("events_total".into(), json!(o.stats.events.total()));
+    extra.insert(
+        "events_per_time_unit".into(),
+        json!(o.stats.events.total() as f64 / span),
+    );
+    extra.insert(
+        "collisions_per_second".into(),
+        json!(o.stats.collisions as f64 / o.wall_seconds.max(1e-9)),
+    );
+    extra.insert("max_overlap".into(), json!(o.stats.max_overlap));
+    extra.insert("overlap_checks".into(), json!(o.stats.overlap_checks));
+    extra.insert("tc_elastic_collisions".into(), json!(o.stats.tc_elastic));
+    extra.insert("tc".into(), json!(scene.tc));
+    extra.insert("rest_time".into(), json!(scene.rest_time));
+    extra.insert("simulated_time".into(), json!(o.stats.sim_time));
+    if let Some(r) = &o.stats.resting {
+        extra.insert("resting".into(), json!(r));
+    }
+    extra.insert("warmup_used".into(), json!(o.warmup));
+    if let Some(ok) = o.equilibrated {
+        extra.insert("equilibrated".into(), json!(ok));
+        if !ok {
+            extra.insert(
+                "equilibration".into(),
+                json!(format!(
+                    "not stationary after {} time units (run.max_warmup): Z_i or T_i still drift; the samples that follow hold the transient",
+                    o.warmup
+                )),
+            );
+        }
+    }
+    extra.insert("code_path".into(), json!(o.variant));
+    extra.insert("bytes_per_disk".into(), json!(o.bytes as f64 / n));
+    extra
+}
+
+/// Runs a DEM engine on the scene and feeds its frames (after the first, the end of the
+/// warm-up) to `obs` and the dump; returns the engine's record and the frames seen.
+fn run_dem(
+    e: Engine,
+    scene: &Scene,
+    opts: &Options,
+    obs: &mut Observer,
+    dump: &mut Option<(tempfile::NamedTempFile, PathBuf)>,
+) -> Result<(EngineInfo, usize), RunError> {
+    let mut k = 0usize;
+    let pb = bar(
+        1000,
+        opts.progress,
+        opts.label.as_deref().unwrap_or(e.name()),
+        opts.multi.as_ref(),
+    );
+    let mut prog = |p: runner::Progress| {
+        if p.total_steps > 0 {
+            pb.set_position(1000 * p.step / p.total_steps);
+        }
+    };
+    let ro = runner::RunOptions {
+        timeout: opts.timeout,
+        gen: engines::GenOptions { force: opts.force },
+        progress: Some(&mut prog),
+        mpi_ranks: opts.mpi_ranks,
+        ..Default::default()
+    };
+    let res = runner::run(e, scene, ro)?;
+    pb.finish_and_clear();
+    // The first frame is the end of the warm-up; samples follow it, as in the EDMD.
+    let mut writer = dump
+        .as_mut()
+        .map(|(f, _)| DumpWriter::new(std::io::BufWriter::new(f.as_file_mut()), scene));
+    for f in res.frames.iter().skip(1) {
+        obs.add_frame(f)
+            .map_err(|e| RunError::Observe(e.to_string()))?;
+        if let Some(w) = writer.as_mut() {
+            if k % opts.dump_every == 0 {
+                w.write_frame(k as u64, f, &DumpBox::for_scene(scene, f))
+                    .map_err(|e| RunError::Io(format!("dump: {e}")))?;
+            }
+        }
+        k += 1;
+    }
+    if let Some(w) = writer {
+        w.into_inner()
+            .flush()
+            .map_err(|e| RunError::Io(format!("dump: {e}")))?;
+    }
+    let mut extra = Map::new();
+    extra.insert("deck".into(), json!(res.meta.params));
+    extra.insert("steps".into(), json!(res.meta.steps));
+    extra.insert("binary".into(), json!(res.meta.binary));
+    extra.insert("mpi_ranks".into(), json!(res.meta.mpi_ranks));
+    Ok((
+        EngineInfo {
+            engine: e.name().into(),
+            engine_version: res.meta.engine_version.clone(),
+            wall_seconds: res.meta.wall_seconds,
+            extra,
+        },
+        k,
+    ))
 }

@@ -177,6 +177,79 @@ impl Default for SimOptions {
     }
 }
 
+/// The cell grid of a scene: nx columns of width hx over the box; in z, a periodic box's
+/// nz rows of height hz, or rows of hz ≥ σ_max + 2A from z0 = −A hashed modulo nz (sized
+/// for the bed plus a dilute layer, or up to the ceiling).
+fn cell_grid(
+    scene: &Scene,
+    init: &Frame,
+    amplitude: f64,
+    smax: f64,
+) -> Result<CellGrid, EngineError> {
+    let lx = scene.width;
+    let nx = ((lx / smax).floor() as usize).max(1);
+    // Partners in neighbouring cells are up to two cells apart; the minimum image is
+    // that partner only while two cells are under half the box, i.e. 5 cells or more
+    // (with 4, two disks in a 2σ box overlapped by 0.3σ; tests/props.rs).
+    if nx < MIN_PERIODIC_CELLS {
+        return Err(EngineError::Setup(format!(
+            "box.width {lx} must be at least {MIN_PERIODIC_CELLS} largest diameters ({smax}) for the periodic cell grid"
+        )));
+    }
+    let hx = lx / nx as f64;
+    let (lz, nz, hz, z0, ceiling) = match scene.top {
+        Top::Periodic { height } => {
+            let nz = (height / smax).floor() as usize;
+            if nz < MIN_PERIODIC_CELLS {
+                return Err(EngineError::Setup(format!(
+                    "box.height {height} must be at least {MIN_PERIODIC_CELLS} largest diameters ({smax}) for a periodic box"
+                )));
+            }
+            (height, nz, height / nz as f64, 0.0, f64::INFINITY)
+        }
+        top => {
+            let a = amplitude;
+            // Row 0 must hold every disk that can touch the floor: hz ≥ σ_max + 2A.
+            let hz = smax + 2.0 * a;
+            let z0 = -a;
+            let top_init = init.z.iter().cloned().fold(0.0, f64::max);
+            let ceiling = match top {
+                Top::Wall { height } => height,
+                _ => f64::INFINITY,
+            };
+            // The grid is hashed in z (row mod nz), so any height works; size it for
+            // the bed plus a dilute layer above.
+            let span = if ceiling.is_finite() {
+                ceiling - z0
+            } else {
+                (2.0 * top_init).max(20.0 * smax)
+            };
+            let nz = ((span / hz).ceil() as usize).max(3);
+            (f64::INFINITY, nz, hz, z0, ceiling)
+        }
+    };
+    Ok(CellGrid {
+        nx,
+        hx,
+        lz,
+        nz,
+        hz,
+        z0,
+        ceiling,
+    })
+}
+
+/// The geometry of the cell grid (see [`cell_grid`]).
+struct CellGrid {
+    nx: usize,
+    hx: f64,
+    lz: f64,
+    nz: usize,
+    hz: f64,
+    z0: f64,
+    ceiling: f64,
+}
+
 pub struct Sim<
     const G: bool,
     const W: u8,
@@ -286,48 +359,8 @@ impl<
             None => (FloorMotion::static_floor(), 1.0),
         };
         let lx = scene.width;
-        let nx = ((lx / smax).floor() as usize).max(1);
-        // Partners in neighbouring cells are up to two cells apart; the minimum image is
-        // that partner only while two cells are under half the box, i.e. 5 cells or more
-        // (with 4, two disks in a 2σ box overlapped by 0.3σ; tests/props.rs).
-        if nx < MIN_PERIODIC_CELLS {
-            return Err(EngineError::Setup(format!(
-                "box.width {lx} must be at least {MIN_PERIODIC_CELLS} largest diameters ({smax}) for the periodic cell grid"
-            )));
-        }
-        let hx = lx / nx as f64;
-        let (lz, nz, hz, z0, ceiling) = match scene.top {
-            Top::Periodic { height } => {
-                let nz = (height / smax).floor() as usize;
-                if nz < MIN_PERIODIC_CELLS {
-                    return Err(EngineError::Setup(format!(
-                        "box.height {height} must be at least {MIN_PERIODIC_CELLS} largest diameters ({smax}) for a periodic box"
-                    )));
-                }
-                (height, nz, height / nz as f64, 0.0, f64::INFINITY)
-            }
-            top => {
-                let a = floor.amplitude;
-                // Row 0 must hold every disk that can touch the floor: hz ≥ σ_max + 2A.
-                let hz = smax + 2.0 * a;
-                let z0 = -a;
-                let top_init = init.z.iter().cloned().fold(0.0, f64::max);
-                let ceiling = match top {
-                    Top::Wall { height } => height,
-                    _ => f64::INFINITY,
-                };
-                // The grid is hashed in z (row mod nz), so any height works; size it for
-                // the bed plus a dilute layer above.
-                let span = if ceiling.is_finite() {
-                    ceiling - z0
-                } else {
-                    (2.0 * top_init).max(20.0 * smax)
-                };
-                let nz = ((span / hz).ceil() as usize).max(3);
-                (f64::INFINITY, nz, hz, z0, ceiling)
-            }
-        };
-        let ncell = nx * nz;
+        let grid = cell_grid(scene, init, floor.amplitude, smax)?;
+        let ncell = grid.nx * grid.nz;
         let mut sim = Sim {
             n,
             d: big_vec(n, Disk::default()),
@@ -373,14 +406,14 @@ impl<
             rest: RestStats::default(),
             floor,
             floor_e,
-            ceiling,
+            ceiling: grid.ceiling,
             lx,
-            lz,
-            nx,
-            nz,
-            hx,
-            hz,
-            z0,
+            lz: grid.lz,
+            nx: grid.nx,
+            nz: grid.nz,
+            hx: grid.hx,
+            hz: grid.hz,
+            z0: grid.z0,
             now: init.t,
             phase_k: floor.half_index(init.t),
             next_phase: NEVER,
@@ -403,6 +436,25 @@ impl<
         if W == W_BIPARABOLIC {
             sim.next_phase = (sim.phase_k + 1) as f64 * 0.5 * sim.floor.period;
         }
+        sim.place_disks(init)?;
+        let mo = sim.max_overlap();
+        if mo > 1e-9 {
+            return Err(EngineError::Setup(format!(
+                "initial state overlaps by {mo:.3e}"
+            )));
+        }
+        for i in 0..n {
+            sim.predict_full(i);
+        }
+        sim.update_sys();
+        Ok(sim)
+    }
+
+    /// Puts the initial disks into their cells, refusing a non-finite state or an unknown
+    /// species.
+    fn place_disks(&mut self, init: &Frame) -> Result<(), EngineError> {
+        let (n, ns, lx, lz) = (self.n, self.ns, self.lx, self.lz);
+        let (nx, hx, nz, hz, z0) = (self.nx, self.hx, self.nz, self.hz, self.z0);
         for i in 0..n {
             let (mut x, mut z) = (init.x[i], init.z[i]);
             x = x.rem_euclid(lx);
@@ -415,7 +467,7 @@ impl<
             } else {
                 (((z - z0) / hz).floor() as i32).max(0)
             };
-            sim.d[i] = Disk {
+            self.d[i] = Disk {
                 x,
                 z,
                 vx: init.vx[i],
@@ -443,21 +495,11 @@ impl<
                     init.species[i]
                 )));
             }
-            let c = sim.cell_of(row, col as u32);
-            sim.d[i].cell = c;
-            sim.link(i, c);
+            let c = self.cell_of(row, col as u32);
+            self.d[i].cell = c;
+            self.link(i, c);
         }
-        let mo = sim.max_overlap();
-        if mo > 1e-9 {
-            return Err(EngineError::Setup(format!(
-                "initial state overlaps by {mo:.3e}"
-            )));
-        }
-        for i in 0..n {
-            sim.predict_full(i);
-        }
-        sim.update_sys();
-        Ok(sim)
+        Ok(())
     }
 
     // ---- species lookups (compile to constants for one species) ----

@@ -166,10 +166,6 @@ pub fn thermo_steps(text: &str) -> Vec<u64> {
 pub fn run_deck(deck: &Deck, mut opts: RunOptions) -> Result<RunResult, EngineError> {
     let engine = deck.engine;
     let binary = find_binary(engine, opts.binary.as_deref())?;
-    let io = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| EngineError::Io { path, source }
-    };
     let (dir, temp) = match &opts.workdir {
         Some(d) => (d.clone(), false),
         None => {
@@ -182,9 +178,85 @@ pub fn run_deck(deck: &Deck, mut opts: RunOptions) -> Result<RunResult, EngineEr
     };
     write_deck(deck, &dir)?;
     let screen_path = dir.join(SCREEN);
-    let screen = std::fs::File::create(&screen_path).map_err(io(&screen_path))?;
-    let screen2 = screen.try_clone().map_err(io(&screen_path))?;
-    let mpirun = if opts.mpi_ranks > 1 {
+    let mut cmd = engine_command(engine, &binary, opts.mpi_ranks, &dir, &screen_path)?;
+    let start = Instant::now();
+    let mut group = Group::new(cmd.spawn().map_err(io(&binary))?);
+    let total = deck.params.total_steps;
+    let (status, reported) = wait_engine(
+        &mut group, &mut opts, engine, &binary, total, &dir, temp, start,
+    )?;
+    // Helpers the engine left behind go with it.
+    group.end(opts.grace);
+    if crate::interrupt::requested() {
+        if temp {
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+        return Err(EngineError::Interrupted { engine });
+    }
+    let wall_seconds = start.elapsed().as_secs_f64();
+    let log_path = dir.join(LOG);
+    let log_text = std::fs::read_to_string(&log_path).unwrap_or_default();
+    let screen_text = std::fs::read_to_string(&screen_path).unwrap_or_default();
+    if !status.success() {
+        return Err(exit_error(
+            engine,
+            deck,
+            &dir,
+            status,
+            &log_text,
+            &screen_text,
+        ));
+    }
+    if let Some(cb) = opts.progress.as_mut() {
+        for &step in &thermo_steps(&log_text)[reported.min(thermo_steps(&log_text).len())..] {
+            cb(Progress {
+                engine,
+                step,
+                total_steps: total,
+            });
+        }
+    }
+    let engine_version = check_log(engine, &log_text, total, &dir)?;
+    let frames = read_frames(engine, deck, &dir)?;
+    let kept = if temp && !opts.keep {
+        let _ = std::fs::remove_dir_all(&dir);
+        None
+    } else {
+        Some(dir)
+    };
+    Ok(RunResult {
+        frames,
+        meta: RunMeta {
+            engine,
+            engine_version,
+            binary,
+            wall_seconds,
+            steps: total,
+            params: deck.params.clone(),
+            mpi_ranks: opts.mpi_ranks.max(1),
+            dir: kept,
+        },
+    })
+}
+
+/// An I/O error at `path`, for `map_err`.
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> EngineError {
+    let path = path.to_path_buf();
+    move |source| EngineError::Io { path, source }
+}
+
+/// The engine's command: unbuffered, under mpirun for several ranks, in `dir`, its
+/// screen output into `screen_path`, in a session of its own.
+fn engine_command(
+    engine: Engine,
+    binary: &Path,
+    mpi_ranks: u32,
+    dir: &Path,
+    screen_path: &Path,
+) -> Result<Command, EngineError> {
+    let screen = std::fs::File::create(screen_path).map_err(io(screen_path))?;
+    let screen2 = screen.try_clone().map_err(io(screen_path))?;
+    let mpirun = if mpi_ranks > 1 {
         Some(
             which::which("mpirun").map_err(|_| EngineError::MissingBinary {
                 engine,
@@ -205,10 +277,10 @@ pub fn run_deck(deck: &Deck, mut opts: RunOptions) -> Result<RunResult, EngineEr
         argv.extend([
             m.clone().into_os_string(),
             "-np".into(),
-            opts.mpi_ranks.to_string().into(),
+            mpi_ranks.to_string().into(),
         ]);
     }
-    argv.push(binary.clone().into_os_string());
+    argv.push(binary.as_os_str().to_os_string());
     let mut cmd = Command::new(&argv[0]);
     cmd.args(&argv[1..]);
     if mpirun.is_some() {
@@ -219,7 +291,7 @@ pub fn run_deck(deck: &Deck, mut opts: RunOptions) -> Result<RunResult, EngineEr
             .env("OMPI_MCA_rmaps_base_oversubscribe", "1");
     }
     cmd.args(["-in", INPUT, "-log", LOG])
-        .current_dir(&dir)
+        .current_dir(dir)
         .env("OMP_NUM_THREADS", "1")
         .stdin(Stdio::null())
         .stdout(Stdio::from(screen))
@@ -227,13 +299,27 @@ pub fn run_deck(deck: &Deck, mut opts: RunOptions) -> Result<RunResult, EngineEr
     // Its own session, so that the whole engine (mpirun and its ranks, or any process
     // the engine forks) can be ended together; see [`super::group`].
     super::group::own_session(&mut cmd);
-    let start = Instant::now();
-    let mut group = Group::new(cmd.spawn().map_err(io(&binary))?);
-    let total = deck.params.total_steps;
+    Ok(cmd)
+}
+
+/// Waits for the engine, reporting thermo steps as they appear; ends it on an interrupt
+/// (removing a temporary `dir`) or at the timeout. Returns its exit status and how many
+/// steps were reported.
+fn wait_engine(
+    group: &mut Group,
+    opts: &mut RunOptions,
+    engine: Engine,
+    binary: &Path,
+    total: u64,
+    dir: &Path,
+    temp: bool,
+    start: Instant,
+) -> Result<(std::process::ExitStatus, usize), EngineError> {
+    let screen_path = dir.join(SCREEN);
     let mut reported = 0usize;
     let mut polls = 0u64;
     let status = loop {
-        if let Some(st) = group.child().try_wait().map_err(io(&binary))? {
+        if let Some(st) = group.child().try_wait().map_err(io(binary))? {
             break st;
         }
         if crate::interrupt::requested() {
@@ -241,7 +327,7 @@ pub fn run_deck(deck: &Deck, mut opts: RunOptions) -> Result<RunResult, EngineEr
             // Nothing of an interrupted run is worth keeping, unless the caller chose the
             // directory.
             if temp {
-                let _ = std::fs::remove_dir_all(&dir);
+                let _ = std::fs::remove_dir_all(dir);
             }
             return Err(EngineError::Interrupted { engine });
         }
@@ -250,7 +336,7 @@ pub fn run_deck(deck: &Deck, mut opts: RunOptions) -> Result<RunResult, EngineEr
             return Err(EngineError::Timeout {
                 engine,
                 seconds: start.elapsed().as_secs_f64(),
-                log: log_tail(&dir),
+                log: log_tail(dir),
             });
         }
         if let Some(cb) = opts.progress.as_mut() {
@@ -272,57 +358,56 @@ pub fn run_deck(deck: &Deck, mut opts: RunOptions) -> Result<RunResult, EngineEr
         }
         std::thread::sleep(Duration::from_millis(50));
     };
-    // Helpers the engine left behind go with it.
-    group.end(opts.grace);
-    if crate::interrupt::requested() {
-        if temp {
-            let _ = std::fs::remove_dir_all(&dir);
-        }
-        return Err(EngineError::Interrupted { engine });
-    }
-    let wall_seconds = start.elapsed().as_secs_f64();
-    let log_path = dir.join(LOG);
-    let log_text = std::fs::read_to_string(&log_path).unwrap_or_default();
-    let screen_text = std::fs::read_to_string(&screen_path).unwrap_or_default();
+    Ok((status, reported))
+}
+
+/// The error of an engine that exited with a failure: lost atoms when its log says so.
+fn exit_error(
+    engine: Engine,
+    deck: &Deck,
+    dir: &Path,
+    status: std::process::ExitStatus,
+    log_text: &str,
+    screen_text: &str,
+) -> EngineError {
     let lost = |text: &str| {
         text.lines()
             .find(|l| l.contains("Lost atoms"))
             .map(str::to_string)
     };
-    if !status.success() {
-        if let Some(line) = lost(&log_text).or_else(|| lost(&screen_text)) {
-            // "ERROR: Lost atoms: original N current M"
-            let nums: Vec<usize> = line
-                .split_whitespace()
-                .filter_map(|t| t.parse().ok())
-                .collect();
-            return Err(EngineError::LostAtoms {
-                engine,
-                step: thermo_steps(&log_text).last().copied().unwrap_or(0),
-                expected: deck.n_atoms,
-                found: nums.get(1).copied().unwrap_or(0),
-                log: log_tail(&dir),
-            });
-        }
-        return Err(EngineError::Exit {
+    if let Some(line) = lost(log_text).or_else(|| lost(screen_text)) {
+        // "ERROR: Lost atoms: original N current M"
+        let nums: Vec<usize> = line
+            .split_whitespace()
+            .filter_map(|t| t.parse().ok())
+            .collect();
+        return EngineError::LostAtoms {
             engine,
-            status: status.to_string(),
-            log: log_tail(&dir),
-        });
+            step: thermo_steps(log_text).last().copied().unwrap_or(0),
+            expected: deck.n_atoms,
+            found: nums.get(1).copied().unwrap_or(0),
+            log: log_tail(dir),
+        };
     }
-    if let Some(cb) = opts.progress.as_mut() {
-        for &step in &thermo_steps(&log_text)[reported.min(thermo_steps(&log_text).len())..] {
-            cb(Progress {
-                engine,
-                step,
-                total_steps: total,
-            });
-        }
+    EngineError::Exit {
+        engine,
+        status: status.to_string(),
+        log: log_tail(dir),
     }
+}
+
+/// A finished engine's log: it names the engine, holds no error, reaches the last step
+/// and has no NaN in its thermo output. Returns the engine's version line.
+fn check_log(
+    engine: Engine,
+    log_text: &str,
+    total: u64,
+    dir: &Path,
+) -> Result<String, EngineError> {
     let unexpected = |detail: String| EngineError::UnexpectedLog {
         engine,
         detail,
-        log: log_tail(&dir),
+        log: log_tail(dir),
     };
     let engine_version = log_text.lines().next().unwrap_or("").trim().to_string();
     let want = match engine {
@@ -357,48 +442,34 @@ pub fn run_deck(deck: &Deck, mut opts: RunOptions) -> Result<RunResult, EngineEr
         return Err(EngineError::NaN {
             engine,
             detail: "thermo output".into(),
-            log: log_tail(&dir),
+            log: log_tail(dir),
         });
     }
+    Ok(engine_version)
+}
+
+/// The frames of the run's dump, with the dump's problems as engine errors.
+fn read_frames(engine: Engine, deck: &Deck, dir: &Path) -> Result<Vec<Frame>, EngineError> {
     let dump_path = dir.join(DUMP);
     let dump_text = std::fs::read_to_string(&dump_path).map_err(io(&dump_path))?;
-    let frames = frames_from_dump(&dump_text, deck).map_err(|e| match e {
+    frames_from_dump(&dump_text, deck).map_err(|e| match e {
         DumpProblem::Lost { step, found } => EngineError::LostAtoms {
             engine,
             step,
             expected: deck.n_atoms,
             found,
-            log: log_tail(&dir),
+            log: log_tail(dir),
         },
         DumpProblem::NaN(detail) => EngineError::NaN {
             engine,
             detail,
-            log: log_tail(&dir),
+            log: log_tail(dir),
         },
         DumpProblem::Truncated(detail) => EngineError::TruncatedDump {
             engine,
             dump: dump_path.clone(),
             detail,
-            log: log_tail(&dir),
-        },
-    })?;
-    let kept = if temp && !opts.keep {
-        let _ = std::fs::remove_dir_all(&dir);
-        None
-    } else {
-        Some(dir)
-    };
-    Ok(RunResult {
-        frames,
-        meta: RunMeta {
-            engine,
-            engine_version,
-            binary,
-            wall_seconds,
-            steps: total,
-            params: deck.params.clone(),
-            mpi_ranks: opts.mpi_ranks.max(1),
-            dir: kept,
+            log: log_tail(dir),
         },
     })
 }

@@ -496,18 +496,7 @@ pub fn parse_dump_reader<R: BufRead>(
         if !l.starts_with("ITEM: BOX BOUNDS") {
             return Err(lines.syntax(format!("expected `ITEM: BOX BOUNDS`, found `{l}`")));
         }
-        let mut bounds = [(0.0, 0.0); 3];
-        for b in bounds.iter_mut() {
-            let l = lines.need("a box bounds line")?;
-            let f: Vec<&str> = l.split_whitespace().collect();
-            if f.len() < 2 {
-                return Err(lines.syntax(format!("box bounds line `{l}` needs two numbers")));
-            }
-            *b = (
-                lines.number("BOX BOUNDS", f[0])?,
-                lines.number("BOX BOUNDS", f[1])?,
-            );
-        }
+        let bounds = read_bounds(&mut lines)?;
 
         let l = lines.need("`ITEM: ATOMS`")?;
         let Some(names) = l.strip_prefix("ITEM: ATOMS") else {
@@ -517,61 +506,7 @@ pub fn parse_dump_reader<R: BufRead>(
         let cols = columns(&names, &lines)?;
         let names: Vec<String> = names.iter().map(|s| s.to_string()).collect();
 
-        // The count comes from the file: reserve for it only up to a sane bound, so that a
-        // corrupt count fails as a short frame instead of aborting the allocation.
-        let mut atoms: Vec<(i64, u8, f64, f64, f64, f64, usize)> =
-            Vec::with_capacity(n.min(1 << 20));
-        for got in 0..n {
-            if !lines.advance()? {
-                return Err(DumpError::Truncated {
-                    file: file.to_string(),
-                    line: lines.line + 1,
-                    expected: format!("{n} atom lines, got {got}"),
-                });
-            }
-            let l = lines.text();
-            if l.starts_with("ITEM:") {
-                return Err(DumpError::AtomCount {
-                    file: file.to_string(),
-                    line: lines.line,
-                    expected: n,
-                    got,
-                });
-            }
-            let f: Vec<&str> = l.split_whitespace().collect();
-            if f.len() != cols.n {
-                return Err(DumpError::FieldCount {
-                    file: file.to_string(),
-                    line: lines.line,
-                    expected: cols.n,
-                    got: f.len(),
-                });
-            }
-            let id = lines.integer("id", f[cols.id])?;
-            let ty = lines.integer("type", f[cols.ty])?;
-            let species = match &opts.type_map {
-                Some(m) => m.get(&ty).copied(),
-                None => u8::try_from(ty - 1).ok(),
-            }
-            .filter(|&s| opts.n_species.is_none_or(|ns| (s as usize) < ns));
-            let Some(species) = species else {
-                return Err(DumpError::UnknownType {
-                    file: file.to_string(),
-                    line: lines.line,
-                    atom_type: ty,
-                });
-            };
-            let coord = |(i, scaled): (usize, bool), (lo, hi): (f64, f64)| {
-                lines
-                    .number(&names[i], f[i])
-                    .map(|v| if scaled { lo + v * (hi - lo) } else { v })
-            };
-            let x = coord(cols.x, bounds[0])?;
-            let y = coord(cols.y, bounds[1])? - opts.z_offset;
-            let vx = lines.number("vx", f[cols.vx])?;
-            let vy = lines.number("vy", f[cols.vy])?;
-            atoms.push((id, species, x, y, vx, vy, lines.line));
-        }
+        let mut atoms = read_atoms(&mut lines, n, &cols, &names, &bounds, opts)?;
         // Dumps are in processor order unless `dump_modify sort id`; sort so a disk keeps
         // its index from frame to frame.
         atoms.sort_by_key(|a| a.0);
@@ -601,6 +536,94 @@ pub fn parse_dump_reader<R: BufRead>(
         dump.timesteps.push(timestep);
         prev_atoms = Some(n);
     }
+}
+
+/// The three lines of box bounds (lo, hi) after `ITEM: BOX BOUNDS`.
+fn read_bounds<R: BufRead>(lines: &mut Lines<R>) -> Result<[(f64, f64); 3], DumpError> {
+    let mut bounds = [(0.0, 0.0); 3];
+    for b in bounds.iter_mut() {
+        let l = lines.need("a box bounds line")?;
+        let f: Vec<&str> = l.split_whitespace().collect();
+        if f.len() < 2 {
+            return Err(lines.syntax(format!("box bounds line `{l}` needs two numbers")));
+        }
+        *b = (
+            lines.number("BOX BOUNDS", f[0])?,
+            lines.number("BOX BOUNDS", f[1])?,
+        );
+    }
+
+    Ok(bounds)
+}
+
+/// One atom line: id, species, x, z, vx, vz and its line number.
+type Atom = (i64, u8, f64, f64, f64, f64, usize);
+
+/// The `n` atom lines of a frame, in file order.
+fn read_atoms<R: BufRead>(
+    lines: &mut Lines<R>,
+    n: usize,
+    cols: &Columns,
+    names: &[String],
+    bounds: &[(f64, f64); 3],
+    opts: &ParseOptions,
+) -> Result<Vec<Atom>, DumpError> {
+    let file = lines.file;
+    // The count comes from the file: reserve for it only up to a sane bound, so that a
+    // corrupt count fails as a short frame instead of aborting the allocation.
+    let mut atoms: Vec<Atom> = Vec::with_capacity(n.min(1 << 20));
+    for got in 0..n {
+        if !lines.advance()? {
+            return Err(DumpError::Truncated {
+                file: file.to_string(),
+                line: lines.line + 1,
+                expected: format!("{n} atom lines, got {got}"),
+            });
+        }
+        let l = lines.text();
+        if l.starts_with("ITEM:") {
+            return Err(DumpError::AtomCount {
+                file: file.to_string(),
+                line: lines.line,
+                expected: n,
+                got,
+            });
+        }
+        let f: Vec<&str> = l.split_whitespace().collect();
+        if f.len() != cols.n {
+            return Err(DumpError::FieldCount {
+                file: file.to_string(),
+                line: lines.line,
+                expected: cols.n,
+                got: f.len(),
+            });
+        }
+        let id = lines.integer("id", f[cols.id])?;
+        let ty = lines.integer("type", f[cols.ty])?;
+        let species = match &opts.type_map {
+            Some(m) => m.get(&ty).copied(),
+            None => u8::try_from(ty - 1).ok(),
+        }
+        .filter(|&s| opts.n_species.is_none_or(|ns| (s as usize) < ns));
+        let Some(species) = species else {
+            return Err(DumpError::UnknownType {
+                file: file.to_string(),
+                line: lines.line,
+                atom_type: ty,
+            });
+        };
+        let coord = |(i, scaled): (usize, bool), (lo, hi): (f64, f64)| {
+            lines
+                .number(&names[i], f[i])
+                .map(|v| if scaled { lo + v * (hi - lo) } else { v })
+        };
+        let x = coord(cols.x, bounds[0])?;
+        let y = coord(cols.y, bounds[1])? - opts.z_offset;
+        let vx = lines.number("vx", f[cols.vx])?;
+        let vy = lines.number("vy", f[cols.vy])?;
+        atoms.push((id, species, x, y, vx, vy, lines.line));
+    }
+    Ok(atoms)
 }
 
 #[cfg(test)]

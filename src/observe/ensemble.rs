@@ -9,6 +9,7 @@
 //! is √K smaller than one run's, so a transient the window still holds stands out.
 
 use super::binning::Binning;
+use super::gr::Gr;
 use super::profiles::{Observables, ScalarStats};
 use super::series;
 use super::stats::{self, Estimate};
@@ -185,6 +186,54 @@ pub fn combine(
     let z_ratio = across(&|r| r.z_ratio.map(|e| e.value));
     let delta = across(&|r| r.delta.map(|e| e.value));
     // Replica-mean series (cut to the shortest) → stationarity of the protocol.
+    let (scalars, series_out, stationary_count) = mean_series(runs, first);
+    let gr = mean_gr(runs, first);
+    let obs = Observables {
+        species: first.species.clone(),
+        n_frames: runs.iter().map(|r| r.n_frames).sum(),
+        n_blocks: k,
+        block_len: first.n_frames,
+        sampling_time: first.sampling_time,
+        t_first: first.t_first,
+        t_last: first.t_last,
+        width: first.width,
+        binning,
+        z,
+        bin_width: widths,
+        density,
+        temperature,
+        samples,
+        temperature_ratio,
+        mean_temperature,
+        com,
+        com_plateau: first.com_plateau.clone(),
+        z_ratio,
+        delta,
+        scalars,
+        series: series_out,
+        sample_interval: first.sample_interval,
+        gr,
+        out_of_range: runs.iter().map(|r| r.out_of_range).sum(),
+    };
+    let checks = error_checks(runs, first);
+    let rep = Replicas {
+        count: k,
+        seeds: seeds.to_vec(),
+        error_basis: "replicas".into(),
+        dof: (k as f64 - 1.0).max(1.0),
+        stationary_count,
+        error_check: checks,
+    };
+    Ok((obs, rep))
+}
+
+/// Replica-mean series (cut to the shortest) → stationarity of the protocol; with each
+/// scalar's count of stationary replicas.
+fn mean_series(
+    runs: &[Observables],
+    first: &Observables,
+) -> (Vec<ScalarStats>, Vec<Vec<f64>>, Vec<(String, usize)>) {
+    let k = runs.len();
     let mut scalars = Vec::new();
     let mut series_out = Vec::new();
     let mut stationary_count = Vec::new();
@@ -214,47 +263,28 @@ pub fn combine(
         });
         series_out.push(m);
     }
-    let gr = {
-        let mut g = first.gr.clone();
-        for (p, col) in g.g.iter_mut().enumerate() {
-            for (i, v) in col.iter_mut().enumerate() {
-                let vals: Vec<f64> = runs
-                    .iter()
-                    .filter_map(|r| r.gr.g.get(p).and_then(|c| c.get(i)).copied())
-                    .collect();
-                *v = stats::mean(&vals);
-            }
+    (scalars, series_out, stationary_count)
+}
+
+/// g(r) averaged over the replicas, bin by bin.
+fn mean_gr(runs: &[Observables], first: &Observables) -> Gr {
+    let mut g = first.gr.clone();
+    for (p, col) in g.g.iter_mut().enumerate() {
+        for (i, v) in col.iter_mut().enumerate() {
+            let vals: Vec<f64> = runs
+                .iter()
+                .filter_map(|r| r.gr.g.get(p).and_then(|c| c.get(i)).copied())
+                .collect();
+            *v = stats::mean(&vals);
         }
-        g.frames = runs.iter().map(|r| r.gr.frames).sum();
-        g
-    };
-    let obs = Observables {
-        species: first.species.clone(),
-        n_frames: runs.iter().map(|r| r.n_frames).sum(),
-        n_blocks: k,
-        block_len: first.n_frames,
-        sampling_time: first.sampling_time,
-        t_first: first.t_first,
-        t_last: first.t_last,
-        width: first.width,
-        binning,
-        z,
-        bin_width: widths,
-        density,
-        temperature,
-        samples,
-        temperature_ratio,
-        mean_temperature,
-        com,
-        com_plateau: first.com_plateau.clone(),
-        z_ratio,
-        delta,
-        scalars,
-        series: series_out,
-        sample_interval: first.sample_interval,
-        gr,
-        out_of_range: runs.iter().map(|r| r.out_of_range).sum(),
-    };
+    }
+    g.frames = runs.iter().map(|r| r.gr.frames).sum();
+    g
+}
+
+/// For each scalar, whether the runs' own errors match their spread.
+fn error_checks(runs: &[Observables], first: &Observables) -> Vec<ErrorCheck> {
+    let ns = first.species.len();
     let mut checks = Vec::new();
     for s in 0..ns {
         let n = &first.species[s];
@@ -276,15 +306,7 @@ pub fn combine(
             checks.push(error_check("delta".into(), v));
         }
     }
-    let rep = Replicas {
-        count: k,
-        seeds: seeds.to_vec(),
-        error_basis: "replicas".into(),
-        dof: (k as f64 - 1.0).max(1.0),
-        stationary_count,
-        error_check: checks,
-    };
-    Ok((obs, rep))
+    checks
 }
 
 /// The record of a single run: errors from blocks scaled to the τ-based error.

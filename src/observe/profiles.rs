@@ -407,18 +407,9 @@ impl Observer {
 
     pub fn finish(mut self) -> Observables {
         let ns = self.names.len();
-        // A short trailing block (fewer frames arrived than expected) would carry a much
-        // larger variance than the others; fold it into its predecessor.
-        if self.blocks.len() >= 2 {
-            let last = self.blocks.last().map_or(0, |b| b.frames);
-            if 2 * last < self.block_len {
-                let b = self.blocks.pop().expect("non-empty");
-                self.blocks.last_mut().expect("non-empty").merge(b);
-            }
-        }
+        self.fold_short_tail();
         let blocks = &self.blocks;
         let nb = blocks.len();
-        let frames = self.frames as f64;
 
         // Union of the bin ranges touched by any block and species.
         let range = match self.binning.fixed_len() {
@@ -434,86 +425,15 @@ impl Observer {
         let widths: Vec<f64> = bins.iter().map(|&b| self.binning.width(b)).collect();
 
         // totals[s][k] and per-block values.
-        let totals: Vec<Vec<Acc>> = (0..ns)
-            .map(|s| {
-                bins.iter()
-                    .map(|&b| {
-                        let mut t = Acc::default();
-                        for bl in blocks {
-                            t.add(&bl.acc[s].get(b));
-                        }
-                        t
-                    })
-                    .collect()
-            })
-            .collect();
+        let totals = self.bin_totals(&bins);
 
         let mut density = Vec::with_capacity(ns);
         let mut temperature = Vec::with_capacity(ns);
         let mut samples = Vec::with_capacity(ns);
         let mut mean_temperature = Vec::with_capacity(ns);
         for s in 0..ns {
-            let m = self.masses[s];
-            let mut dens = Vec::with_capacity(bins.len());
-            let mut temp = Vec::with_capacity(bins.len());
-            let mut blk_fluct = vec![0.0; nb];
-            let mut blk_count = vec![0.0; nb];
-            let mut tot_fluct = 0.0;
-            let mut tot_count = 0.0;
-            for (k, &b) in bins.iter().enumerate() {
-                let t = totals[s][k];
-                let area = self.lx * widths[k];
-                let n_val = if frames > 0.0 {
-                    t.c / (frames * area)
-                } else {
-                    0.0
-                };
-                let n_blocks: Vec<f64> = blocks
-                    .iter()
-                    .map(|bl| bl.acc[s].get(b).c / (bl.frames as f64 * area))
-                    .collect();
-                dens.push(if nb >= 2 {
-                    Estimate::new(n_val, stats::stderr_of_mean(&n_blocks))
-                } else {
-                    Estimate::fallback(n_val)
-                });
-                let (ux, uz) = t.mean_v();
-                let t_val = t.temperature(m);
-                let mut t_blocks = Vec::with_capacity(nb);
-                for (bi, bl) in blocks.iter().enumerate() {
-                    let a = bl.acc[s].get(b);
-                    if a.c > 0.0 {
-                        let fl = a.fluct(ux, uz);
-                        t_blocks.push(0.5 * m * fl / a.c);
-                        blk_fluct[bi] += fl;
-                        blk_count[bi] += a.c;
-                    }
-                }
-                tot_fluct += t.fluct(ux, uz);
-                tot_count += t.c;
-                temp.push(if t.c == 0.0 {
-                    // Never visited: T undefined; reported as 0 ± 0 with samples = 0.
-                    Estimate::new(0.0, 0.0)
-                } else if t_blocks.len() >= 2 {
-                    Estimate::new(t_val, stats::stderr_of_mean(&t_blocks))
-                } else {
-                    Estimate::fallback(t_val)
-                });
-            }
-            let mt_val = if tot_count > 0.0 {
-                0.5 * m * tot_fluct / tot_count
-            } else {
-                0.0
-            };
-            let mt_blocks: Vec<f64> = (0..nb)
-                .filter(|&bi| blk_count[bi] > 0.0)
-                .map(|bi| 0.5 * m * blk_fluct[bi] / blk_count[bi])
-                .collect();
-            mean_temperature.push(if mt_blocks.len() >= 2 {
-                Estimate::new(mt_val, stats::stderr_of_mean(&mt_blocks))
-            } else {
-                Estimate::fallback(mt_val)
-            });
+            let (dens, temp, mean) = self.species_profiles(&totals, s, &bins, &widths);
+            mean_temperature.push(mean);
             density.push(dens);
             temperature.push(temp);
             samples.push(totals[s].iter().map(|t| t.c as u64).collect::<Vec<u64>>());
@@ -522,44 +442,7 @@ impl Observer {
         // T_k/T_0 per bin, jackknife over blocks (u re-estimated in each subsample).
         let mut temperature_ratio = Vec::new();
         for s in 1..ns {
-            let (m0, m1) = (self.masses[0], self.masses[s]);
-            let ratio = |v: &[f64]| {
-                let a0 = Acc {
-                    c: v[0],
-                    sx: v[1],
-                    sz: v[2],
-                    s2: v[3],
-                };
-                let a1 = Acc {
-                    c: v[4],
-                    sx: v[5],
-                    sz: v[6],
-                    s2: v[7],
-                };
-                a1.temperature(m1) / a0.temperature(m0)
-            };
-            let col = bins
-                .iter()
-                .enumerate()
-                .map(|(k, &b)| {
-                    let sums: Vec<Vec<f64>> = blocks
-                        .iter()
-                        .map(|bl| {
-                            let (a, c) = (bl.acc[0].get(b), bl.acc[s].get(b));
-                            vec![a.c, a.sx, a.sz, a.s2, c.c, c.sx, c.sz, c.s2]
-                        })
-                        .collect();
-                    let usable =
-                        |sp: usize| blocks.iter().filter(|bl| bl.acc[sp].get(b).c > 0.0).count();
-                    let (t0, t1) = (totals[0][k], totals[s][k]);
-                    let full = ratio(&[t0.c, t0.sx, t0.sz, t0.s2, t1.c, t1.sx, t1.sz, t1.s2]);
-                    if usable(0) >= 2 && usable(s) >= 2 {
-                        stats::jackknife(&sums, ratio).unwrap_or_else(|_| Estimate::fallback(full))
-                    } else {
-                        Estimate::fallback(full)
-                    }
-                })
-                .collect();
+            let col = self.temperature_ratio_profile(&totals, s, &bins);
             temperature_ratio.push(col);
         }
 
@@ -581,49 +464,262 @@ impl Observer {
             com_plateau.push(stats::blocking_analysis(&self.com_series[s]));
         }
 
-        let (z_ratio, delta) = if ns >= 2 {
-            let zr = |v: &[f64]| (v[2] / v[3]) / (v[0] / v[1]);
-            let sums: Vec<Vec<f64>> = blocks
-                .iter()
-                .map(|bl| {
-                    vec![
-                        bl.com_sum[0],
-                        bl.com_frames[0],
-                        bl.com_sum[1],
-                        bl.com_frames[1],
-                    ]
-                })
-                .collect();
-            let full = com[1].value / com[0].value;
-            let z_ratio = stats::jackknife(&sums, zr).unwrap_or_else(|_| Estimate::fallback(full));
-
-            // δ from whole-run profiles (short-profile δ is biased upward), jackknife
-            // over blocks. Only counts enter: δ is invariant under rescaling n_A or n_B.
-            let nbins = bins.len();
-            let w = widths.clone();
-            let delta_of = move |v: &[f64]| delta_from_counts(&v[..nbins], &v[nbins..], &w);
-            let sums: Vec<Vec<f64>> = blocks
-                .iter()
-                .map(|bl| {
-                    let mut v: Vec<f64> = bins.iter().map(|&b| bl.acc[0].get(b).c).collect();
-                    v.extend(bins.iter().map(|&b| bl.acc[1].get(b).c));
-                    v
-                })
-                .collect();
-            let ca: Vec<f64> = totals[0].iter().map(|t| t.c).collect();
-            let cb: Vec<f64> = totals[1].iter().map(|t| t.c).collect();
-            let full = delta_from_counts(&ca, &cb, &widths);
-            let delta =
-                stats::jackknife(&sums, delta_of).unwrap_or_else(|_| Estimate::fallback(full));
+        let (mut z_ratio, mut delta) = if ns >= 2 {
+            let (z_ratio, delta) = self.z_ratio_and_delta(&totals, &bins, &widths, &com);
             (Some(z_ratio), Some(delta))
         } else {
             (None, None)
         };
-
-        // Stationarity and τ of every scalar's frame series; a block error that is
-        // smaller than the τ-based error of the same series (blocks shorter than the
-        // correlation time) is scaled up to it.
+        let (scalars, scalar_series) =
+            self.scalar_stats(&mut com, &mut mean_temperature, &mut z_ratio, &mut delta);
         let dt = self.interval;
+
+        let dens_vals: Vec<Vec<f64>> = density
+            .iter()
+            .map(|d| d.iter().map(|e| e.value).collect())
+            .collect();
+        let gr = self.gr.finish(&dens_vals, lo);
+
+        Observables {
+            species: self.names,
+            n_frames: self.frames,
+            n_blocks: nb,
+            block_len: self.block_len,
+            sampling_time: self.frames as f64 * self.interval,
+            t_first: self.t_first,
+            t_last: self.t_last,
+            width: self.lx,
+            binning: self.binning,
+            z,
+            bin_width: widths,
+            density,
+            temperature,
+            samples,
+            temperature_ratio,
+            mean_temperature,
+            com,
+            com_plateau,
+            z_ratio,
+            delta,
+            scalars,
+            series: scalar_series,
+            sample_interval: dt,
+            gr,
+            out_of_range: self.out_of_range,
+        }
+    }
+
+    /// A short trailing block (fewer frames arrived than expected) would carry a much
+    /// larger variance than the others; it is folded into its predecessor.
+    fn fold_short_tail(&mut self) {
+        if self.blocks.len() >= 2 {
+            let last = self.blocks.last().map_or(0, |b| b.frames);
+            if 2 * last < self.block_len {
+                let b = self.blocks.pop().expect("non-empty");
+                self.blocks.last_mut().expect("non-empty").merge(b);
+            }
+        }
+    }
+
+    /// totals[s][k]: the sums of species s in bin k over all blocks.
+    fn bin_totals(&self, bins: &[i64]) -> Vec<Vec<Acc>> {
+        let ns = self.names.len();
+        (0..ns)
+            .map(|s| {
+                bins.iter()
+                    .map(|&b| {
+                        let mut t = Acc::default();
+                        for bl in &self.blocks {
+                            t.add(&bl.acc[s].get(b));
+                        }
+                        t
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// Species s's density and temperature profiles and its mean temperature, errors from
+    /// the blocks.
+    fn species_profiles(
+        &self,
+        totals: &[Vec<Acc>],
+        s: usize,
+        bins: &[i64],
+        widths: &[f64],
+    ) -> (Vec<Estimate>, Vec<Estimate>, Estimate) {
+        let blocks = &self.blocks;
+        let nb = blocks.len();
+        let frames = self.frames as f64;
+        let m = self.masses[s];
+        let mut dens = Vec::with_capacity(bins.len());
+        let mut temp = Vec::with_capacity(bins.len());
+        let mut blk_fluct = vec![0.0; nb];
+        let mut blk_count = vec![0.0; nb];
+        let mut tot_fluct = 0.0;
+        let mut tot_count = 0.0;
+        for (k, &b) in bins.iter().enumerate() {
+            let t = totals[s][k];
+            let area = self.lx * widths[k];
+            let n_val = if frames > 0.0 {
+                t.c / (frames * area)
+            } else {
+                0.0
+            };
+            let n_blocks: Vec<f64> = blocks
+                .iter()
+                .map(|bl| bl.acc[s].get(b).c / (bl.frames as f64 * area))
+                .collect();
+            dens.push(if nb >= 2 {
+                Estimate::new(n_val, stats::stderr_of_mean(&n_blocks))
+            } else {
+                Estimate::fallback(n_val)
+            });
+            let (ux, uz) = t.mean_v();
+            let t_val = t.temperature(m);
+            let mut t_blocks = Vec::with_capacity(nb);
+            for (bi, bl) in blocks.iter().enumerate() {
+                let a = bl.acc[s].get(b);
+                if a.c > 0.0 {
+                    let fl = a.fluct(ux, uz);
+                    t_blocks.push(0.5 * m * fl / a.c);
+                    blk_fluct[bi] += fl;
+                    blk_count[bi] += a.c;
+                }
+            }
+            tot_fluct += t.fluct(ux, uz);
+            tot_count += t.c;
+            temp.push(if t.c == 0.0 {
+                // Never visited: T undefined; reported as 0 ± 0 with samples = 0.
+                Estimate::new(0.0, 0.0)
+            } else if t_blocks.len() >= 2 {
+                Estimate::new(t_val, stats::stderr_of_mean(&t_blocks))
+            } else {
+                Estimate::fallback(t_val)
+            });
+        }
+        let mt_val = if tot_count > 0.0 {
+            0.5 * m * tot_fluct / tot_count
+        } else {
+            0.0
+        };
+        let mt_blocks: Vec<f64> = (0..nb)
+            .filter(|&bi| blk_count[bi] > 0.0)
+            .map(|bi| 0.5 * m * blk_fluct[bi] / blk_count[bi])
+            .collect();
+        let mean = if mt_blocks.len() >= 2 {
+            Estimate::new(mt_val, stats::stderr_of_mean(&mt_blocks))
+        } else {
+            Estimate::fallback(mt_val)
+        };
+        (dens, temp, mean)
+    }
+
+    /// T_s/T_0 per bin, jackknife over blocks (u re-estimated in each subsample).
+    fn temperature_ratio_profile(
+        &self,
+        totals: &[Vec<Acc>],
+        s: usize,
+        bins: &[i64],
+    ) -> Vec<Estimate> {
+        let blocks = &self.blocks;
+        let (m0, m1) = (self.masses[0], self.masses[s]);
+        let ratio = |v: &[f64]| {
+            let a0 = Acc {
+                c: v[0],
+                sx: v[1],
+                sz: v[2],
+                s2: v[3],
+            };
+            let a1 = Acc {
+                c: v[4],
+                sx: v[5],
+                sz: v[6],
+                s2: v[7],
+            };
+            a1.temperature(m1) / a0.temperature(m0)
+        };
+        bins.iter()
+            .enumerate()
+            .map(|(k, &b)| {
+                let sums: Vec<Vec<f64>> = blocks
+                    .iter()
+                    .map(|bl| {
+                        let (a, c) = (bl.acc[0].get(b), bl.acc[s].get(b));
+                        vec![a.c, a.sx, a.sz, a.s2, c.c, c.sx, c.sz, c.s2]
+                    })
+                    .collect();
+                let usable =
+                    |sp: usize| blocks.iter().filter(|bl| bl.acc[sp].get(b).c > 0.0).count();
+                let (t0, t1) = (totals[0][k], totals[s][k]);
+                let full = ratio(&[t0.c, t0.sx, t0.sz, t0.s2, t1.c, t1.sx, t1.sz, t1.s2]);
+                if usable(0) >= 2 && usable(s) >= 2 {
+                    stats::jackknife(&sums, ratio).unwrap_or_else(|_| Estimate::fallback(full))
+                } else {
+                    Estimate::fallback(full)
+                }
+            })
+            .collect()
+    }
+
+    /// Z_1/Z_0 and δ, jackknife over blocks.
+    fn z_ratio_and_delta(
+        &self,
+        totals: &[Vec<Acc>],
+        bins: &[i64],
+        widths: &[f64],
+        com: &[Estimate],
+    ) -> (Estimate, Estimate) {
+        let blocks = &self.blocks;
+        let zr = |v: &[f64]| (v[2] / v[3]) / (v[0] / v[1]);
+        let sums: Vec<Vec<f64>> = blocks
+            .iter()
+            .map(|bl| {
+                vec![
+                    bl.com_sum[0],
+                    bl.com_frames[0],
+                    bl.com_sum[1],
+                    bl.com_frames[1],
+                ]
+            })
+            .collect();
+        let full = com[1].value / com[0].value;
+        let z_ratio = stats::jackknife(&sums, zr).unwrap_or_else(|_| Estimate::fallback(full));
+
+        // δ from whole-run profiles (short-profile δ is biased upward), jackknife
+        // over blocks. Only counts enter: δ is invariant under rescaling n_A or n_B.
+        let nbins = bins.len();
+        let w = widths.to_vec();
+        let delta_of = move |v: &[f64]| delta_from_counts(&v[..nbins], &v[nbins..], &w);
+        let sums: Vec<Vec<f64>> = blocks
+            .iter()
+            .map(|bl| {
+                let mut v: Vec<f64> = bins.iter().map(|&b| bl.acc[0].get(b).c).collect();
+                v.extend(bins.iter().map(|&b| bl.acc[1].get(b).c));
+                v
+            })
+            .collect();
+        let ca: Vec<f64> = totals[0].iter().map(|t| t.c).collect();
+        let cb: Vec<f64> = totals[1].iter().map(|t| t.c).collect();
+        let full = delta_from_counts(&ca, &cb, widths);
+        let delta = stats::jackknife(&sums, delta_of).unwrap_or_else(|_| Estimate::fallback(full));
+        (z_ratio, delta)
+    }
+
+    /// Stationarity and τ of every scalar's frame series; a block error that is
+    /// smaller than the τ-based error of the same series (blocks shorter than the
+    /// correlation time) is scaled up to it.
+    /// Returns the scalars' records and their frame series.
+    fn scalar_stats(
+        &self,
+        com: &mut [Estimate],
+        mean_temperature: &mut [Estimate],
+        z_ratio: &mut Option<Estimate>,
+        delta: &mut Option<Estimate>,
+    ) -> (Vec<ScalarStats>, Vec<Vec<f64>>) {
+        let ns = self.names.len();
+        let dt = self.interval;
+        let nb = self.blocks.len();
         let t_start = self.t_first;
         let block_err = |x: &[f64]| stats::blocked(x, nb.max(2)).map_or(0.0, |e| e.stderr);
         let mut scalars = Vec::new();
@@ -659,7 +755,6 @@ impl Observer {
                 mean_temperature.get_mut(s),
             );
         }
-        let (mut z_ratio, mut delta) = (z_ratio, delta);
         if ns >= 2 {
             let n = &self.names;
             inflate(
@@ -669,40 +764,7 @@ impl Observer {
             );
             inflate("delta".into(), &self.delta_series, delta.as_mut());
         }
-
-        let dens_vals: Vec<Vec<f64>> = density
-            .iter()
-            .map(|d| d.iter().map(|e| e.value).collect())
-            .collect();
-        let gr = self.gr.finish(&dens_vals, lo);
-
-        Observables {
-            species: self.names,
-            n_frames: self.frames,
-            n_blocks: nb,
-            block_len: self.block_len,
-            sampling_time: self.frames as f64 * self.interval,
-            t_first: self.t_first,
-            t_last: self.t_last,
-            width: self.lx,
-            binning: self.binning,
-            z,
-            bin_width: widths,
-            density,
-            temperature,
-            samples,
-            temperature_ratio,
-            mean_temperature,
-            com,
-            com_plateau,
-            z_ratio,
-            delta,
-            scalars,
-            series: scalar_series,
-            sample_interval: dt,
-            gr,
-            out_of_range: self.out_of_range,
-        }
+        (scalars, scalar_series)
     }
 }
 

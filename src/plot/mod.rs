@@ -393,23 +393,7 @@ fn dash(style: Style) -> &'static str {
 
 /// Render a plot as one `<svg>` element.
 pub fn render(p: &Plot) -> String {
-    // The legend column fits its longest entry (about 6.2 px a character at 11 px).
-    let longest = p
-        .panels
-        .iter()
-        .flat_map(|q| {
-            q.series
-                .iter()
-                .map(|s| s.label.chars().count())
-                .chain(q.marks.iter().map(|m| match m {
-                    Mark::HLine { label, .. }
-                    | Mark::VLine { label, .. }
-                    | Mark::Point { label, .. } => label.chars().count(),
-                }))
-        })
-        .max()
-        .unwrap_or(0);
-    let legend_w = (36.0 + 6.2 * longest as f64).clamp(120.0, 0.42 * p.width);
+    let legend_w = legend_width(p);
     let (ml, mt, gap, mb) = (66.0, 30.0, 12.0, 46.0);
     let w = p.width;
     let x1p = w - legend_w;
@@ -429,18 +413,7 @@ pub fn render(p: &Plot) -> String {
         p1: x1p,
         log: p.x.log,
     };
-    let mut hasher = std::collections::hash_map::DefaultHasher::new();
-    std::hash::Hash::hash(&p.title, &mut hasher);
-    std::hash::Hash::hash(p.x.label.text(), &mut hasher);
-    for q in &p.panels {
-        for s in &q.series {
-            std::hash::Hash::hash(&s.label, &mut hasher);
-            for v in s.y.iter().take(8) {
-                std::hash::Hash::hash(&v.to_bits(), &mut hasher);
-            }
-        }
-    }
-    let id = std::hash::Hasher::finish(&hasher);
+    let id = plot_id(p);
     let mut s = String::new();
     let _ = write!(
         s,
@@ -459,85 +432,15 @@ pub fn render(p: &Plot) -> String {
     let mut marks_legend: Vec<(String, bool)> = vec![];
     for (k, q) in p.panels.iter().enumerate() {
         let bottom = top + q.height;
-        let inx = |x: f64| x >= xs.lo.min(xs.hi) && x <= xs.hi.max(xs.lo);
-        let yvals = q
-            .series
-            .iter()
-            .flat_map(|se| {
-                (0..se.x.len().min(se.y.len()))
-                    .filter(|&i| inx(se.x[i]))
-                    .flat_map(move |i| {
-                        let e = err_of(se, i);
-                        let lo = if q.y.log && se.y[i] - e <= 0.0 {
-                            se.y[i]
-                        } else {
-                            se.y[i] - e
-                        };
-                        [lo, se.y[i] + e]
-                    })
-            })
-            .chain(q.marks.iter().filter_map(|m| match m {
-                Mark::HLine { y, .. } | Mark::Point { y, .. } => Some(*y),
-                Mark::VLine { .. } => None,
-            }))
-            .chain(q.shade.iter().flat_map(|(a, b)| [*a, *b]));
-        let yr = data_range(yvals, &q.y, k == 0);
-        let ys = Scale {
-            lo: yr.0,
-            hi: yr.1,
-            p0: bottom,
-            p1: top,
-            log: q.y.log,
+        let ys = y_scale(q, &xs, k == 0, top, bottom);
+        let b = PanelBox {
+            ml,
+            x1p,
+            top,
+            bottom,
         };
-        let _ = write!(
-            s,
-            r##"<rect x="{ml}" y="{top}" width="{:.1}" height="{}" fill="none" stroke="#444"/>"##,
-            x1p - ml,
-            q.height
-        );
-        for (t, lab) in xt.iter().zip(&xl) {
-            let x = xs.at(*t);
-            let _ = write!(
-                s,
-                r##"<line x1="{x:.1}" y1="{top}" x2="{x:.1}" y2="{bottom}" stroke="#e2e2e2"/>"##
-            );
-            if k + 1 == p.panels.len() {
-                let _ = write!(
-                    s,
-                    r#"<text x="{x:.1}" y="{:.1}" text-anchor="middle">{lab}</text>"#,
-                    bottom + 15.0
-                );
-            }
-        }
-        let yt = ticks(ys.lo, ys.hi, ys.log);
-        let yl = tick_labels(&yt, ys.log);
-        // Few ticks on a short panel.
-        let every = if q.height < 150.0 && yt.len() > 4 {
-            2
-        } else {
-            1
-        };
-        for (j, (t, lab)) in yt.iter().zip(&yl).enumerate() {
-            let y = ys.at(*t);
-            let _ = write!(
-                s,
-                r##"<line x1="{ml}" y1="{y:.1}" x2="{x1p:.1}" y2="{y:.1}" stroke="#e2e2e2"/>"##
-            );
-            if j % every == 0 {
-                let _ = write!(
-                    s,
-                    r#"<text x="{:.1}" y="{:.1}" text-anchor="end">{lab}</text>"#,
-                    ml - 5.0,
-                    y + 4.0
-                );
-            }
-        }
-        let mid = (top + bottom) / 2.0;
-        let _ = write!(
-            s,
-            r#"<text class="axis-label" x="14" y="{mid:.1}" text-anchor="middle" transform="rotate(-90 14 {mid:.1})">{}</text>"#,
-            esc(q.y.label.text())
-        );
+        frame_and_x_grid(&mut s, q, &xs, b, &xt, &xl, k + 1 == p.panels.len());
+        y_grid(&mut s, q, &ys, b);
         let clip = format!("c{id:x}-{k}");
         let _ = write!(
             s,
@@ -545,132 +448,13 @@ pub fn render(p: &Plot) -> String {
             x1p - ml,
             q.height
         );
-        if let Some((a, b)) = q.shade {
-            let (ya, yb) = (ys.at(a), ys.at(b));
-            let _ = write!(
-                s,
-                r##"<rect x="{ml}" y="{:.1}" width="{:.1}" height="{:.1}" fill="#000" fill-opacity="0.06"/>"##,
-                ya.min(yb),
-                x1p - ml,
-                (ya - yb).abs()
-            );
-        }
-        if !ys.log && ys.lo < 0.0 && ys.hi > 0.0 {
-            let y = ys.at(0.0);
-            let _ = write!(
-                s,
-                r##"<line x1="{ml}" y1="{y:.1}" x2="{x1p:.1}" y2="{y:.1}" stroke="#888"/>"##
-            );
-        }
+        shade_and_zero(&mut s, q, &ys, ml, x1p);
         // Bands first, then solid lines, dashed lines over them, points on top: a dashed
         // line drawn last stays visible where it coincides with a solid one.
-        for se in q.series.iter().filter(|se| !se.style.markers()) {
-            for seg in segments(se, &xs, &ys) {
-                if seg.iter().all(|&i| err_of(se, i) == 0.0) {
-                    continue;
-                }
-                let mut poly = String::new();
-                for &i in &seg {
-                    let _ = write!(
-                        poly,
-                        "{:.1},{:.1} ",
-                        xs.at(se.x[i]),
-                        ys.at(se.y[i] + err_of(se, i))
-                    );
-                }
-                for &i in seg.iter().rev() {
-                    let lo = se.y[i] - err_of(se, i);
-                    let lo = if ys.log && lo <= 0.0 { ys.lo } else { lo };
-                    let _ = write!(poly, "{:.1},{:.1} ", xs.at(se.x[i]), ys.at(lo));
-                }
-                let _ = write!(
-                    s,
-                    r#"<polygon points="{poly}" fill="{}" fill-opacity="0.2" stroke="none"/>"#,
-                    se.color
-                );
-            }
-        }
-        for style in [Style::Joined, Style::Line, Style::Dashed] {
-            for se in q.series.iter().filter(|se| se.style == style) {
-                for seg in segments(se, &xs, &ys) {
-                    let pts: String = seg
-                        .iter()
-                        .map(|&i| format!("{:.1},{:.1} ", xs.at(se.x[i]), ys.at(se.y[i])))
-                        .collect();
-                    if seg.len() == 1 && style != Style::Joined {
-                        let i = seg[0];
-                        let _ = write!(
-                            s,
-                            r#"<circle cx="{:.1}" cy="{:.1}" r="1.8" fill="{}"/>"#,
-                            xs.at(se.x[i]),
-                            ys.at(se.y[i]),
-                            se.color
-                        );
-                        continue;
-                    }
-                    let _ = write!(
-                        s,
-                        r#"<polyline points="{pts}" fill="none" stroke="{}" stroke-width="{}"{}/>"#,
-                        se.color,
-                        match style {
-                            Style::Dashed => 2.2,
-                            Style::Joined => 1.0,
-                            _ => 1.6,
-                        },
-                        dash(style)
-                    );
-                }
-            }
-        }
-        for se in q.series.iter().filter(|se| se.style.markers()) {
-            for seg in segments(se, &xs, &ys) {
-                for i in seg {
-                    let (x, y) = (xs.at(se.x[i]), ys.at(se.y[i]));
-                    let e = err_of(se, i);
-                    if e > 0.0 {
-                        let lo = se.y[i] - e;
-                        let lo = if ys.log && lo <= 0.0 { ys.lo } else { lo };
-                        let _ = write!(
-                            s,
-                            r#"<line x1="{x:.1}" y1="{:.1}" x2="{x:.1}" y2="{:.1}" stroke="{}" stroke-width="1.2"/>"#,
-                            ys.at(se.y[i] + e),
-                            ys.at(lo),
-                            se.color
-                        );
-                    }
-                    let _ = write!(
-                        s,
-                        r#"<circle cx="{x:.1}" cy="{y:.1}" r="3.2" fill="{}"/>"#,
-                        se.color
-                    );
-                }
-            }
-        }
-        for m in &q.marks {
-            match m {
-                Mark::HLine { y, label } if usable(*y, ys.log) => {
-                    let y = ys.at(*y);
-                    let _ = write!(
-                        s,
-                        r#"<line x1="{ml}" y1="{y:.1}" x2="{x1p:.1}" y2="{y:.1}" stroke="black" stroke-width="1.3" stroke-dasharray="2 3"/>"#
-                    );
-                    marks_legend.push((label.clone(), false));
-                }
-                Mark::VLine { x, label } if usable(*x, xs.log) => {
-                    let x = xs.at(*x);
-                    let _ = write!(
-                        s,
-                        r#"<line x1="{x:.1}" y1="{top}" x2="{x:.1}" y2="{bottom}" stroke="black" stroke-width="1.3" stroke-dasharray="2 3"/>"#
-                    );
-                    marks_legend.push((label.clone(), false));
-                }
-                Mark::Point { x, y, label } if usable(*x, xs.log) && usable(*y, ys.log) => {
-                    diamond(&mut s, xs.at(*x), ys.at(*y), 5.5);
-                    marks_legend.push((label.clone(), true));
-                }
-                _ => {}
-            }
-        }
+        draw_bands(&mut s, q, &xs, &ys);
+        draw_lines(&mut s, q, &xs, &ys);
+        draw_markers(&mut s, q, &xs, &ys);
+        draw_marks(&mut s, q, &xs, &ys, b, &mut marks_legend);
         s.push_str("</g>");
         for se in &q.series {
             if !legend
@@ -689,8 +473,312 @@ pub fn render(p: &Plot) -> String {
         h - 8.0,
         esc(p.x.label.text())
     );
-    // The legend beside the plot, so it never covers data; each entry drawn as its
-    // series is (line, dashed line, or marker with a bar).
+    draw_legend(&mut s, legend, marks_legend, x1p, mt);
+    s.push_str("</svg>");
+    s
+}
+
+/// The legend column's width: it fits the longest entry (about 6.2 px a character at
+/// 11 px).
+fn legend_width(p: &Plot) -> f64 {
+    let longest = p
+        .panels
+        .iter()
+        .flat_map(|q| {
+            q.series
+                .iter()
+                .map(|s| s.label.chars().count())
+                .chain(q.marks.iter().map(|m| match m {
+                    Mark::HLine { label, .. }
+                    | Mark::VLine { label, .. }
+                    | Mark::Point { label, .. } => label.chars().count(),
+                }))
+        })
+        .max()
+        .unwrap_or(0);
+    (36.0 + 6.2 * longest as f64).clamp(120.0, 0.42 * p.width)
+}
+
+/// An id for the plot's clip paths, from its title, labels and first values (so that
+/// two plots on one page do not share one).
+fn plot_id(p: &Plot) -> u64 {
+    let mut hasher = std::collections::hash_map::DefaultHasher::new();
+    std::hash::Hash::hash(&p.title, &mut hasher);
+    std::hash::Hash::hash(p.x.label.text(), &mut hasher);
+    for q in &p.panels {
+        for s in &q.series {
+            std::hash::Hash::hash(&s.label, &mut hasher);
+            for v in s.y.iter().take(8) {
+                std::hash::Hash::hash(&v.to_bits(), &mut hasher);
+            }
+        }
+    }
+    std::hash::Hasher::finish(&hasher)
+}
+
+/// A panel's y scale: the range of its series (with their errors), marks and shading
+/// within the x range.
+fn y_scale(q: &Panel, xs: &Scale, first: bool, top: f64, bottom: f64) -> Scale {
+    let inx = |x: f64| x >= xs.lo.min(xs.hi) && x <= xs.hi.max(xs.lo);
+    let yvals = q
+        .series
+        .iter()
+        .flat_map(|se| {
+            (0..se.x.len().min(se.y.len()))
+                .filter(|&i| inx(se.x[i]))
+                .flat_map(move |i| {
+                    let e = err_of(se, i);
+                    let lo = if q.y.log && se.y[i] - e <= 0.0 {
+                        se.y[i]
+                    } else {
+                        se.y[i] - e
+                    };
+                    [lo, se.y[i] + e]
+                })
+        })
+        .chain(q.marks.iter().filter_map(|m| match m {
+            Mark::HLine { y, .. } | Mark::Point { y, .. } => Some(*y),
+            Mark::VLine { .. } => None,
+        }))
+        .chain(q.shade.iter().flat_map(|(a, b)| [*a, *b]));
+    let yr = data_range(yvals, &q.y, first);
+    Scale {
+        lo: yr.0,
+        hi: yr.1,
+        p0: bottom,
+        p1: top,
+        log: q.y.log,
+    }
+}
+
+/// A panel's frame and its vertical grid lines; the x tick labels under the last panel.
+fn frame_and_x_grid(
+    s: &mut String,
+    q: &Panel,
+    xs: &Scale,
+    b: PanelBox,
+    xt: &[f64],
+    xl: &[String],
+    last: bool,
+) {
+    let (ml, x1p, top, bottom) = b.edges();
+    let _ = write!(
+        s,
+        r##"<rect x="{ml}" y="{top}" width="{:.1}" height="{}" fill="none" stroke="#444"/>"##,
+        x1p - ml,
+        q.height
+    );
+    for (t, lab) in xt.iter().zip(xl) {
+        let x = xs.at(*t);
+        let _ = write!(
+            s,
+            r##"<line x1="{x:.1}" y1="{top}" x2="{x:.1}" y2="{bottom}" stroke="#e2e2e2"/>"##
+        );
+        if last {
+            let _ = write!(
+                s,
+                r#"<text x="{x:.1}" y="{:.1}" text-anchor="middle">{lab}</text>"#,
+                bottom + 15.0
+            );
+        }
+    }
+}
+
+/// A panel's horizontal grid lines, y tick labels and y axis label.
+fn y_grid(s: &mut String, q: &Panel, ys: &Scale, b: PanelBox) {
+    let (ml, x1p, top, bottom) = b.edges();
+    let yt = ticks(ys.lo, ys.hi, ys.log);
+    let yl = tick_labels(&yt, ys.log);
+    // Few ticks on a short panel.
+    let every = if q.height < 150.0 && yt.len() > 4 {
+        2
+    } else {
+        1
+    };
+    for (j, (t, lab)) in yt.iter().zip(&yl).enumerate() {
+        let y = ys.at(*t);
+        let _ = write!(
+            s,
+            r##"<line x1="{ml}" y1="{y:.1}" x2="{x1p:.1}" y2="{y:.1}" stroke="#e2e2e2"/>"##
+        );
+        if j % every == 0 {
+            let _ = write!(
+                s,
+                r#"<text x="{:.1}" y="{:.1}" text-anchor="end">{lab}</text>"#,
+                ml - 5.0,
+                y + 4.0
+            );
+        }
+    }
+    let mid = (top + bottom) / 2.0;
+    let _ = write!(
+        s,
+        r#"<text class="axis-label" x="14" y="{mid:.1}" text-anchor="middle" transform="rotate(-90 14 {mid:.1})">{}</text>"#,
+        esc(q.y.label.text())
+    );
+}
+
+/// A panel's shaded band and its zero line (on a linear axis spanning zero).
+fn shade_and_zero(s: &mut String, q: &Panel, ys: &Scale, ml: f64, x1p: f64) {
+    if let Some((a, b)) = q.shade {
+        let (ya, yb) = (ys.at(a), ys.at(b));
+        let _ = write!(
+            s,
+            r##"<rect x="{ml}" y="{:.1}" width="{:.1}" height="{:.1}" fill="#000" fill-opacity="0.06"/>"##,
+            ya.min(yb),
+            x1p - ml,
+            (ya - yb).abs()
+        );
+    }
+    if !ys.log && ys.lo < 0.0 && ys.hi > 0.0 {
+        let y = ys.at(0.0);
+        let _ = write!(
+            s,
+            r##"<line x1="{ml}" y1="{y:.1}" x2="{x1p:.1}" y2="{y:.1}" stroke="#888"/>"##
+        );
+    }
+}
+
+/// The error bands of the series drawn as lines.
+fn draw_bands(s: &mut String, q: &Panel, xs: &Scale, ys: &Scale) {
+    for se in q.series.iter().filter(|se| !se.style.markers()) {
+        for seg in segments(se, &xs, &ys) {
+            if seg.iter().all(|&i| err_of(se, i) == 0.0) {
+                continue;
+            }
+            let mut poly = String::new();
+            for &i in &seg {
+                let _ = write!(
+                    poly,
+                    "{:.1},{:.1} ",
+                    xs.at(se.x[i]),
+                    ys.at(se.y[i] + err_of(se, i))
+                );
+            }
+            for &i in seg.iter().rev() {
+                let lo = se.y[i] - err_of(se, i);
+                let lo = if ys.log && lo <= 0.0 { ys.lo } else { lo };
+                let _ = write!(poly, "{:.1},{:.1} ", xs.at(se.x[i]), ys.at(lo));
+            }
+            let _ = write!(
+                s,
+                r#"<polygon points="{poly}" fill="{}" fill-opacity="0.2" stroke="none"/>"#,
+                se.color
+            );
+        }
+    }
+}
+
+/// The series drawn as lines, solid before dashed (a lone point as a dot).
+fn draw_lines(s: &mut String, q: &Panel, xs: &Scale, ys: &Scale) {
+    for style in [Style::Joined, Style::Line, Style::Dashed] {
+        for se in q.series.iter().filter(|se| se.style == style) {
+            for seg in segments(se, &xs, &ys) {
+                let pts: String = seg
+                    .iter()
+                    .map(|&i| format!("{:.1},{:.1} ", xs.at(se.x[i]), ys.at(se.y[i])))
+                    .collect();
+                if seg.len() == 1 && style != Style::Joined {
+                    let i = seg[0];
+                    let _ = write!(
+                        s,
+                        r#"<circle cx="{:.1}" cy="{:.1}" r="1.8" fill="{}"/>"#,
+                        xs.at(se.x[i]),
+                        ys.at(se.y[i]),
+                        se.color
+                    );
+                    continue;
+                }
+                let _ = write!(
+                    s,
+                    r#"<polyline points="{pts}" fill="none" stroke="{}" stroke-width="{}"{}/>"#,
+                    se.color,
+                    match style {
+                        Style::Dashed => 2.2,
+                        Style::Joined => 1.0,
+                        _ => 1.6,
+                    },
+                    dash(style)
+                );
+            }
+        }
+    }
+}
+
+/// The series drawn as markers, with their error bars.
+fn draw_markers(s: &mut String, q: &Panel, xs: &Scale, ys: &Scale) {
+    for se in q.series.iter().filter(|se| se.style.markers()) {
+        for seg in segments(se, &xs, &ys) {
+            for i in seg {
+                let (x, y) = (xs.at(se.x[i]), ys.at(se.y[i]));
+                let e = err_of(se, i);
+                if e > 0.0 {
+                    let lo = se.y[i] - e;
+                    let lo = if ys.log && lo <= 0.0 { ys.lo } else { lo };
+                    let _ = write!(
+                        s,
+                        r#"<line x1="{x:.1}" y1="{:.1}" x2="{x:.1}" y2="{:.1}" stroke="{}" stroke-width="1.2"/>"#,
+                        ys.at(se.y[i] + e),
+                        ys.at(lo),
+                        se.color
+                    );
+                }
+                let _ = write!(
+                    s,
+                    r#"<circle cx="{x:.1}" cy="{y:.1}" r="3.2" fill="{}"/>"#,
+                    se.color
+                );
+            }
+        }
+    }
+}
+
+/// A panel's reference marks (lines and points), noted for the legend.
+fn draw_marks(
+    s: &mut String,
+    q: &Panel,
+    xs: &Scale,
+    ys: &Scale,
+    b: PanelBox,
+    marks_legend: &mut Vec<(String, bool)>,
+) {
+    let (ml, x1p, top, bottom) = b.edges();
+    for m in &q.marks {
+        match m {
+            Mark::HLine { y, label } if usable(*y, ys.log) => {
+                let y = ys.at(*y);
+                let _ = write!(
+                    s,
+                    r#"<line x1="{ml}" y1="{y:.1}" x2="{x1p:.1}" y2="{y:.1}" stroke="black" stroke-width="1.3" stroke-dasharray="2 3"/>"#
+                );
+                marks_legend.push((label.clone(), false));
+            }
+            Mark::VLine { x, label } if usable(*x, xs.log) => {
+                let x = xs.at(*x);
+                let _ = write!(
+                    s,
+                    r#"<line x1="{x:.1}" y1="{top}" x2="{x:.1}" y2="{bottom}" stroke="black" stroke-width="1.3" stroke-dasharray="2 3"/>"#
+                );
+                marks_legend.push((label.clone(), false));
+            }
+            Mark::Point { x, y, label } if usable(*x, xs.log) && usable(*y, ys.log) => {
+                diamond(s, xs.at(*x), ys.at(*y), 5.5);
+                marks_legend.push((label.clone(), true));
+            }
+            _ => {}
+        }
+    }
+}
+
+/// The legend beside the plot, so it never covers data; each entry drawn as its
+/// series is (line, dashed line, or marker with a bar).
+fn draw_legend(
+    s: &mut String,
+    legend: Vec<(String, &'static str, Style)>,
+    mut marks_legend: Vec<(String, bool)>,
+    x1p: f64,
+    mt: f64,
+) {
     let lx = x1p + 10.0;
     let mut ly = mt + 10.0;
     marks_legend.dedup();
@@ -724,11 +812,11 @@ pub fn render(p: &Plot) -> String {
                 );
             }
         }
-        legend_text(&mut s, lx, &mut ly, label);
+        legend_text(s, lx, &mut ly, label);
     }
     for (label, is_diamond) in &marks_legend {
         if *is_diamond {
-            diamond(&mut s, lx + 10.0, ly, 5.0);
+            diamond(s, lx + 10.0, ly, 5.0);
         } else {
             let _ = write!(
                 s,
@@ -736,10 +824,25 @@ pub fn render(p: &Plot) -> String {
                 lx + 20.0
             );
         }
-        legend_text(&mut s, lx, &mut ly, label);
+        legend_text(s, lx, &mut ly, label);
     }
-    s.push_str("</svg>");
-    s
+}
+
+/// Where a panel is drawn, in pixels: the plot area's left and right edges, the panel's
+/// top and bottom.
+#[derive(Clone, Copy)]
+struct PanelBox {
+    ml: f64,
+    x1p: f64,
+    top: f64,
+    bottom: f64,
+}
+
+impl PanelBox {
+    /// (left, right, top, bottom), for the SVG format strings that name them.
+    fn edges(self) -> (f64, f64, f64, f64) {
+        (self.ml, self.x1p, self.top, self.bottom)
+    }
 }
 
 /// A hollow diamond of half-width `h` at (x, y): the mark of a paper's value.
