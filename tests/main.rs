@@ -7,6 +7,7 @@ mod common;
 mod compare;
 mod cost;
 mod decks;
+mod fn_length;
 mod hard;
 mod physics;
 mod props;

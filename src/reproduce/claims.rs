@@ -904,6 +904,7 @@ fn profile_check(
         note: notes.join("; "),
     })
 }
+
 /// `density_peak`: the height and value of the total density's peak.
 fn density_peak(
     p: &PointResult,
@@ -932,6 +933,7 @@ fn density_peak(
     acc.notes
         .push("peak of a 5-bin moving average of n_A + n_B".into());
 }
+
 /// `ratio_flat`: the relative change of T_B/T_A over [from, to].
 fn ratio_flat(
     pr: &Profiles,
