@@ -25,8 +25,13 @@ use crate::physics::roots::{self, Earliest, NEVER};
 use crate::physics::{pair_impulse, FloorMotion};
 use crate::scene::{Scene, Top};
 
-/// Fewest cells along a periodic direction for which the minimum image of every
-/// neighbouring-cell partner is the partner itself.
+#[cfg(test)]
+thread_local! {
+    /// (on, frames compared, frames that differed) of `Sim::compare_frame_with_reference`.
+    pub(crate) static FRAME_CHECK: std::cell::Cell<(bool, u64, u64)> =
+        const { std::cell::Cell::new((false, 0, 0)) };
+}
+
 /// Samples between two overlap scans (see `Sim::sample`).
 const OVERLAP_EVERY: u64 = 10;
 
@@ -48,6 +53,8 @@ fn wrap(x: f64, l: f64) -> f64 {
     }
 }
 
+/// Fewest cells along a periodic direction for which the minimum image of every
+/// neighbouring-cell partner is the partner itself.
 pub const MIN_PERIODIC_CELLS: usize = 5;
 
 pub const W_PERIODIC: u8 = 0;
@@ -587,13 +594,27 @@ impl<
     }
     #[inline(always)]
     fn state(&self, d: &Disk, t: f64) -> (f64, f64, f64, f64) {
+        self.state_with(d, t, || {
+            let (y, v, _) = self.floor_state(t);
+            (y, v)
+        })
+    }
+    /// [`Sim::state`] with the floor's position and velocity at t from `floor` (asked
+    /// only for a disk riding a moving floor).
+    #[inline(always)]
+    fn state_with(
+        &self,
+        d: &Disk,
+        t: f64,
+        floor: impl FnOnce() -> (f64, f64),
+    ) -> (f64, f64, f64, f64) {
         let tau = t - d.t;
         if REST && d.resting {
             if W == W_STATIC {
                 // On the floor (z = r) or asleep on other disks (vx = 0): z is fixed.
                 return (d.x + d.vx * tau, d.z, d.vx, 0.0);
             }
-            let (y, v, _) = self.floor_state(t);
+            let (y, v) = floor();
             return (d.x + d.vx * tau, y + self.rad_of(d.sp), d.vx, v);
         }
         if G {
@@ -1461,6 +1482,8 @@ impl<
     fn sample(&mut self) {
         self.stats.events.sample += 1;
         self.fill_frame();
+        #[cfg(test)]
+        self.compare_frame_with_reference();
         // The overlap scan cost a fourth of a fig1b run's sampling (1.6 of 7.7 G
         // instructions): every OVERLAP_EVERY-th sample, the first included, is enough
         // for `max_overlap` as a health figure; `--check N` is the strict test.
@@ -1471,15 +1494,60 @@ impl<
         self.stats.samples += 1;
     }
 
+    /// The frame at `now`, written in place: the arrays keep their length (set once),
+    /// the species once (a disk never changes species), and the floor's state for the
+    /// disks riding it once per frame (`state` recomputed it per disk: the same call at
+    /// the same t, so the same bits). 0.185 G of a fig1b run's 8.15 G instructions went
+    /// to the former push-per-value loop.
     fn fill_frame(&mut self) {
         let t = self.now;
+        let n = self.n;
         let mut f = std::mem::take(&mut self.frame);
         f.t = t;
-        f.x.clear();
-        f.z.clear();
-        f.vx.clear();
-        f.vz.clear();
-        f.species.clear();
+        if f.species.len() != n {
+            f.species.clear();
+            f.species.extend(self.d[..n].iter().map(|d| d.sp));
+            for v in [&mut f.x, &mut f.z, &mut f.vx, &mut f.vz] {
+                v.clear();
+                v.resize(n, 0.0);
+            }
+        }
+        let fl = if REST && W != W_STATIC && W != W_PERIODIC {
+            let (y, v, _) = self.floor_state(t);
+            (y, v)
+        } else {
+            (0.0, 0.0)
+        };
+        let (lx, lz) = (self.lx, self.lz);
+        for ((((d, x), z), vx), vz) in self.d[..n]
+            .iter()
+            .zip(&mut f.x)
+            .zip(&mut f.z)
+            .zip(&mut f.vx)
+            .zip(&mut f.vz)
+        {
+            let (px, pz, ux, uz) = self.state_with(d, t, || fl);
+            *x = wrap(px, lx);
+            *z = if W == W_PERIODIC { wrap(pz, lz) } else { pz };
+            *vx = ux;
+            *vz = uz;
+        }
+        self.frame = f;
+    }
+
+    /// The frame as `fill_frame` wrote it before issue 19 (a push per value, the floor
+    /// state per disk), compared bit for bit with `self.frame` when [`FRAME_CHECK`]
+    /// is on (the bit-identity test of the sampling speed-ups).
+    #[cfg(test)]
+    fn compare_frame_with_reference(&self) {
+        if !FRAME_CHECK.with(|c| c.get().0) {
+            return;
+        }
+        let t = self.now;
+        let mut f = Frame {
+            t,
+            ..Frame::default()
+        };
         for i in 0..self.n {
             let (x, z, vx, vz) = self.at(i, t);
             f.x.push(wrap(x, self.lx));
@@ -1488,7 +1556,17 @@ impl<
             f.vz.push(vz);
             f.species.push(self.d[i].sp);
         }
-        self.frame = f;
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<u64>>();
+        let g = &self.frame;
+        let same = f.t.to_bits() == g.t.to_bits()
+            && f.species == g.species
+            && [(&f.x, &g.x), (&f.z, &g.z), (&f.vx, &g.vx), (&f.vz, &g.vz)]
+                .iter()
+                .all(|(a, b)| bits(a) == bits(b));
+        FRAME_CHECK.with(|c| {
+            let (on, n, bad) = c.get();
+            c.set((on, n + 1, bad + u64::from(!same)));
+        });
     }
 
     /// Largest overlap (relative to σ_ij) and penetration of the floor at `now`.

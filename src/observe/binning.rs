@@ -81,6 +81,28 @@ impl Binning {
         }
     }
 
+    /// [`Binning::indexer`] for heights already known to be finite (a validated
+    /// frame): the same bins without the test.
+    #[inline]
+    pub fn indexer_finite(&self) -> impl Fn(f64) -> Option<i64> + Copy {
+        let (z0, dz, fixed) = (self.z0, self.dz, self.fixed_len());
+        let h = self.period.unwrap_or(0.0);
+        move |z: f64| match fixed {
+            Some(n) => {
+                let b = (z.rem_euclid(h) / dz).floor() as i64;
+                Some(b.clamp(0, n as i64 - 1))
+            }
+            None => {
+                let b = ((z - z0) / dz).floor();
+                if b.abs() > MAX_BINS as f64 {
+                    None
+                } else {
+                    Some(b as i64)
+                }
+            }
+        }
+    }
+
     pub fn lower(&self, b: i64) -> f64 {
         self.z0 + b as f64 * self.dz
     }

@@ -66,13 +66,22 @@ impl Gr {
 pub struct GrAccumulator {
     names: Vec<String>,
     pairs: Vec<(usize, usize)>,
+    /// Column of each species pair (the plain search's histogram layout).
+    #[cfg_attr(not(test), allow(dead_code))]
     pair_of: Vec<Vec<usize>>,
     dr: f64,
     nr: usize,
     lx: f64,
     period_z: Option<f64>,
-    /// Pair counts, `hist[p · nr + k]` for pair `p` and bin `k`.
-    hist: Vec<f64>,
+    /// Ordered-species pair counts, `counts[(i · ns + j) · nr + k]` for a disk of
+    /// species i with a later one of species j in bin `k`, plus one last slot that
+    /// takes the candidates beyond r_max (so the count loop has no branch). Integers,
+    /// folded into the unordered pairs' f64 histogram by [`GrAccumulator::hist`]: each
+    /// count is exact (< 2⁵³), so this gives the bits the f64 additions gave.
+    counts: Vec<u64>,
+    /// The plain search's f64 histogram `ref_hist[p · nr + k]` (before issue 19).
+    #[cfg(test)]
+    ref_hist: Vec<f64>,
     heights: Vec<Bins<f64>>,
     frames: usize,
     // Reused per-frame buffers.
@@ -82,21 +91,192 @@ pub struct GrAccumulator {
     order: Vec<usize>,
     xs: Vec<f64>,
     zs: Vec<f64>,
-    ss: Vec<usize>,
+    /// Species of the disks in cell order, as the column offset j · nr of `counts`.
+    ss: Vec<u32>,
+    /// Count slots of one disk's candidates (see `count_pairs`).
+    slots: Vec<u32>,
     /// Forward neighbour runs of the grid `runs_for` (see `forward_runs`).
     runs: Vec<(usize, usize)>,
     run_at: Vec<usize>,
-    runs_for: (usize, usize),
+    runs_for: (usize, usize, usize),
     /// Count pairs by the plain search instead (the before of the bit-identity tests).
     #[cfg(test)]
     pub(crate) reference: bool,
 }
 
-/// Cells along x and z of one frame's grid.
+/// Cells along x and z of one frame's grid, and how many cells a pair within r_max
+/// can lie apart (cells r_max / reach wide).
 #[derive(Clone, Copy)]
 struct Grid {
     ncx: usize,
     ncz: usize,
+    reach: usize,
+}
+
+/// Cells of r_max / 2 with a 5×5 stencil: each disk's candidates cover 25/8 r_max²
+/// instead of the 9/2 r_max² of r_max cells and 3×3 (30 % fewer pair tests); every
+/// cell's later neighbours are still contiguous runs of 5 cells (`forward_runs`), so
+/// the smaller cells add no per-cell work.
+const REACH: usize = 2;
+
+/// Constants of one frame's pair test (see [`GrAccumulator::count_pairs`]).
+struct Kernel {
+    lx: f64,
+    hx: f64,
+    h: f64,
+    hz: f64,
+    rmax2: f64,
+    inv_dr: f64,
+    /// The last bin, nr − 1.
+    last: f64,
+    /// The slot past the histograms, for a candidate beyond r_max.
+    miss: u32,
+}
+
+impl Kernel {
+    /// Count slot of candidate b for disk a (row `base` = i · ns · nr, `sb` = j · nr).
+    #[inline(always)]
+    fn slot<const PZ: bool, const WRAPPED: bool>(
+        &self,
+        xa: f64,
+        za: f64,
+        base: u32,
+        xb: f64,
+        zb: f64,
+        sb: u32,
+    ) -> u32 {
+        let image = |d: f64, l: f64, half: f64| {
+            if WRAPPED {
+                if d > half {
+                    d - l
+                } else if d < -half {
+                    d + l
+                } else {
+                    d
+                }
+            } else {
+                min_image(d, l)
+            }
+        };
+        let dx = image(xb - xa, self.lx, self.hx);
+        let dz = if PZ {
+            image(zb - za, self.h, self.hz)
+        } else {
+            zb - za
+        };
+        let r2 = dx * dx + dz * dz;
+        // min before the cast: the same bin as min after it for a hit.
+        let k = (r2.sqrt() * self.inv_dr).min(self.last) as u32;
+        if r2 < self.rmax2 {
+            base + sb + k
+        } else {
+            self.miss
+        }
+    }
+
+    /// [`Kernel::slot`] of every candidate `xs[j], zs[j], sp[j]` into `out[j]`; four
+    /// at a time in AVX2 lanes where the build has them and the frame is wrapped.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn slots<const PZ: bool, const WRAPPED: bool>(
+        &self,
+        xa: f64,
+        za: f64,
+        base: u32,
+        xs: &[f64],
+        zs: &[f64],
+        sp: &[u32],
+        out: &mut [u32],
+    ) {
+        #[allow(unused_mut)]
+        let mut done = 0;
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+        if WRAPPED {
+            done = self.slots_avx2::<PZ>(xa, za, base, xs, zs, sp, out);
+        }
+        for (((o, &xb), &zb), &sb) in out[done..]
+            .iter_mut()
+            .zip(&xs[done..])
+            .zip(&zs[done..])
+            .zip(&sp[done..])
+        {
+            *o = self.slot::<PZ, WRAPPED>(xa, za, base, xb, zb, sb);
+        }
+    }
+
+    /// The first multiple of four of [`Kernel::slots`] in AVX2 lanes, by the operations
+    /// of [`Kernel::slot`] (WRAPPED) lane by lane: the two compare-and-shifts applied
+    /// in turn equal the if/else chain (after d − L for d > L/2, d ≥ −L/2 already);
+    /// the same sqrt, products and sum (no FMA); min, then truncation, as the cast;
+    /// base + j·nr + k summed in f64, exact for integers this small. Returns how many
+    /// candidates it did.
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn slots_avx2<const PZ: bool>(
+        &self,
+        xa: f64,
+        za: f64,
+        base: u32,
+        xs: &[f64],
+        zs: &[f64],
+        sp: &[u32],
+        out: &mut [u32],
+    ) -> usize {
+        use std::arch::x86_64::*;
+        let n = out.len().min(xs.len()).min(zs.len()).min(sp.len());
+        let n4 = n - n % 4;
+        // SAFETY: AVX2 is enabled for the whole build (the cfg above); every load and
+        // store touches elements j .. j + 4 ≤ n4 ≤ the length of its slice, through
+        // the unaligned forms.
+        unsafe {
+            let image = |d: __m256d, l: __m256d, h: __m256d, nh: __m256d| {
+                let gt = _mm256_cmp_pd::<_CMP_GT_OQ>(d, h);
+                let d = _mm256_blendv_pd(d, _mm256_sub_pd(d, l), gt);
+                let lt = _mm256_cmp_pd::<_CMP_LT_OQ>(d, nh);
+                _mm256_blendv_pd(d, _mm256_add_pd(d, l), lt)
+            };
+            let (vxa, vza) = (_mm256_set1_pd(xa), _mm256_set1_pd(za));
+            let (vlx, vhx, vnhx) = (
+                _mm256_set1_pd(self.lx),
+                _mm256_set1_pd(self.hx),
+                _mm256_set1_pd(-self.hx),
+            );
+            let (vh, vhz, vnhz) = (
+                _mm256_set1_pd(self.h),
+                _mm256_set1_pd(self.hz),
+                _mm256_set1_pd(-self.hz),
+            );
+            let vr2 = _mm256_set1_pd(self.rmax2);
+            let vinv = _mm256_set1_pd(self.inv_dr);
+            let vlast = _mm256_set1_pd(self.last);
+            let vbase = _mm256_set1_pd(base as f64);
+            let vmiss = _mm256_set1_pd(self.miss as f64);
+            let mut j = 0;
+            while j < n4 {
+                let xb = _mm256_loadu_pd(xs.as_ptr().add(j));
+                let dx = image(_mm256_sub_pd(xb, vxa), vlx, vhx, vnhx);
+                let zb = _mm256_loadu_pd(zs.as_ptr().add(j));
+                let mut dz = _mm256_sub_pd(zb, vza);
+                if PZ {
+                    dz = image(dz, vh, vhz, vnhz);
+                }
+                let r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dz, dz));
+                let q = _mm256_min_pd(_mm256_mul_pd(_mm256_sqrt_pd(r2), vinv), vlast);
+                let k = _mm256_round_pd::<{ _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC }>(q);
+                let sb = _mm256_cvtepi32_pd(_mm_loadu_si128(sp.as_ptr().add(j) as *const __m128i));
+                let slot = _mm256_add_pd(_mm256_add_pd(vbase, sb), k);
+                let hit = _mm256_cmp_pd::<_CMP_LT_OQ>(r2, vr2);
+                let s = _mm256_blendv_pd(vmiss, slot, hit);
+                _mm_storeu_si128(
+                    out.as_mut_ptr().add(j) as *mut __m128i,
+                    _mm256_cvttpd_epi32(s),
+                );
+                j += 4;
+            }
+        }
+        n4
+    }
 }
 
 impl GrAccumulator {
@@ -124,7 +304,9 @@ impl GrAccumulator {
         let nr = ((rmax / dr) * (1.0 + 1e-12)).floor().max(1.0) as usize;
         GrAccumulator {
             names: scene.species.iter().map(|s| s.name.clone()).collect(),
-            hist: vec![0.0; nr * pairs.len()],
+            counts: vec![0; nr * ns * ns + 1],
+            #[cfg(test)]
+            ref_hist: vec![0.0; nr * pairs.len()],
             pairs,
             pair_of,
             dr,
@@ -140,9 +322,10 @@ impl GrAccumulator {
             xs: Vec::new(),
             zs: Vec::new(),
             ss: Vec::new(),
+            slots: Vec::new(),
             runs: Vec::new(),
             run_at: Vec::new(),
-            runs_for: (0, 0),
+            runs_for: (0, 0, 0),
             #[cfg(test)]
             reference: false,
         }
@@ -152,6 +335,26 @@ impl GrAccumulator {
         self.nr as f64 * self.dr
     }
 
+    /// Unordered pair counts `hist[p · nr + k]` for pair `p` and bin `k`.
+    pub(crate) fn hist(&self) -> Vec<f64> {
+        #[cfg(test)]
+        if self.reference {
+            return self.ref_hist.clone();
+        }
+        let (ns, nr) = (self.names.len(), self.nr);
+        let mut h = Vec::with_capacity(self.pairs.len() * nr);
+        for &(i, j) in &self.pairs {
+            for k in 0..nr {
+                let mut c = self.counts[(i * ns + j) * nr + k];
+                if i != j {
+                    c += self.counts[(j * ns + i) * nr + k];
+                }
+                h.push(c as f64);
+            }
+        }
+        h
+    }
+
     /// Add one frame. The frame must already be validated (equal lengths, species in
     /// range, finite coordinates), which [`super::Observer::add_frame`] does.
     pub fn add_frame(&mut self, f: &Frame, binning: &Binning) {
@@ -159,16 +362,24 @@ impl GrAccumulator {
         if f.len() < 2 {
             return;
         }
-        let grid = self.sort_into_cells(f);
         #[cfg(test)]
         if self.reference {
+            let grid = self.sort_into_cells(f, 1);
             self.count_reference(f, &grid);
             return;
         }
+        let grid = self.sort_into_cells(f, REACH);
         self.forward_runs(&grid);
-        match self.period_z {
-            Some(h) => self.count_pairs::<true>(f, h),
-            None => self.count_pairs::<false>(f, 0.0),
+        // Frames of the EDMD hold wrapped coordinates: then one compare-and-shift is
+        // the whole minimum image (see `count_pairs`).
+        let lx = self.lx;
+        let inside = |v: &[f64], l: f64| v.iter().fold(true, |ok, &x| ok & (0.0..l).contains(&x));
+        let wrapped = inside(&f.x, lx) && self.period_z.is_none_or(|h| inside(&f.z, h));
+        match (self.period_z, wrapped) {
+            (Some(h), true) => self.count_pairs::<true, true>(f, h),
+            (Some(h), false) => self.count_pairs::<true, false>(f, h),
+            (None, true) => self.count_pairs::<false, true>(f, 0.0),
+            (None, false) => self.count_pairs::<false, false>(f, 0.0),
         }
     }
 
@@ -183,11 +394,12 @@ impl GrAccumulator {
         }
     }
 
-    /// Counting sort of the disks into cells at least r_max wide; fills `cell_of`,
-    /// `start` and `order` (disks by cell) and returns the grid.
-    fn sort_into_cells(&mut self, f: &Frame) -> Grid {
+    /// Counting sort of the disks into cells at least r_max / reach wide; fills
+    /// `cell_of`, `start` and `order` (disks by cell) and returns the grid.
+    fn sort_into_cells(&mut self, f: &Frame, reach: usize) -> Grid {
         let n = f.len();
-        let rmax = self.rmax();
+        // (r_max / 1 is r_max itself: reach 1 is the grid of before bit for bit.)
+        let rmax = self.rmax() / reach as f64;
         let lx = self.lx;
         let ncx = ((lx / rmax).floor() as usize).max(1);
         let cx = lx / ncx as f64;
@@ -213,8 +425,16 @@ impl GrAccumulator {
         self.cell_of.clear();
         self.start.clear();
         self.start.resize(ncell + 1, 0);
+        // `rem_euclid` is a libm call; for x in [0, lx) it returns x itself.
+        let wrap_x = |x: f64| {
+            if (0.0..lx).contains(&x) {
+                x
+            } else {
+                x.rem_euclid(lx)
+            }
+        };
         for k in 0..n {
-            let ix = ((f.x[k].rem_euclid(lx) / cx) as usize).min(ncx - 1);
+            let ix = ((wrap_x(f.x[k]) / cx) as usize).min(ncx - 1);
             let iz = (((wrap_z(f.z[k]) - z_lo) / cz).max(0.0) as usize).min(ncz - 1);
             let c = iz * ncx + ix;
             self.cell_of.push(c);
@@ -232,18 +452,21 @@ impl GrAccumulator {
             self.order[self.fill[c]] = k;
             self.fill[c] += 1;
         }
-        Grid { ncx, ncz }
+        Grid { ncx, ncz, reach }
     }
 
     /// Cells whose disks can be within r_max of cell `i`'s along one axis of `len`
-    /// cells: each once, also when a periodic axis has fewer than three cells.
-    fn neighbours(i: usize, len: usize, periodic: bool) -> Vec<usize> {
-        if periodic && len < 3 {
+    /// cells r_max / reach wide: each once, also when a periodic axis has fewer than
+    /// 2·reach + 1 cells.
+    fn neighbours(i: usize, len: usize, periodic: bool, reach: usize) -> Vec<usize> {
+        if periodic && len < 2 * reach + 1 {
             (0..len).collect()
         } else if periodic {
-            vec![(i + len - 1) % len, i, (i + 1) % len]
+            (0..=2 * reach)
+                .map(|d| (i + len + d - reach) % len)
+                .collect()
         } else {
-            (i.saturating_sub(1)..=(i + 1).min(len - 1)).collect()
+            (i.saturating_sub(reach)..=(i + reach).min(len - 1)).collect()
         }
     }
 
@@ -253,17 +476,19 @@ impl GrAccumulator {
     /// the run that starts at c itself (its own disks, then those of the cells that
     /// follow it in the same row), the others up to `run_at[c + 1]`.
     fn forward_runs(&mut self, grid: &Grid) {
-        let Grid { ncx, ncz } = *grid;
-        if self.runs_for == (ncx, ncz) {
+        let Grid { ncx, ncz, reach } = *grid;
+        if self.runs_for == (ncx, ncz, reach) {
             return;
         }
-        let xs: Vec<Vec<usize>> = (0..ncx).map(|i| Self::neighbours(i, ncx, true)).collect();
+        let xs: Vec<Vec<usize>> = (0..ncx)
+            .map(|i| Self::neighbours(i, ncx, true, reach))
+            .collect();
         let zs: Vec<Vec<usize>> = (0..ncz)
-            .map(|i| Self::neighbours(i, ncz, self.period_z.is_some()))
+            .map(|i| Self::neighbours(i, ncz, self.period_z.is_some(), reach))
             .collect();
         self.runs.clear();
         self.run_at.clear();
-        let mut cells = Vec::with_capacity(9);
+        let mut cells = Vec::with_capacity((2 * reach + 1).pow(2));
         for c in 0..ncx * ncz {
             self.run_at.push(self.runs.len());
             cells.clear();
@@ -290,56 +515,77 @@ impl GrAccumulator {
             self.runs.push((lo, hi));
         }
         self.run_at.push(self.runs.len());
-        self.runs_for = (ncx, ncz);
+        self.runs_for = (ncx, ncz, reach);
     }
 
     /// Pair counts of one frame over the cell runs. The disks are copied in cell order
     /// so every run is a contiguous scan; the pairs counted, and the bin of each, are
-    /// those of the plain 3×3 search (`count_reference`): dx and dz only change sign
-    /// when the pair is taken the other way round, and each count is an exact integer
-    /// in f64, so the order of the additions cannot change a bit.
-    fn count_pairs<const PZ: bool>(&mut self, f: &Frame, h: f64) {
+    /// those of the plain 3×3 search (`count_reference`): the grid finds every pair
+    /// within r_max once, dx and dz only change sign when the pair is taken the other
+    /// way round, and the counts are integers, so neither the order nor the grid can
+    /// change a bit. Each disk's candidates are done in two passes: the first, without
+    /// a branch (SIMD lanes), turns every candidate into its count slot (the slot past
+    /// the histograms for a miss), the second adds them up. `WRAPPED`: every
+    /// coordinate lies in [0, L) (checked per frame), so a difference lies in (−L, L)
+    /// and one compare-and-shift is exactly [`min_image`] (its fallback never runs).
+    fn count_pairs<const PZ: bool, const WRAPPED: bool>(&mut self, f: &Frame, h: f64) {
         let n = f.len();
         let (lx, nr) = (self.lx, self.nr);
         let rmax = self.rmax();
         let rmax2 = rmax * rmax;
         let inv_dr = 1.0 / self.dr;
+        let ns = self.names.len();
         self.xs.clear();
         self.zs.clear();
         self.ss.clear();
-        let ns = self.names.len();
         for &k in &self.order {
             self.xs.push(f.x[k]);
             self.zs.push(f.z[k]);
-            self.ss.push(f.species[k] as usize);
+            self.ss.push(f.species[k] as u32 * nr as u32);
         }
         let (xs, zs, sp) = (&self.xs[..n], &self.zs[..n], &self.ss[..n]);
-        // Histogram offset of pair (i, j): pair_of[i][j] · nr.
-        let off: Vec<usize> = (0..ns * ns)
-            .map(|ij| self.pair_of[ij / ns][ij % ns] * nr)
-            .collect();
-        let hist = &mut self.hist[..];
+        self.slots.clear();
+        self.slots.resize(n, 0);
+        let slots = &mut self.slots[..];
+        let counts = &mut self.counts[..];
+        let kern = Kernel {
+            lx,
+            hx: 0.5 * lx,
+            h,
+            hz: 0.5 * h,
+            rmax2,
+            inv_dr,
+            last: (nr - 1) as f64,
+            miss: (ns * ns * nr) as u32,
+        };
         let ncell = self.start.len() - 1;
         for c in 0..ncell {
             let runs = &self.runs[self.run_at[c]..self.run_at[c + 1]];
             let (own, rest) = runs.split_first().expect("each cell has its own run");
             for a in self.start[c]..self.start[c + 1] {
                 let (xa, za) = (xs[a], zs[a]);
-                let row = &off[sp[a] * ns..(sp[a] + 1) * ns];
+                // Row i · ns of the ordered-pair counts (ss holds j · nr).
+                let base = sp[a] * ns as u32;
+                let mut m = 0;
                 let mut scan = |lo: usize, hi: usize| {
-                    for ((&xb, &zb), &sb) in xs[lo..hi].iter().zip(&zs[lo..hi]).zip(&sp[lo..hi]) {
-                        let dx = min_image(xb - xa, lx);
-                        let dz = if PZ { min_image(zb - za, h) } else { zb - za };
-                        let r2 = dx * dx + dz * dz;
-                        if r2 < rmax2 {
-                            let k = ((r2.sqrt() * inv_dr) as usize).min(nr - 1);
-                            hist[row[sb] + k] += 1.0;
-                        }
-                    }
+                    let out = &mut slots[m..m + (hi - lo)];
+                    m += hi - lo;
+                    kern.slots::<PZ, WRAPPED>(
+                        xa,
+                        za,
+                        base,
+                        &xs[lo..hi],
+                        &zs[lo..hi],
+                        &sp[lo..hi],
+                        out,
+                    );
                 };
                 scan(a + 1, self.start[own.1]);
                 for &(lo, hi) in rest {
                     scan(self.start[lo], self.start[hi]);
+                }
+                for &s in &slots[..m] {
+                    counts[s as usize] += 1;
                 }
             }
         }
@@ -350,13 +596,15 @@ impl GrAccumulator {
     #[cfg(test)]
     fn count_reference(&mut self, f: &Frame, grid: &Grid) {
         let n = f.len();
-        let Grid { ncx, ncz } = *grid;
+        let Grid { ncx, ncz, .. } = *grid;
         let rmax = self.rmax();
         let rmax2 = rmax * rmax;
         let lx = self.lx;
-        let xs: Vec<Vec<usize>> = (0..ncx).map(|i| Self::neighbours(i, ncx, true)).collect();
+        let xs: Vec<Vec<usize>> = (0..ncx)
+            .map(|i| Self::neighbours(i, ncx, true, 1))
+            .collect();
         let zs: Vec<Vec<usize>> = (0..ncz)
-            .map(|i| Self::neighbours(i, ncz, self.period_z.is_some()))
+            .map(|i| Self::neighbours(i, ncz, self.period_z.is_some(), 1))
             .collect();
         let inv_dr = 1.0 / self.dr;
         for a in 0..n {
@@ -379,7 +627,7 @@ impl GrAccumulator {
                         if r2 < rmax2 {
                             let k = ((r2.sqrt() * inv_dr) as usize).min(self.nr - 1);
                             let p = self.pair_of[sa][f.species[b] as usize];
-                            self.hist[p * self.nr + k] += 1.0;
+                            self.ref_hist[p * self.nr + k] += 1.0;
                         }
                     }
                 }
@@ -417,10 +665,11 @@ impl GrAccumulator {
             }
         }
         let r: Vec<f64> = (0..self.nr).map(|k| (k as f64 + 0.5) * self.dr).collect();
+        let hist = self.hist();
         let g = self
             .pairs
             .iter()
-            .zip(self.hist.chunks_exact(self.nr))
+            .zip(hist.chunks_exact(self.nr))
             .map(|(&(i, j), hist)| {
                 hist.iter()
                     .enumerate()
@@ -527,8 +776,8 @@ mod tests {
             f.z[0] = z;
             let mut acc = GrAccumulator::new(&scene);
             acc.add_frame(&f, &binning);
-            let total: f64 = acc.hist.iter().sum();
-            let before: f64 = near.hist.iter().sum();
+            let total: f64 = acc.hist().iter().sum();
+            let before: f64 = near.hist().iter().sum();
             assert!(
                 total <= before && total > 0.0,
                 "z = {z}: {total} vs {before}"
@@ -584,7 +833,7 @@ mod tests {
                     }
                 }
             }
-            assert_eq!(acc.hist, brute, "periodic = {periodic}");
+            assert_eq!(acc.hist(), brute, "periodic = {periodic}");
             // Generous bound (debug-free test profile): far below an O(N²) sweep's cost.
             assert!(per_frame.as_millis() < 50, "{per_frame:?}");
         }

@@ -138,8 +138,8 @@ pub struct Observer {
     out_of_range: u64,
     gr: GrAccumulator,
     gr_every: usize,
-    /// Per-frame scratch of `add_frame`.
-    frame_sums: Vec<[f64; 5]>,
+    /// Per-frame scratch of `add_frame`, one row per possible species byte.
+    frame_sums: Box<[[f64; 5]; 256]>,
     /// Accumulate by the plain loops instead (the before of the bit-identity tests).
     #[cfg(test)]
     pub(crate) reference: bool,
@@ -175,7 +175,7 @@ impl Observer {
             out_of_range: 0,
             gr: GrAccumulator::new(scene),
             gr_every: scene.run.gr_every.max(1),
-            frame_sums: Vec::new(),
+            frame_sums: Box::new([[0.0; 5]; 256]),
             #[cfg(test)]
             reference: false,
         }
@@ -192,13 +192,19 @@ impl Observer {
     fn validate(&self, f: &Frame) -> Result<(), ObserveError> {
         // Fast path for the frames that pass (all of them in a healthy run): one sweep
         // per field, no per-value error bookkeeping; the loop below names the culprit.
+        // Folds without an early exit, so they run in SIMD lanes (90 M of a fig1b run's
+        // instructions as `all`).
         let n = f.x.len();
         let ns = self.names.len();
+        let finite = |v: &[f64]| v.iter().fold(true, |ok, x| ok & x.is_finite());
         if [f.species.len(), f.z.len(), f.vx.len(), f.vz.len()] == [n; 4]
-            && f.species.iter().all(|&s| (s as usize) < ns)
-            && [&f.x, &f.z, &f.vx, &f.vz]
+            && f.species
                 .iter()
-                .all(|v| v.iter().all(|x| x.is_finite()))
+                .fold(true, |ok, &s| ok & ((s as usize) < ns))
+            && finite(&f.x)
+            && finite(&f.z)
+            && finite(&f.vx)
+            && finite(&f.vz)
         {
             return Ok(());
         }
@@ -259,35 +265,56 @@ impl Observer {
         }
         let block = &mut self.blocks[bi];
         block.frames += 1;
-        // Per species: Σz, Σvx, Σvz, Σv², count (for Z_i and the frame's temperature).
+        // Per species: Σz, Σvx, Σvz, Σv², count (for Z_i and the frame's temperature),
+        // indexed by the u8 species itself (no bounds check per disk).
         let sums = &mut self.frame_sums;
-        sums.clear();
-        sums.resize(ns, [0.0; 5]);
+        sums[..ns].fill([0.0; 5]);
         self.coarse.clear_values();
         let coarse_dz = COARSE_BINS * self.binning.dz;
         let z0 = self.binning.z0;
-        let index = self.binning.indexer();
+        let index = self.binning.indexer_finite();
+        let (open, dz) = (self.binning.period.is_none(), self.binning.dz);
         let two = ns >= 2;
+        let n = f.len();
+        let (spv, zv, vxv, vzv) = (&f.species[..n], &f.z[..n], &f.vx[..n], &f.vz[..n]);
         // One pass in frame order: every sum receives its terms in the order the plain
         // loop gave them, so the values are the same to the bit.
-        for (((&sp, &z), &vx), &vz) in f.species.iter().zip(&f.z).zip(&f.vx).zip(&f.vz) {
+        for k in 0..n {
+            let (sp, z, vx, vz) = (spv[k], zv[k], vxv[k], vzv[k]);
             let s = sp as usize;
             let v2 = vx * vx + vz * vz;
-            let t = &mut sums[s];
+            let t = &mut sums[sp as usize];
             t[0] += z;
             t[1] += vx;
             t[2] += vz;
             t[3] += v2;
             t[4] += 1.0;
+            // In an open box the fine bin's quotient q = (z − z0)/dz gives the coarse
+            // bin too: (z − z0)/(4 dz) is q/4 exactly (a power-of-two scaling commutes
+            // with rounding while q/4 is a normal number, hence the 1e-300 guard), and
+            // ⌊q/4⌋ = ⌊⌊q⌋/4⌋, an arithmetic shift of the fine bin.
+            let (fine, coarse) = if open {
+                let q = (z - z0) / dz;
+                let b = q.floor();
+                if b.abs() > MAX_BINS as f64 {
+                    (None, None)
+                } else {
+                    let b = b as i64;
+                    (Some(b), (q == 0.0 || q.abs() >= 1e-300).then_some(b >> 2))
+                }
+            } else {
+                (index(z), None)
+            };
             if s < 2 && two {
-                let cb = ((z - z0) / coarse_dz).floor();
-                if cb.abs() <= MAX_BINS as f64 {
-                    if let Some(c) = self.coarse.slot(cb as i64) {
-                        c[s] += 1.0;
-                    }
+                let cb = coarse.or_else(|| {
+                    let cb = ((z - z0) / coarse_dz).floor();
+                    (cb.abs() <= MAX_BINS as f64).then(|| cb as i64)
+                });
+                if let Some(c) = cb.and_then(|cb| self.coarse.slot(cb)) {
+                    c[s] += 1.0;
                 }
             }
-            match index(z).and_then(|b| block.acc[s].slot(b)) {
+            match fine.and_then(|b| block.acc[s].slot(b)) {
                 Some(a) => {
                     a.c += 1.0;
                     a.sx += vx;
@@ -297,7 +324,7 @@ impl Observer {
                 None => self.out_of_range += 1,
             }
         }
-        for (s, &[zs, sx, sz, s2, c]) in sums.iter().enumerate() {
+        for (s, &[zs, sx, sz, s2, c]) in sums[..ns].iter().enumerate() {
             if c > 0.0 {
                 let zc = zs / c;
                 self.com_series[s].push(zc);
@@ -919,24 +946,51 @@ mod tests {
     }
 
     /// Issue 19: a run with and without the sampling speed-ups writes the same bytes.
-    /// Real EDMD frames of fig1b and stress-large (open box, the g(r) grid's rows
-    /// follow the bed), a small periodic box (fewer than three g(r) cells across, so
-    /// neighbour cells repeat, and periodic z), and synthetic frames with disks below
-    /// the floor, far above it and out of the bins' range.
+    /// Real EDMD frames of fig1b, fig1a and stress-large (open box, the g(r) grid's
+    /// rows follow the bed; each frame also checked against the engine's plain frame
+    /// fill), an elastic periodic box, a small periodic box (fewer than five g(r)
+    /// cells across, so neighbour cells repeat, and periodic z), and synthetic frames
+    /// with disks below the floor, far above it, out of the bins' range and outside
+    /// the periodic box.
     #[test]
     fn sampling_speedups_are_bit_identical() {
+        use crate::engine::sim::FRAME_CHECK;
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("reference/scenes");
         let sets = |w: &str, s: &str| vec![format!("run.warmup={w}"), format!("run.sampling={s}")];
-        for (file, w, smp) in [
+        let periodic = {
+            let mut sc = periodic_scene(40.0, 700, 300);
+            sc.run.interval = 0.25;
+            sc.run.sampling = 50.0;
+            sc.run.gr_every = 3;
+            sc
+        };
+        let scenes = [
             ("fig1b.toml", "20", "150"),
+            ("fig1a.toml", "20", "100"),
             ("stress-large.toml", "20", "100"),
-        ] {
-            let scene = Scene::load(&dir.join(file), &sets(w, smp)).unwrap();
+            ("periodic", "", ""),
+        ]
+        .map(|(file, w, smp)| {
+            let sc = if file == "periodic" {
+                periodic.clone()
+            } else {
+                Scene::load(&dir.join(file), &sets(w, smp)).unwrap()
+            };
+            (file, sc)
+        });
+        for (file, scene) in scenes {
             let expected = (scene.run.sampling / scene.run.interval).round() as usize;
+            FRAME_CHECK.with(|c| c.set((true, 0, 0)));
             let (a, b) = fast_and_reference(&scene, expected, &mut |add| {
                 crate::engine::run_scene(&scene, Default::default(), &mut |f| add(f), &mut |_| {})
                     .unwrap();
             });
+            let (_, checked, differed) = FRAME_CHECK.with(|c| c.replace((false, 0, 0)));
+            assert!(
+                checked as usize >= expected,
+                "{file}: {checked} frames checked"
+            );
+            assert_eq!(differed, 0, "{file}: frames differ from the plain fill");
             assert!(
                 a[1].len() > 1000 && a[3].len() > 8 * 1000,
                 "{file}: outputs too short"
@@ -948,7 +1002,7 @@ mod tests {
                 assert!(a[k] == b[k], "{file}: {name} differs");
             }
         }
-        // Periodic: width 9 < 3 r_max, g(r) on every frame.
+        // Periodic: width 9 < 3 r_max (so < 5 cells of r_max / 2), g(r) on every frame.
         let scene = periodic_scene(9.0, 40, 12);
         let mut rng = ChaCha8Rng::seed_from_u64(77);
         let (a, b) = fast_and_reference(&scene, 120, &mut |add| {

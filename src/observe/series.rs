@@ -77,22 +77,74 @@ fn fft(re: &mut [f64], im: &mut [f64], inverse: bool, keep: usize) {
             im.swap(i, j);
         }
     }
+    // Each stage's twiddles, made by the same recurrence every block of the stage would
+    // run (so the values, and the transform, are bit for bit those of the recurrence in
+    // the loop), then read from the table: 40 % fewer flops per butterfly. Real and
+    // imaginary parts in separate tables and the butterflies written over slices, so
+    // the compiler runs them in SIMD lanes (the same operations per lane: Rust never
+    // fuses a multiply and an add unasked). The tables of the last length are kept
+    // per thread: a stationarity analysis transforms 20 series of one length twice.
+    TWIDDLES.with(|t| {
+        let mut t = t.borrow_mut();
+        let (len_of, twr, twi) = &mut t[inverse as usize];
+        if *len_of != n {
+            twiddles(n, inverse, twr, twi);
+            *len_of = n;
+        }
+        let mut len = 2;
+        while len <= n {
+            let half = len / 2;
+            // Stage `half`'s table starts at half − 1 (1 + 2 + … + half/2 before it).
+            let (twr, twi) = (&twr[half - 1..len - 1], &twi[half - 1..len - 1]);
+            let m = half.min(keep.max(1));
+            if half == 1 {
+                // The first stage alone, without the per-block slicing (same operations).
+                let (cr, ci) = (twr[0], twi[0]);
+                for (rc, ic) in re.chunks_exact_mut(2).zip(im.chunks_exact_mut(2)) {
+                    let tr = rc[1] * cr - ic[1] * ci;
+                    let ti = rc[1] * ci + ic[1] * cr;
+                    rc[1] = rc[0] - tr;
+                    ic[1] = ic[0] - ti;
+                    rc[0] += tr;
+                    ic[0] += ti;
+                }
+            } else {
+                for (rc, ic) in re.chunks_exact_mut(len).zip(im.chunks_exact_mut(len)) {
+                    let (ra, rb) = rc.split_at_mut(half);
+                    let (ia, ib) = ic.split_at_mut(half);
+                    butterflies(
+                        &mut ra[..m],
+                        &mut rb[..m],
+                        &mut ia[..m],
+                        &mut ib[..m],
+                        &twr[..m],
+                        &twi[..m],
+                    );
+                }
+            }
+            len <<= 1;
+        }
+    });
+}
+
+thread_local! {
+    /// Twiddle tables of every stage of the last transform length, forward and inverse:
+    /// (length, real parts, imaginary parts).
+    static TWIDDLES: std::cell::RefCell<[(usize, Vec<f64>, Vec<f64>); 2]> =
+        const { std::cell::RefCell::new([(0, Vec::new(), Vec::new()), (0, Vec::new(), Vec::new())]) };
+}
+
+/// Twiddles of every stage of a length-`n` transform, stage `half` at `half − 1 ..
+/// 2·half − 1`: w_k = w^k by the recurrence c ← c·w from c = 1.
+fn twiddles(n: usize, inverse: bool, twr: &mut Vec<f64>, twi: &mut Vec<f64>) {
     let sign = if inverse { 1.0 } else { -1.0 };
-    // Each stage's twiddles, made once by the same recurrence every block of the stage
-    // would run (so the values, and the transform, are bit for bit those of the
-    // recurrence in the loop), then read from the table: 40 % fewer flops per butterfly.
-    // Real and imaginary parts in separate tables and the butterflies written over
-    // slices, so the compiler runs them in SIMD lanes (the same operations per lane:
-    // Rust never fuses a multiply and an add unasked).
-    let mut twr: Vec<f64> = Vec::with_capacity(n / 2);
-    let mut twi: Vec<f64> = Vec::with_capacity(n / 2);
+    twr.clear();
+    twi.clear();
     let mut len = 2;
     while len <= n {
         let half = len / 2;
         let ang = sign * 2.0 * std::f64::consts::PI / len as f64;
         let (wr, wi) = (ang.cos(), ang.sin());
-        twr.clear();
-        twi.clear();
         let (mut cr, mut ci) = (1.0f64, 0.0f64);
         for _ in 0..half {
             twr.push(cr);
@@ -100,19 +152,6 @@ fn fft(re: &mut [f64], im: &mut [f64], inverse: bool, keep: usize) {
             let nr = cr * wr - ci * wi;
             ci = cr * wi + ci * wr;
             cr = nr;
-        }
-        let m = half.min(keep.max(1));
-        for (rc, ic) in re.chunks_exact_mut(len).zip(im.chunks_exact_mut(len)) {
-            let (ra, rb) = rc.split_at_mut(half);
-            let (ia, ib) = ic.split_at_mut(half);
-            butterflies(
-                &mut ra[..m],
-                &mut rb[..m],
-                &mut ia[..m],
-                &mut ib[..m],
-                &twr[..m],
-                &twi[..m],
-            );
         }
         len <<= 1;
     }
