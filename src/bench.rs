@@ -1,7 +1,10 @@
 //! `nutcracker bench`: collisions per second and bytes per disk of the event loop, for
 //! the fig1b scene and for elastic disks in a periodic box at packing 0.3 and 0.7,
-//! N = 10³ … 10⁶, with both event queues. Each point is the median of repeated runs,
-//! measured in one process so ratios are side by side. Writes CSV with the machine.
+//! N = 10³ … 10⁶, with both event queues; and of a user's whole run of each of them
+//! (case `…-run`, tree queue), so loop and whole run stand side by side. Each point is
+//! the median of repeated runs, measured in one process so ratios are side by side.
+//! Writes CSV with the machine. `--only` keeps the labels `case/n/queue` that contain
+//! its text: `-run/` the whole runs, `/1000/` both of one size, `fig1b` all of fig1b.
 
 use crate::engine::{self, QueueKind, SimOptions};
 use crate::scene::Scene;
@@ -120,6 +123,51 @@ fn measure_run(scene: &Scene, warmup: f64, sampling: f64, reps: usize) -> Point 
     let mut s = scene.clone();
     s.run.warmup = warmup;
     s.run.sampling = sampling;
+    let path = format!("whole run: warm-up {warmup} + sampling {sampling}, files written");
+    measure_whole(&s, reps, path)
+}
+
+/// Samples of a whole run of an elastic periodic case: at least this many, whatever N.
+const PERIODIC_RUN_MIN_SAMPLES: u64 = 4;
+
+/// Whole run of an elastic periodic case with a schedule scaled to N: a sample about
+/// every collision per disk (fig1b samples every 0.78 collisions per disk), as many
+/// samples as make the loop's own event count (3·10⁶ or 3N), at least
+/// [`PERIODIC_RUN_MIN_SAMPLES`], no warm-up (the run starts from the lattice, as a
+/// user's would). So every run has a few million events (about 8·10⁶ at N = 10⁶, where
+/// four samples of 10⁶ disks and one g(r) frame cost a few seconds): the same work as
+/// the loop plus what sampling at that rate costs. The collision rate is taken from
+/// an untimed probe of the same scene (max(N, 2·10⁵) events from t = 0), so the
+/// schedule is the same on every machine.
+fn measure_run_periodic(scene: &Scene, reps: usize) -> Point {
+    let n = scene.n_total() as f64;
+    let init = engine::init::initial_state(scene);
+    let mut sim = engine::build(scene, &init, SimOptions::default()).expect("bench scene builds");
+    sim.run_events((n as u64).max(200_000)).expect("probe runs");
+    let st = sim.stats();
+    let t = st.sim_time.max(f64::MIN_POSITIVE);
+    let per_disk = st.collisions as f64 / (n * t);
+    // Two significant digits, parsed back from their decimal text, so the schedule
+    // reads plainly in the CSV and is that number exactly.
+    let x = 1.0 / per_disk.max(1e-12);
+    let digits = (1.0 - x.log10().floor()).max(0.0) as usize;
+    let interval: f64 = format!("{x:.digits$}").parse().expect("a decimal number");
+    let events_per_interval = st.events.total() as f64 / t * interval;
+    let target = 3_000_000f64.max(3.0 * n);
+    let samples = ((target / events_per_interval).ceil() as u64).max(PERIODIC_RUN_MIN_SAMPLES);
+    let mut s = scene.clone();
+    s.run.warmup = 0.0;
+    s.run.interval = interval;
+    s.run.sampling = samples as f64 * interval;
+    let path = format!(
+        "whole run: {samples} samples every {interval} (about one collision per disk), \
+         no warm-up, files written"
+    );
+    measure_whole(&s, reps, path)
+}
+
+/// Median collisions/s of `reps` whole runs of `s` as it stands (see [`measure_run`]).
+fn measure_whole(s: &Scene, reps: usize, code_path: String) -> Point {
     let mut rates = Vec::new();
     let mut erates = Vec::new();
     let mut peak: f64 = f64::NAN;
@@ -129,7 +177,7 @@ fn measure_run(scene: &Scene, warmup: f64, sampling: f64, reps: usize) -> Point 
         let ((), grew) = peak_growth(|| {
             let t = std::time::Instant::now();
             let v =
-                crate::run::run_to_dir(&s, crate::run::Which::Edmd, dir.path(), Default::default())
+                crate::run::run_to_dir(s, crate::run::Which::Edmd, dir.path(), Default::default())
                     .expect("bench scene runs");
             let dt = t.elapsed().as_secs_f64();
             rates.push(v["collisions"].as_f64().unwrap_or(0.0) / dt);
@@ -143,14 +191,14 @@ fn measure_run(scene: &Scene, warmup: f64, sampling: f64, reps: usize) -> Point 
         v[v.len() / 2]
     };
     Point {
-        case: format!("{}-run", scene.name),
-        n: scene.n_total(),
+        case: format!("{}-run", s.name),
+        n: s.n_total(),
         queue: QueueKind::Tree,
         collisions_per_s: med(&mut rates),
         events_per_s: med(&mut erates),
         bytes_per_disk: bytes,
-        peak_rss_per_disk: peak / scene.n_total() as f64,
-        code_path: format!("whole run: warm-up {warmup} + sampling {sampling}, files written"),
+        peak_rss_per_disk: peak / s.n_total() as f64,
+        code_path,
     }
 }
 
@@ -201,6 +249,9 @@ pub fn run(
             for &q in queues.iter().filter(|&&q| wanted(&s.name, n, q)) {
                 let warm = (2 * n as u64).max(500_000);
                 pts.push(measure(&s, q, warm, 3_000_000.max(n as u64 * 3), reps));
+            }
+            if wanted(&format!("{}-run", s.name), n, QueueKind::Tree) {
+                pts.push(measure_run_periodic(&s, reps));
             }
             n *= 10;
         }
