@@ -99,6 +99,9 @@ pub struct GrAccumulator {
     runs: Vec<(usize, usize)>,
     run_at: Vec<usize>,
     runs_for: (usize, usize, usize),
+    /// Runs of other grids met before, `(grid, runs, run_at)`, at most [`MAX_GRIDS`].
+    #[allow(clippy::type_complexity)]
+    grids: Vec<((usize, usize, usize), Vec<(usize, usize)>, Vec<usize>)>,
     /// Count pairs by the plain search instead (the before of the bit-identity tests).
     #[cfg(test)]
     pub(crate) reference: bool,
@@ -118,6 +121,12 @@ struct Grid {
 /// cell's later neighbours are still contiguous runs of 5 cells (`forward_runs`), so
 /// the smaller cells add no per-cell work.
 const REACH: usize = 2;
+
+/// Grids whose neighbour runs are kept (see `forward_runs`).
+const MAX_GRIDS: usize = 32;
+
+/// Spare entries after the disks in cell order and after the slots (see `count_pairs`).
+const PAD: usize = 3;
 
 /// Constants of one frame's pair test (see [`GrAccumulator::count_pairs`]).
 struct Kernel {
@@ -174,8 +183,10 @@ impl Kernel {
         }
     }
 
-    /// [`Kernel::slot`] of every candidate `xs[j], zs[j], sp[j]` into `out[j]`; four
-    /// at a time in AVX2 lanes where the build has them and the frame is wrapped.
+    /// [`Kernel::slot`] of the first `len` candidates `xs[j], zs[j], sp[j]` into
+    /// `out[j]`; four at a time in AVX2 lanes where the build has them and the frame is
+    /// wrapped. The slices may run past `len` (by at most [`PAD`]): lanes there compute
+    /// slots of no interest, so the last group of four needs no scalar tail.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     fn slots<const PZ: bool, const WRAPPED: bool>(
@@ -183,6 +194,7 @@ impl Kernel {
         xa: f64,
         za: f64,
         base: u32,
+        len: usize,
         xs: &[f64],
         zs: &[f64],
         sp: &[u32],
@@ -192,19 +204,23 @@ impl Kernel {
         let mut done = 0;
         #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
         if WRAPPED {
-            done = self.slots_avx2::<PZ>(xa, za, base, xs, zs, sp, out);
+            done = self.slots_avx2::<PZ>(xa, za, base, len, xs, zs, sp, out);
         }
-        for (((o, &xb), &zb), &sb) in out[done..]
+        if done >= len {
+            return;
+        }
+        for (((o, &xb), &zb), &sb) in out[done..len]
             .iter_mut()
-            .zip(&xs[done..])
-            .zip(&zs[done..])
-            .zip(&sp[done..])
+            .zip(&xs[done..len])
+            .zip(&zs[done..len])
+            .zip(&sp[done..len])
         {
             *o = self.slot::<PZ, WRAPPED>(xa, za, base, xb, zb, sb);
         }
     }
 
-    /// The first multiple of four of [`Kernel::slots`] in AVX2 lanes, by the operations
+    /// [`Kernel::slots`] in AVX2 lanes, groups of four up to `len` rounded up where the
+    /// slices hold that many (else down), by the operations
     /// of [`Kernel::slot`] (WRAPPED) lane by lane: the two compare-and-shifts applied
     /// in turn equal the if/else chain (after d − L for d > L/2, d ≥ −L/2 already);
     /// the same sqrt, products and sum (no FMA); min, then truncation, as the cast;
@@ -218,6 +234,7 @@ impl Kernel {
         xa: f64,
         za: f64,
         base: u32,
+        len: usize,
         xs: &[f64],
         zs: &[f64],
         sp: &[u32],
@@ -225,7 +242,8 @@ impl Kernel {
     ) -> usize {
         use std::arch::x86_64::*;
         let n = out.len().min(xs.len()).min(zs.len()).min(sp.len());
-        let n4 = n - n % 4;
+        let up = len.div_ceil(4) * 4;
+        let n4 = if up <= n { up } else { n - n % 4 };
         // SAFETY: AVX2 is enabled for the whole build (the cfg above); every load and
         // store touches elements j .. j + 4 ≤ n4 ≤ the length of its slice, through
         // the unaligned forms.
@@ -326,6 +344,7 @@ impl GrAccumulator {
             runs: Vec::new(),
             run_at: Vec::new(),
             runs_for: (0, 0, 0),
+            grids: Vec::new(),
             #[cfg(test)]
             reference: false,
         }
@@ -477,8 +496,23 @@ impl GrAccumulator {
     /// follow it in the same row), the others up to `run_at[c + 1]`.
     fn forward_runs(&mut self, grid: &Grid) {
         let Grid { ncx, ncz, reach } = *grid;
-        if self.runs_for == (ncx, ncz, reach) {
+        let key = (ncx, ncz, reach);
+        if self.runs_for == key {
             return;
+        }
+        // An open box's rows follow the bed, so a few grids alternate: keep their runs.
+        let old = self.runs_for;
+        if let Some(e) = self.grids.iter_mut().find(|e| e.0 == key) {
+            std::mem::swap(&mut self.runs, &mut e.1);
+            std::mem::swap(&mut self.run_at, &mut e.2);
+            e.0 = old;
+            self.runs_for = key;
+            return;
+        }
+        if old != (0, 0, 0) && self.grids.len() < MAX_GRIDS {
+            let runs = std::mem::take(&mut self.runs);
+            let run_at = std::mem::take(&mut self.run_at);
+            self.grids.push((old, runs, run_at));
         }
         let xs: Vec<Vec<usize>> = (0..ncx)
             .map(|i| Self::neighbours(i, ncx, true, reach))
@@ -543,9 +577,16 @@ impl GrAccumulator {
             self.zs.push(f.z[k]);
             self.ss.push(f.species[k] as u32 * nr as u32);
         }
-        let (xs, zs, sp) = (&self.xs[..n], &self.zs[..n], &self.ss[..n]);
+        // Three dummies after the last disk, and three spare slots, so the SIMD lanes
+        // may run to the end of a run's last group of four (see `Kernel::slots`).
+        for _ in 0..PAD {
+            self.xs.push(0.0);
+            self.zs.push(0.0);
+            self.ss.push(0);
+        }
+        let (xs, zs, sp) = (&self.xs[..], &self.zs[..], &self.ss[..]);
         self.slots.clear();
-        self.slots.resize(n, 0);
+        self.slots.resize(n + PAD, 0);
         let slots = &mut self.slots[..];
         let counts = &mut self.counts[..];
         let kern = Kernel {
@@ -568,17 +609,23 @@ impl GrAccumulator {
                 let base = sp[a] * ns as u32;
                 let mut m = 0;
                 let mut scan = |lo: usize, hi: usize| {
-                    let out = &mut slots[m..m + (hi - lo)];
-                    m += hi - lo;
+                    let len = hi - lo;
+                    // The slots of the lanes past `hi` are garbage: the next scan
+                    // writes over them, and only slots[..m] are counted.
+                    let end = (len + PAD).min(slots.len() - m);
+                    let out = &mut slots[m..m + end];
+                    let ext = lo + end;
                     kern.slots::<PZ, WRAPPED>(
                         xa,
                         za,
                         base,
-                        &xs[lo..hi],
-                        &zs[lo..hi],
-                        &sp[lo..hi],
+                        len,
+                        &xs[lo..ext],
+                        &zs[lo..ext],
+                        &sp[lo..ext],
                         out,
                     );
+                    m += len;
                 };
                 scan(a + 1, self.start[own.1]);
                 for &(lo, hi) in rest {
