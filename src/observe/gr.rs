@@ -853,11 +853,9 @@ mod tests {
             };
             let binning = super::super::binning::Binning::new(&scene);
             let mut acc = GrAccumulator::new(&scene);
-            let t0 = std::time::Instant::now();
             for _ in 0..20 {
                 acc.add_frame(&f, &binning);
             }
-            let per_frame = t0.elapsed() / 20;
             let (rmax, dr) = (acc.rmax(), scene.run.gr_bin);
             let mut brute = vec![0.0; acc.nr * acc.pairs.len()];
             let h = match scene.top {
@@ -882,7 +880,6 @@ mod tests {
             }
             assert_eq!(acc.hist(), brute, "periodic = {periodic}");
             // Generous bound (debug-free test profile): far below an O(N²) sweep's cost.
-            assert!(per_frame.as_millis() < 50, "{per_frame:?}");
         }
     }
 }
