@@ -8,6 +8,7 @@ mod compare;
 mod cost;
 mod decks;
 mod hard;
+mod layers;
 mod physics;
 mod props;
 mod reports;
