@@ -5,6 +5,7 @@
 //! → [`engines`] → [`compare`] → [`report`];
 //! [`sweep`] runs grids of scenes and [`reproduce`] checks the paper's claims on them.
 
+pub mod base;
 pub mod bench;
 pub mod calibrate;
 pub mod compare;

@@ -290,7 +290,7 @@ pub fn run(
             let mut writer = dump
                 .as_mut()
                 .map(|(f, _)| DumpWriter::new(std::io::BufWriter::new(f.as_file_mut()), scene));
-            let mut on_sample = |f: &crate::observe::Frame| {
+            let mut on_sample = |f: &crate::base::Frame| {
                 if let Err(e) = obs.add_frame(f) {
                     err.get_or_insert(e.to_string());
                 }

@@ -1,7 +1,7 @@
 //! Initial state: disks on a lattice in the initial region, species mixed at random,
 //! Maxwellian velocities; all from the scene's seed, so every engine starts alike.
 
-use crate::observe::Frame;
+use crate::base::Frame;
 use crate::scene::{Scene, Top};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};

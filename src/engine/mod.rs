@@ -8,7 +8,7 @@ mod mem;
 pub mod queue;
 pub mod sim;
 
-use crate::observe::Frame;
+use crate::base::Frame;
 use crate::scene::{Scene, Top, Waveform};
 pub use queue::QueueKind;
 use serde::Serialize;

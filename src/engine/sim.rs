@@ -20,7 +20,7 @@
 use super::mem::big_vec;
 use super::queue::{Queue, QueueKind};
 use super::{EngineError, RestStats, RunStats};
-use crate::observe::Frame;
+use crate::base::Frame;
 use crate::physics::roots::{self, Earliest, NEVER};
 use crate::physics::{pair_impulse, FloorMotion};
 use crate::scene::{Scene, Top};

@@ -16,7 +16,7 @@
 //! - peak overlap ≤ v_n sqrt(m_eff / kn) (the undamped value bounds the damped one).
 
 use super::EngineError;
-use crate::observe::Frame;
+use crate::base::Frame;
 use crate::scene::Scene;
 use serde::Serialize;
 use std::f64::consts::PI;

@@ -9,7 +9,7 @@
 
 use super::deck::{data_file, fnum, run_section, sim_box, DeckParams};
 use super::{header, DATA, INPUT};
-use crate::observe::Frame;
+use crate::base::Frame;
 use crate::scene::{Scene, Top, Waveform};
 
 /// `hooke kn η damping velocity tangential linear_nohistory 0 0`: the contact model of a

@@ -10,7 +10,7 @@
 
 use super::deck::{data_file, fnum, run_section, sim_box, DeckParams};
 use super::{header, DATA, FLOOR_STL, INPUT};
-use crate::observe::Frame;
+use crate::base::Frame;
 use crate::scene::{Scene, Top, Waveform};
 
 /// Half thickness of the slab (z ∈ [−h, h]).

@@ -25,26 +25,8 @@ pub use output::{atomic_write, write_gr_csv, write_json, write_profiles_csv, Out
 pub use profiles::{Observables, ObserveError, Observer, TEMPERATURE_DEFINITION};
 pub use stats::Estimate;
 
-/// One snapshot of all disks at time `t`. `species[i]` indexes the scene's species list.
-/// `z` is the height in the scene frame (mean floor position at z = 0).
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Frame {
-    pub t: f64,
-    pub species: Vec<u8>,
-    pub x: Vec<f64>,
-    pub z: Vec<f64>,
-    pub vx: Vec<f64>,
-    pub vz: Vec<f64>,
-}
-
-impl Frame {
-    pub fn len(&self) -> usize {
-        self.x.len()
-    }
-    pub fn is_empty(&self) -> bool {
-        self.x.is_empty()
-    }
-}
+/// Observers take frames; the type lives in the bottom layer.
+pub use crate::base::Frame;
 
 #[cfg(test)]
 pub(crate) mod testutil {
