@@ -2,7 +2,9 @@
 //!
 //! - [`frame`]: [`Frame`], one snapshot of all disks (what every engine yields and every
 //!   observer reads).
+//! - [`init`]: the initial state of a scene, the same for the EDMD and the DEM decks.
 
 pub mod frame;
+pub mod init;
 
 pub use frame::Frame;

@@ -3,7 +3,6 @@
 //! switches match the effects the scene asks for; [`run_scene`] drives it through
 //! warm-up and sampling.
 
-pub mod init;
 mod mem;
 pub mod queue;
 pub mod sim;
@@ -13,6 +12,10 @@ use crate::scene::{Scene, Top, Waveform};
 pub use queue::QueueKind;
 use serde::Serialize;
 pub use sim::{SimOptions, Simulation};
+
+/// Kept for callers outside the library; the initial state lives in the bottom layer,
+/// shared by every engine.
+pub use crate::base::init;
 
 #[derive(Debug, thiserror::Error)]
 pub enum EngineError {

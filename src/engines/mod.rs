@@ -22,8 +22,8 @@ pub use runner::{
     find_binary, run, run_deck, run_with_state, Progress, RunMeta, RunOptions, RunResult,
 };
 
+use crate::base::init::initial_state;
 use crate::base::Frame;
-use crate::engine::init::initial_state;
 use crate::scene::Scene;
 use serde::Serialize;
 use std::fmt;
