@@ -18,7 +18,7 @@ pub enum RunError {
     #[error(transparent)]
     Dem(#[from] engines::EngineError),
     #[error(transparent)]
-    Output(#[from] crate::observe::output::OutputError),
+    Output(#[from] crate::base::io::OutputError),
     #[error("observables: {0}")]
     Observe(String),
     #[error("{0}")]
@@ -267,12 +267,12 @@ pub fn run(
     let expected = (r.sampling / r.interval).round() as usize;
     let mut obs = Observer::new(scene, expected.max(1));
     // A run killed by SIGKILL (no destructor runs) leaves its temporaries; remove those.
-    crate::observe::output::remove_stale_temps(out);
+    crate::base::io::remove_stale_temps(out);
     let mut dump: Option<(tempfile::NamedTempFile, PathBuf)> = None;
     if opts.dump_every > 0 {
         std::fs::create_dir_all(out)
             .map_err(|e| RunError::Io(format!("{}: {e}", out.display())))?;
-        let f = crate::observe::output::temp_file_in(out)
+        let f = crate::base::io::temp_file_in(out)
             .map_err(|e| RunError::Io(format!("{}: {e}", out.display())))?;
         dump = Some((f, out.join("dump.lammpstrj")));
     }
@@ -425,7 +425,7 @@ pub fn run(
         ));
     }
     if let Some((f, path)) = dump {
-        crate::observe::output::public(f.as_file())
+        crate::base::io::public(f.as_file())
             .map_err(|e| RunError::Io(format!("{}: {e}", path.display())))?;
         f.persist(&path)
             .map_err(|e| RunError::Io(format!("{}: {e}", path.display())))?;

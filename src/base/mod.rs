@@ -3,8 +3,10 @@
 //! - [`frame`]: [`Frame`], one snapshot of all disks (what every engine yields and every
 //!   observer reads).
 //! - [`init`]: the initial state of a scene, the same for the EDMD and the DEM decks.
+//! - [`io`]: atomic writes, JSON, temporary files and their clean-up, NaN in JSON.
 
 pub mod frame;
 pub mod init;
+pub mod io;
 
 pub use frame::Frame;

@@ -6,7 +6,7 @@
 use super::bias::floor_energy_deficit;
 use super::matched::{alpha, compare_matched};
 use super::{compare_runs_with, verdict, PairComparison, RunData, Verdict};
-use crate::observe::output::{atomic_write, OutputError};
+use crate::base::io::{atomic_write, OutputError};
 use crate::run::{self, Which};
 use crate::scene::{Scene, SceneError};
 use serde::{Deserialize, Serialize};
@@ -120,7 +120,7 @@ pub struct Discrepancy {
 pub struct Mdd {
     pub quantity: String,
     pub engine: String,
-    #[serde(deserialize_with = "crate::observe::output::nan_if_null")]
+    #[serde(deserialize_with = "crate::base::io::nan_if_null")]
     pub abs: f64,
     /// Relative to the EDMD's value (profiles: uniform relative offset).
     pub rel: f64,

@@ -53,11 +53,11 @@ pub struct ProfileDiff {
     pub name: String,
     pub bins: usize,
     pub chi2: f64,
-    #[serde(deserialize_with = "crate::observe::output::nan_if_null")]
+    #[serde(deserialize_with = "crate::base::io::nan_if_null")]
     pub z_chi2: f64,
-    #[serde(deserialize_with = "crate::observe::output::nan_if_null")]
+    #[serde(deserialize_with = "crate::base::io::nan_if_null")]
     pub max_abs_z: f64,
-    #[serde(deserialize_with = "crate::observe::output::nan_if_null")]
+    #[serde(deserialize_with = "crate::base::io::nan_if_null")]
     pub z_of_max: f64,
     pub bins_beyond: usize,
     pub beyond: bool,

@@ -5,8 +5,8 @@
 
 use super::plan::{Plan, Planned, Scenes};
 use super::{machine, CostError, Entry, Options, Status, Study};
+use crate::base::io::{write_json, OutputError};
 use crate::engine::{self, SimOptions};
-use crate::observe::output::{write_json, OutputError};
 use crate::observe::profiles::Observer;
 use crate::report::EngineInfo;
 use crate::run::{self, Which};

@@ -10,7 +10,7 @@ pub struct Line {
     pub intercept: Estimate,
     pub slope: Estimate,
     /// χ² per degree of freedom (NaN with two points: no degrees of freedom).
-    #[serde(deserialize_with = "crate::observe::output::nan_if_null")]
+    #[serde(deserialize_with = "crate::base::io::nan_if_null")]
     pub chi2_per_dof: f64,
     pub points: usize,
 }

@@ -22,9 +22,9 @@ pub mod machine;
 pub mod plan;
 pub mod report;
 
+use crate::base::io::OutputError;
 use crate::compare::RunData;
 use crate::engines::Engine;
-use crate::observe::output::OutputError;
 use crate::observe::stats::Estimate;
 use crate::scene::{Scene, SceneError};
 use serde::{Deserialize, Serialize};

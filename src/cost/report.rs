@@ -2,7 +2,7 @@
 //! planned), `cost.md` and `cost.html` (the same tables; the HTML adds inline SVG plots).
 
 use super::{CostStudy, Entry, Status, Study};
-use crate::observe::output::{atomic_write, write_json, OutputError};
+use crate::base::io::{atomic_write, write_json, OutputError};
 use crate::plot::{Axis, Label, Panel, Plot, Series, Style, COLORS};
 use crate::report::html;
 use serde::Serialize;

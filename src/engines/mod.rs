@@ -308,7 +308,7 @@ pub fn write_deck(deck: &Deck, dir: &Path) -> Result<(), EngineError> {
     std::fs::create_dir_all(dir).map_err(io(dir))?;
     for (name, text) in &deck.files {
         let dest = dir.join(name);
-        let mut tmp = crate::observe::output::temp_file_in(dir).map_err(io(dir))?;
+        let mut tmp = crate::base::io::temp_file_in(dir).map_err(io(dir))?;
         tmp.write_all(text.as_bytes()).map_err(io(&dest))?;
         tmp.flush().map_err(io(&dest))?;
         tmp.persist(&dest).map_err(|e| EngineError::Io {

@@ -2,7 +2,7 @@
 //! scenes and claims cannot break the page; only the plot module's SVG (which escapes
 //! its own text) is marked safe in the templates.
 
-use crate::observe::output::OutputError;
+use crate::base::io::OutputError;
 use serde::Serialize;
 
 /// The style every report shares.

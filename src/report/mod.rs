@@ -6,7 +6,8 @@
 pub mod compare;
 pub mod html;
 
-use crate::observe::output::{write_gr_csv, write_json, write_profiles_csv, OutputError};
+use crate::base::io::{write_json, OutputError};
+use crate::observe::output::{write_gr_csv, write_profiles_csv};
 use crate::observe::profiles::Observables;
 use crate::observe::stats::Estimate;
 use crate::scene::Scene;

@@ -7,7 +7,7 @@
 pub mod claims;
 pub mod kinetic;
 
-use crate::observe::output::{atomic_write, write_json};
+use crate::base::io::{atomic_write, write_json};
 use crate::observe::stats::Estimate;
 use crate::plot::{Axis, Label, Mark, Panel, Plot, Series, Style, COLORS};
 use crate::report::html;
@@ -26,7 +26,7 @@ pub enum ReproduceError {
     #[error(transparent)]
     Sweep(#[from] SweepError),
     #[error(transparent)]
-    Output(#[from] crate::observe::output::OutputError),
+    Output(#[from] crate::base::io::OutputError),
 }
 
 #[derive(Clone, Default)]
@@ -937,8 +937,7 @@ fn write_report(
     md.push_str("\nEach sweep's `points.csv` (keys, seed, Z_i ± err, Z_B/Z_A ± err, δ ± err, verdict, wall time, stationary, warm-up used, replicas) is in `sweeps/<sweep>--<reading>/`.\n");
     if !figs.is_empty() {
         let fdir = out.join("figures");
-        std::fs::create_dir_all(&fdir)
-            .map_err(|e| crate::observe::output::OutputError::io(&fdir, e))?;
+        std::fs::create_dir_all(&fdir).map_err(|e| crate::base::io::OutputError::io(&fdir, e))?;
         for f in &figs {
             atomic_write(&fdir.join(&f.name), f.svg.as_bytes())?;
         }

@@ -5,7 +5,7 @@
 
 use super::spec::{Point, Sweep, SweepError};
 use super::{verdict, Verdict};
-use crate::observe::output::{atomic_write, write_json};
+use crate::base::io::{atomic_write, write_json};
 use crate::observe::stats::Estimate;
 use crate::run;
 use rayon::prelude::*;

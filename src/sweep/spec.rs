@@ -45,7 +45,7 @@ pub enum SweepError {
     #[error("{path}: {msg}")]
     Output { path: String, msg: String },
     #[error(transparent)]
-    Write(#[from] crate::observe::output::OutputError),
+    Write(#[from] crate::base::io::OutputError),
     #[error("{0}")]
     Failed(String),
 }
