@@ -155,7 +155,7 @@ fn measure_run(scene: &Scene, warmup: f64, sampling: f64, reps: usize) -> Point 
 }
 
 pub fn machine() -> String {
-    let m = crate::cost::machine::machine();
+    let m = crate::base::machine::machine();
     format!("{}; {} cores; single-threaded event loop", m.cpu, m.nproc)
 }
 

@@ -390,7 +390,7 @@ pub fn run(file: &Path, out: &Path, opts: &Options) -> Result<Calibration, Calib
     let nominal = trials.iter().map(|t| t.nominal).fold(0.0, f64::max);
     let cal = Calibration {
         nutcracker_version: crate::VERSION.into(),
-        git_commit: crate::cost::machine::git_commit(file.parent().unwrap_or(Path::new("."))),
+        git_commit: crate::base::machine::git_commit(file.parent().unwrap_or(Path::new("."))),
         scene_file: file.display().to_string(),
         scene_name: scene.name.clone(),
         scene_hash: scene.hash.clone(),
@@ -406,7 +406,7 @@ pub fn run(file: &Path, out: &Path, opts: &Options) -> Result<Calibration, Calib
         power,
         settings: chosen,
         trials,
-        machine: format!("{:?}", crate::cost::machine::machine()),
+        machine: format!("{:?}", crate::base::machine::machine()),
         wall_seconds: start.elapsed().as_secs_f64(),
         method: METHOD.into(),
     };

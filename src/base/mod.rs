@@ -4,9 +4,11 @@
 //!   observer reads).
 //! - [`init`]: the initial state of a scene, the same for the EDMD and the DEM decks.
 //! - [`io`]: atomic writes, JSON, temporary files and their clean-up, NaN in JSON.
+//! - [`machine`]: provenance: machine, load, CPU time, git commit, UTC clock.
 
 pub mod frame;
 pub mod init;
 pub mod io;
+pub mod machine;
 
 pub use frame::Frame;

@@ -4,8 +4,9 @@
 //! that does not fit the budget stays planned with an estimate.
 
 use super::plan::{Plan, Planned, Scenes};
-use super::{machine, CostError, Entry, Options, Status, Study};
+use super::{CostError, Entry, Options, Status, Study};
 use crate::base::io::{write_json, OutputError};
+use crate::base::machine;
 use crate::engine::{self, SimOptions};
 use crate::observe::profiles::Observer;
 use crate::report::EngineInfo;

@@ -18,9 +18,12 @@ mod analyse;
 mod execute;
 pub mod fit;
 pub mod headline;
-pub mod machine;
 pub mod plan;
 pub mod report;
+
+/// Machine, clock and git provenance, kept here for callers outside the library; it is
+/// the bottom layer's, shared with bench, calibrate and reproduce.
+pub use crate::base::machine;
 
 use crate::base::io::OutputError;
 use crate::compare::RunData;

@@ -763,7 +763,7 @@ fn write_report(
             c
         ));
     }
-    let date = crate::cost::machine::now_utc();
+    let date = crate::base::machine::now_utc();
     let mut md = String::new();
     md.push_str("# Brito & Soto (2009): claims checked by nutcracker\n\n");
     md.push_str(&format!(

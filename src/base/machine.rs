@@ -1,4 +1,5 @@
-//! Machine description and provenance of a cost study, and the CPU-time clock it uses.
+//! Provenance of results: the machine, its load, the git commit, the UTC clock, and the
+//! CPU-time clock (cost studies, bench, calibration and reproduce record them).
 //!
 //! CPU seconds are recorded next to wall seconds because the machine may be shared: on a
 //! loaded machine wall time depends on the neighbours, the CPU time of a single-threaded
