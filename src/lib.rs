@@ -12,7 +12,6 @@ pub mod compare;
 pub mod cost;
 pub mod engine;
 pub mod engines;
-pub mod interrupt;
 pub mod observe;
 pub mod physics;
 pub mod plot;
@@ -22,6 +21,9 @@ pub mod run;
 pub mod scene;
 pub mod soak;
 pub mod sweep;
+
+/// The stop flag, at the crate root for every loop that polls it.
+pub use base::interrupt;
 
 /// Version string written into every result's provenance.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

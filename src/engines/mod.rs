@@ -9,10 +9,13 @@
 //! byte-identical files.
 
 pub mod deck;
-pub mod group;
 pub mod lammps;
 pub mod liggghts;
 pub mod runner;
+
+/// Engine sessions, kept here for callers outside the library; the bottom layer holds
+/// them so that the signal handler can end them.
+pub use crate::base::group;
 
 #[cfg(test)]
 mod engine_tests;

@@ -35,7 +35,7 @@ pub fn install() -> std::io::Result<()> {
         unsafe {
             signal_hook::low_level::register(sig, move || {
                 if f.load(Ordering::SeqCst) {
-                    crate::engines::group::kill_all_now();
+                    super::group::kill_all_now();
                 }
             })?;
         }
