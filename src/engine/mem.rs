@@ -1,5 +1,7 @@
-//! Allocation of the event loop's large arrays. With 10⁶ disks the disks, events, cell
-//! lists and queue take ~130 MB and every event touches them at random places; on 4 KiB
+//! Memory of the event loop: allocation of its large arrays, and the cache prefetch hint
+//! that the cell lists (sim.rs) and the event queue (queue.rs) share.
+//!
+//! With 10⁶ disks the disks, events, cell lists and queue take ~130 MB and every event touches them at random places; on 4 KiB
 //! pages nearly each of those touches also misses the TLB (32 000 pages against a
 //! second-level TLB of ~2 000 entries). Asking the kernel for transparent huge pages
 //! (2 MiB, `madvise(MADV_HUGEPAGE)`, Linux's `transparent_hugepage=madvise` default)
@@ -43,6 +45,19 @@ fn advise_huge(ptr: *mut u8, bytes: usize) {
 
 #[cfg(not(target_os = "linux"))]
 fn advise_huge(_ptr: *mut u8, _bytes: usize) {}
+
+/// Hint that the line at p is wanted soon. A prefetch never faults, so p may point
+/// anywhere (a list's NONE end is passed unchecked).
+#[inline(always)]
+pub(super) fn prefetch<T>(p: *const T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: PREFETCHT0 reads nothing architecturally and cannot fault.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch(p as *const i8, std::arch::x86_64::_MM_HINT_T0);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
+}
 
 #[cfg(test)]
 mod tests {

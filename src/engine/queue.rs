@@ -1,7 +1,7 @@
 //! Event queues with one key per leaf (each disk holds only its next event, plus one leaf
-//! for the system events). The default is a complete binary tournament tree (Marin,
-//! Risso & Cordero, J. Comput. Phys. 109, 306 (1993)): update-key and find-min in
-//! O(log N) with no stale entries. The alternative, a binary heap with lazy deletion,
+//! for the system events). The default is a complete tournament tree (Marin, Risso &
+//! Cordero, J. Comput. Phys. 109, 306 (1993)), 4-ary here (see [`Tree`]): update-key and
+//! find-min in O(log N) with no stale entries. The alternative, a binary heap with lazy deletion,
 //! exists so the benchmark can measure the choice.
 
 use std::cmp::Ordering;
@@ -130,7 +130,7 @@ impl Tree {
         }
         let mut q = self.first + leaf;
         for _ in 0..PREFETCH_LEVELS {
-            super::sim::prefetch(self.groups.as_ptr().wrapping_add(q / 4));
+            super::mem::prefetch(self.groups.as_ptr().wrapping_add(q / 4));
             q = q / 4 + 2;
         }
     }

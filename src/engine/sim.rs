@@ -17,7 +17,7 @@
 //! their minimum. Disks carry their own time (Lubachevsky 1991) and are moved only when
 //! an event touches them; a pair event is stale when the partner's counter moved on.
 
-use super::mem::big_vec;
+use super::mem::{big_vec, prefetch};
 use super::queue::{Queue, QueueKind};
 use super::{EngineError, RestStats, RunStats};
 use crate::base::Frame;
@@ -138,19 +138,6 @@ struct Ev {
     partner: u32,
     pctr: u32,
     kind: u8,
-}
-
-/// Hint that the line at p is wanted soon. A prefetch never faults, so p may point
-/// anywhere (a list's NONE end is passed unchecked).
-#[inline(always)]
-pub(super) fn prefetch<T>(p: *const T) {
-    #[cfg(target_arch = "x86_64")]
-    // SAFETY: PREFETCHT0 reads nothing architecturally and cannot fault.
-    unsafe {
-        std::arch::x86_64::_mm_prefetch(p as *const i8, std::arch::x86_64::_MM_HINT_T0);
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = p;
 }
 
 /// Options that do not change the physics.
