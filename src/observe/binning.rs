@@ -5,9 +5,8 @@
 use crate::scene::{Scene, Top};
 use serde::{Deserialize, Serialize};
 
-/// Memory guard: a profile never spans more bins than this. Disks beyond (only possible
-/// with corrupt coordinates, e.g. 1e300) are counted in `Observables::out_of_range`.
-pub const MAX_BINS: usize = 1 << 16;
+/// The scene's bin cap, which validation enforces and the bins obey.
+pub use crate::scene::limits::MAX_BINS;
 
 /// Geometry of the z-bins shared by profiles and the g(r) height histograms.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

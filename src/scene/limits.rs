@@ -32,6 +32,9 @@ pub const MAX_MASS_RATIO: f64 = 1e6;
 pub const MAX_PERIODS_PER_RUN: f64 = 1e6;
 /// Most g(r) bins: each is a histogram column per species pair and frame.
 pub const MAX_GR_BINS: f64 = 1e6;
+/// Memory guard: a profile never spans more bins than this. Disks beyond (only possible
+/// with corrupt coordinates, e.g. 1e300) are counted in `Observables::out_of_range`.
+pub const MAX_BINS: usize = 1 << 16;
 /// Diameters whose squares stay normal doubles (collision times solve |Δr|² = σ²).
 pub const DIAMETER_RANGE: (f64, f64) = (1e-150, 1e150);
 /// Masses whose energies stay finite doubles: ½ m v² and m g z are summed over up to 10⁸
@@ -279,7 +282,7 @@ pub fn check(s: &Scene) -> Result<(), (String, String)> {
     // dropped from them).
     let span = bed_span(s);
     let bins = span / s.run.bin_width;
-    if span.is_finite() && !(bins <= crate::observe::binning::MAX_BINS as f64) {
+    if span.is_finite() && !(bins <= MAX_BINS as f64) {
         let key = match s.top {
             Top::Open => "run.bin_width",
             _ => odd(&[("run.bin_width", s.run.bin_width), ("box.height", span)]),
@@ -296,8 +299,8 @@ pub fn check(s: &Scene) -> Result<(), (String, String)> {
                     _ => "the box height",
                 },
                 sci(bins),
-                crate::observe::binning::MAX_BINS,
-                sci(span / crate::observe::binning::MAX_BINS as f64)
+                MAX_BINS,
+                sci(span / MAX_BINS as f64)
             ),
         ));
     }
@@ -437,9 +440,9 @@ pub fn estimate(s: &Scene, d: &Demand) -> Estimate {
     let bins = if span.is_finite() {
         (span / s.run.bin_width).ceil()
     } else {
-        crate::observe::binning::MAX_BINS as f64
+        MAX_BINS as f64
     }
-    .min(crate::observe::binning::MAX_BINS as f64);
+    .min(MAX_BINS as f64);
     let blocks = s.run.blocks as f64;
     let prof = bins * ns * (blocks * 32.0 + 8.0);
     let pkey = if blocks > bins {
