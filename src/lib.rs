@@ -20,6 +20,7 @@ pub mod reproduce;
 pub mod run;
 pub mod scene;
 pub mod soak;
+pub mod stats;
 pub mod sweep;
 
 /// The stop flag, at the crate root for every loop that polls it.

@@ -193,7 +193,7 @@ impl Probe {
     /// ten effective samples, so the test had some power.
     fn stationary(&self, dt: f64) -> bool {
         self.z.iter().chain(&self.t).all(|x| {
-            let st = crate::observe::series::stationarity(x, 0.0, dt);
+            let st = crate::stats::series::stationarity(x, 0.0, dt);
             st.stationary && st.n_eff >= 10.0
         })
     }

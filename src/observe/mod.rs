@@ -4,11 +4,12 @@
 //! standard error from block averaging. One implementation for every engine.
 //!
 //! - [`binning`]: the z-bins shared by profiles and g(r).
-//! - [`stats`]: block averaging, Flyvbjerg–Petersen plateau, jackknife, z-scores.
+//! - [`stats`] (from [`crate::stats`]): block averaging, Flyvbjerg–Petersen plateau,
+//!   jackknife, z-scores; [`series`]: τ_int, equilibration, drift.
 //! - [`profiles`]: the streaming [`Observer`] and its result, [`Observables`].
 //! - [`gr`]: g(r) per species pair, normalised by the run's own density profile.
 //! - [`dump`]: LAMMPS dump text writer and parser (LAMMPS and LIGGGHTS files).
-//! - [`output`]: atomic writes of profile/g(r) CSVs and JSON.
+//! - [`output`]: profile and g(r) CSVs (atomic writes from [`crate::base::io`]).
 
 pub mod binning;
 pub mod dump;
@@ -16,14 +17,14 @@ pub mod ensemble;
 pub mod gr;
 pub mod output;
 pub mod profiles;
-pub mod series;
-pub mod stats;
 
+/// Kept here for callers outside the library; the statistics sit below the EDMD, whose
+/// automatic warm-up uses them.
+pub use crate::stats::{self, series, Estimate};
 pub use dump::{parse_dump, write_dump, Dump, DumpError, ParseOptions};
 pub use gr::Gr;
 pub use output::{atomic_write, write_gr_csv, write_json, write_profiles_csv, OutputError};
 pub use profiles::{Observables, ObserveError, Observer, TEMPERATURE_DEFINITION};
-pub use stats::Estimate;
 
 /// Observers take frames; the type lives in the bottom layer.
 pub use crate::base::Frame;

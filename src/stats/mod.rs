@@ -5,6 +5,11 @@
 //! Successive snapshots of a granular bed are correlated, so the naive `sd/sqrt(n)` is
 //! too small; the standard error of the mean of block means is honest once blocks are
 //! longer than the correlation time, which the plateau table lets one check.
+//!
+//! Pure numerics on series of numbers, below every stage that estimates something: the
+//! EDMD's automatic warm-up asks [`series`] whether it has become stationary.
+
+pub mod series;
 
 use serde::{Deserialize, Serialize};
 

@@ -21,7 +21,7 @@
 //! samples: τ of the batch series times the batch length is τ of the series whenever τ
 //! exceeds a batch, and an upper bound (≤ batch/2) otherwise, so errors can only grow.
 
-use super::stats::{mean, z_score, Estimate};
+use super::{mean, z_score, Estimate};
 use serde::{Deserialize, Serialize};
 
 /// Series longer than this are analysed as batch means (see the module doc).
@@ -455,8 +455,8 @@ pub fn whole_series_stderr(x: &[f64]) -> f64 {
 
 #[cfg(test)]
 mod tests {
-    use super::super::testutil::gauss;
     use super::*;
+    use crate::observe::testutil::gauss;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
