@@ -66,7 +66,7 @@ fn periodic(n: usize, packing: f64) -> Scene {
 
 /// Median collisions/s over `reps` runs of `events` events after `warm` events.
 fn measure(scene: &Scene, queue: QueueKind, warm: u64, events: u64, reps: usize) -> Point {
-    let init = crate::base::init::initial_state(scene);
+    let init = crate::scene::init::initial_state(scene);
     let mut rates = Vec::new();
     let mut erates = Vec::new();
     let mut bytes = 0;

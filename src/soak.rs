@@ -3,8 +3,8 @@
 //! that nothing overlaps and nothing stalls over far more events than tests can afford.
 //! Not run in CI; figures go to reference/robustness.md.
 
-use crate::base::init::initial_state;
 use crate::engine::{self, SimOptions};
+use crate::scene::init::initial_state;
 use crate::scene::Scene;
 use serde::Serialize;
 use std::time::Instant;

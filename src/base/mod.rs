@@ -2,7 +2,6 @@
 //!
 //! - [`frame`]: [`Frame`], one snapshot of all disks (what every engine yields and every
 //!   observer reads).
-//! - [`init`]: the initial state of a scene, the same for the EDMD and the DEM decks.
 //! - [`io`]: atomic writes, JSON, temporary files and their clean-up, NaN in JSON.
 //! - [`machine`]: provenance: machine, load, CPU time, git commit, UTC clock.
 //! - [`interrupt`]: the stop flag set by SIGINT/SIGTERM; [`group`]: the sessions of
@@ -10,7 +9,6 @@
 
 pub mod frame;
 pub mod group;
-pub mod init;
 pub mod interrupt;
 pub mod io;
 pub mod machine;

@@ -103,7 +103,7 @@ pub fn dem_entry(
     let mut e = Entry::new(label, study, engine.name(), scene, sets);
     e.kn = Some(scene.dem.kn);
     e.steps_per_contact = Some(scene.dem.steps_per_contact);
-    let init = crate::base::init::initial_state(scene);
+    let init = crate::scene::init::initial_state(scene);
     if let Ok(p) = DeckParams::new(scene, &init, true) {
         e.dt = Some(p.dt);
         e.t_c_dem = Some(p.t_c_min);
@@ -182,7 +182,7 @@ pub fn plan(file: &Path, sets: &[String], opts: &Options) -> Result<Plan, CostEr
         .find(|p| p.entry.method != "edmd")
         .and_then(|p| p.entry.t_c_dem)
         .or_else(|| {
-            DeckParams::new(&sc.dem, &crate::base::init::initial_state(&sc.dem), true)
+            DeckParams::new(&sc.dem, &crate::scene::init::initial_state(&sc.dem), true)
                 .ok()
                 .map(|p| p.t_c_min)
         });

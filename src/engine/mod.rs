@@ -13,9 +13,9 @@ pub use queue::QueueKind;
 use serde::Serialize;
 pub use sim::{SimOptions, Simulation};
 
-/// Kept for callers outside the library; the initial state lives in the bottom layer,
-/// shared by every engine.
-pub use crate::base::init;
+/// Kept for callers outside the library; the initial state is the scene's, shared by
+/// every engine.
+pub use crate::scene::init;
 
 #[derive(Debug, thiserror::Error)]
 pub enum EngineError {

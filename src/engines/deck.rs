@@ -468,7 +468,7 @@ pub fn fnum(x: f64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::base::init::initial_state;
+    use crate::scene::init::initial_state;
 
     pub(crate) fn scene(text: &str) -> Scene {
         Scene::from_str(text, "test.toml", &[]).unwrap()

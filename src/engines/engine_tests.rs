@@ -213,7 +213,7 @@ fn moving_floor_run_parses_completely() {
             Some(p.total_steps),
             "{engine} progress"
         );
-        let init = crate::base::init::initial_state(&s);
+        let init = crate::scene::init::initial_state(&s);
         let a = s.floor.as_ref().unwrap().amplitude;
         for (k, f) in res.frames.iter().enumerate() {
             assert_eq!(f.len(), s.n_total());

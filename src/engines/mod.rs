@@ -25,8 +25,8 @@ pub use runner::{
     find_binary, run, run_deck, run_with_state, Progress, RunMeta, RunOptions, RunResult,
 };
 
-use crate::base::init::initial_state;
 use crate::base::Frame;
+use crate::scene::init::initial_state;
 use crate::scene::Scene;
 use serde::Serialize;
 use std::fmt;

@@ -9,8 +9,8 @@ use super::{
     generate_with_state, write_deck, Deck, Engine, EngineError, GenOptions, LogTail, DUMP, INPUT,
     LOG,
 };
-use crate::base::init::initial_state;
 use crate::base::Frame;
+use crate::scene::init::initial_state;
 use crate::scene::Scene;
 use serde::Serialize;
 use std::path::{Path, PathBuf};

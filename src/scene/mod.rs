@@ -2,6 +2,7 @@
 //! a validated [`Scene`]. Every error names the key path (e.g. `species[1].mass`) and,
 //! where it comes from a file, the file.
 
+pub mod init;
 pub mod limits;
 pub mod raw;
 
