@@ -18,6 +18,7 @@ pub mod bias;
 pub mod data;
 pub mod harness;
 pub mod matched;
+pub mod record;
 pub mod verdict;
 
 pub use data::RunData;

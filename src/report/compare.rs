@@ -4,7 +4,7 @@
 
 use super::html::{self, blocks, Block};
 use crate::base::io::{atomic_write, write_json, OutputError};
-use crate::compare::harness::{Comparison, Role};
+use crate::compare::record::{Comparison, Role};
 use crate::compare::{PairComparison, RunData, MIN_DENSITY_FRACTION};
 use crate::observe::stats::Estimate;
 use crate::plot::{Axis, Label, Panel, Plot, Series, Style, COLORS};
