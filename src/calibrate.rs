@@ -8,7 +8,7 @@
 //! statistics.md).
 
 use crate::base::io::{atomic_write, write_json, OutputError};
-use crate::compare::harness::{self, Comparison};
+use crate::harness::{self, Comparison};
 use crate::plot::{Axis, Label, Panel, Plot, Series, Style, COLORS};
 use crate::scene::{Scene, SceneError};
 use serde::Serialize;

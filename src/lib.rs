@@ -12,6 +12,7 @@ pub mod compare;
 pub mod cost;
 pub mod engine;
 pub mod engines;
+pub mod harness;
 pub mod observe;
 pub mod physics;
 pub mod plot;

@@ -667,7 +667,7 @@ fn real_main(cli: Cli) -> Result<()> {
             timeout,
             quiet,
         } => {
-            use nutcracker::compare::harness;
+            use nutcracker::harness;
             check_out_dir("--out", &out)?;
             let mut opts = harness::Options {
                 engines: engines.map(|v| v.iter().map(value_name).collect()),

@@ -16,7 +16,6 @@
 
 pub mod bias;
 pub mod data;
-pub mod harness;
 pub mod matched;
 pub mod record;
 pub mod verdict;

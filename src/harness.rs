@@ -3,12 +3,12 @@
 //! local cores (reusing complete earlier runs of the same scene hash unless `fresh`),
 //! then compare every pair and collect the discrepancies.
 
-use super::bias::floor_energy_deficit;
-use super::matched::{alpha, compare_matched};
-/// The record's types, kept here for callers outside the library.
-pub use super::record::{Comparison, Discrepancy, Mdd, Role, RunEntry};
-use super::{compare_runs_with, verdict, PairComparison, RunData};
 use crate::base::io::{atomic_write, OutputError};
+use crate::compare::bias::floor_energy_deficit;
+use crate::compare::matched::{alpha, compare_matched};
+/// The record's types, kept here for callers outside the library.
+pub use crate::compare::record::{Comparison, Discrepancy, Mdd, Role, RunEntry};
+use crate::compare::{compare_runs_with, verdict, PairComparison, RunData};
 use crate::run::{self, Which};
 use crate::scene::{Scene, SceneError};
 use std::path::{Path, PathBuf};
@@ -26,7 +26,7 @@ pub enum CompareError {
         source: run::RunError,
     },
     #[error(transparent)]
-    Load(#[from] super::data::LoadError),
+    Load(#[from] crate::compare::data::LoadError),
     #[error(transparent)]
     Output(#[from] OutputError),
     #[error("{0}")]
@@ -455,7 +455,9 @@ pub fn compare(
                 let sd = (drifts.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (kf - 1.0)).sqrt();
                 let z = own
                     .iter()
-                    .map(|x| super::t_to_z((x - m) / (sd * (1.0 + 1.0 / kf).sqrt()), kf - 1.0))
+                    .map(|x| {
+                        crate::compare::t_to_z((x - m) / (sd * (1.0 + 1.0 / kf).sqrt()), kf - 1.0)
+                    })
                     .sum::<f64>()
                     / (own.len() as f64).sqrt();
                 (z.abs() > tol).then(|| {
@@ -651,7 +653,7 @@ pub fn compare(
     let mut mdd = Vec::new();
     for p in matched.iter().filter(|p| p.a == "edmd-matched") {
         for s in &p.scalars {
-            mdd.push(super::harness::Mdd {
+            mdd.push(Mdd {
                 quantity: s.name.clone(),
                 engine: p.b.clone(),
                 abs: s.mdd,
@@ -659,7 +661,7 @@ pub fn compare(
             });
         }
         for pr in &p.profiles {
-            mdd.push(super::harness::Mdd {
+            mdd.push(Mdd {
                 quantity: pr.name.clone(),
                 engine: p.b.clone(),
                 abs: f64::NAN,
