@@ -1,7 +1,7 @@
 //! The known soft-contact bias: a DEM floor contact lasts t_c, during which the floor
 //! keeps moving, so a linear spring–dashpot floor returns less energy than the hard wall
-//! of the EDMD (measured in ../shared/notes/engines.md: −1.7% at kn = 1e5, −0.2% at
-//! 1e6 for A = 0.01, ω = 100). This module predicts that deficit for a scene's own floor,
+//! of the EDMD (measured after one bounce: −1.7% at kn = 1e5, −0.2% at 1e6 for A = 0.01,
+//! ω = 100; README, "DEM mapping and its limits"). This module predicts that deficit for a scene's own floor,
 //! stiffness and timestep by integrating single contacts — the same contact law as the
 //! decks (force kn δ + η (u − v), η = 2β sqrt(kn m), β from the asked restitution) — and
 //! comparing with the exact hard-wall rebound v' = u − e (v − u).

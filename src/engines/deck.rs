@@ -4,8 +4,8 @@
 //!
 //! Formulas (standard linear spring–dashpot, e.g. the LAMMPS `pair_style granular` manual
 //! and the LIGGGHTS `gran model hooke/stiffness` manual for the force laws; the closed form
-//! is the damped harmonic oscillator, checked on this machine in
-//! `shared/notes/engines.md`):
+//! is the damped harmonic oscillator, checked against single-disk rebounds of both engines
+//! in `engine_tests.rs`):
 //! - damping ratio from the restitution e: β = −ln e / sqrt(π² + ln² e), so that
 //!   e = exp(−π β / sqrt(1 − β²));
 //! - force = η v_n (LAMMPS `damping velocity`): η = 2 β sqrt(kn · m_eff);

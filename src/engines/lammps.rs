@@ -5,7 +5,7 @@
 //! (static) or a `region plane` moved by a variable with the scene's waveform under
 //! `wall/gran/region` (one fix per distinct floor damping). Commands and keywords as in the
 //! LAMMPS manual (pair_style granular, fix wall/gran, fix wall/gran/region, region move);
-//! each verified on this machine (`shared/notes/engines.md`).
+//! each verified by running LAMMPS 29Sep2021 (the deck tests in `engine_tests.rs`).
 
 use super::deck::{data_file, fnum, run_section, sim_box, DeckParams};
 use super::{header, DATA, INPUT};

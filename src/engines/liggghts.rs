@@ -1,6 +1,8 @@
 //! LIGGGHTS (3.8.0) deck: a quasi-2D slab (3D, spheres at z = 0, `fix setforce NULL NULL
-//! 0`, `boundary p fm f`), because moving mesh walls abort in true 2D unless the periodic
-//! z extent is wide (`shared/notes/engines.md`). Contacts: `pair_style gran model
+//! 0`, `boundary p fm f`), because in true 2D (`dimension 2`) moving mesh walls abort with
+//! an assertion in region_neighbor_list unless the periodic z extent is wide (±25 worked,
+//! ±3 failed, LIGGGHTS 3.8.0 on this project's machine); the slab gives the same thermo
+//! output as true 2D. Contacts: `pair_style gran model
 //! hooke/stiffness tangential no_history` with per-material-pair matrices (`fix
 //! property/global ... peratomtypepair`) for kn, kt = 0, gamman, gammat = 0 and
 //! coefficientFriction = 0; `gamman` multiplies m_eff v_n (absolute_damping off, the

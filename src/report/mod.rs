@@ -1,7 +1,8 @@
-//! Report stage. For now: the outputs of one run (`summary.json`, `profiles.csv`,
+//! Report stage: the outputs of one run (`summary.json`, `profiles.csv`,
 //! `gr.csv`, optional dump), the same for every engine. Each file is written to a
 //! temporary name and renamed; `summary.json` is written last, so its presence marks a
-//! complete result.
+//! complete result. [`compare`]: the comparison report (HTML and Markdown) of a
+//! [`crate::compare::record::Comparison`].
 
 pub mod compare;
 pub mod html;
