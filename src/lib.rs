@@ -1,9 +1,10 @@
 //! nutcracker: event-driven inelastic hard disks, equivalent LAMMPS/LIGGGHTS decks, and
 //! a harness that compares them on vibrated granular mixtures (Brito & Soto 2009).
 //!
-//! Pipeline, one stage per module: [`scene`] → [`physics`] → [`engine`] → [`observe`]
-//! → [`engines`] → [`compare`] → [`report`];
-//! [`sweep`] runs grids of scenes and [`reproduce`] checks the paper's claims on them.
+//! Layers, bottom to top (README, "Layout"; checked by `tests/layers.rs`): [`base`] →
+//! [`stats`] → [`scene`] → [`physics`] → [`engine`] (EDMD) → [`observe`] → [`engines`]
+//! (DEM) → [`compare`] → [`plot`], [`report`] → [`run`], [`harness`] → the studies
+//! ([`cost`], [`sweep`], [`reproduce`], [`bench`], [`soak`], [`calibrate`]).
 
 pub mod base;
 pub mod bench;

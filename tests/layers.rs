@@ -27,13 +27,20 @@ pub struct Layer {
 }
 
 pub const LAYERS: &[Layer] = &[
-    // State and I/O every stage shares: `Frame`, the initial state, atomic writes,
-    // provenance (machine, git, clock), the stop flag, FNV-1a; `lib` holds only the
-    // module list and `VERSION`.
+    // State and I/O every stage shares: `Frame`, atomic writes and JSON, provenance
+    // (machine, git, clock), the stop flag and the engine sessions a second signal kills;
+    // `lib` holds only the module list, `VERSION` and the `interrupt` re-export.
     Layer {
         name: "base",
         units: &["lib", "base"],
     },
+    // Pure numerics on series (block errors, τ_int, drift): the EDMD's automatic warm-up
+    // tests stationarity, so they sit below it rather than in observe/.
+    Layer {
+        name: "stats",
+        units: &["stats"],
+    },
+    // The validated scene, its limits and its initial state (a function of the scene).
     Layer {
         name: "scene",
         units: &["scene"],
@@ -63,7 +70,7 @@ pub const LAYERS: &[Layer] = &[
         name: "report",
         units: &["plot", "report"],
     },
-    // One run into a directory, and the compare harness built on it.
+    // One run into a directory, and the compare harness that plans and runs them.
     Layer {
         name: "orchestration",
         units: &["run", "harness"],
@@ -848,7 +855,6 @@ fn manifest_dir() -> PathBuf {
 }
 
 #[test]
-#[ignore = "until the moves of issue 16 land"]
 fn layers_point_down_and_files_have_no_cycles() {
     let src = manifest_dir().join("src");
     let mut files = BTreeMap::new();
@@ -864,7 +870,6 @@ fn layers_point_down_and_files_have_no_cycles() {
 
 /// The README's layout block has one line per unit, starting with the unit's layer.
 #[test]
-#[ignore = "until the moves of issue 16 land"]
 fn readme_layout_mirrors_the_layer_table() {
     let readme = std::fs::read_to_string(manifest_dir().join("README.md")).unwrap();
     let start = readme
