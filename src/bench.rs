@@ -69,7 +69,7 @@ fn periodic(n: usize, packing: f64) -> Scene {
 
 /// Median collisions/s over `reps` runs of `events` events after `warm` events.
 fn measure(scene: &Scene, queue: QueueKind, warm: u64, events: u64, reps: usize) -> Point {
-    let init = engine::init::initial_state(scene);
+    let init = crate::scene::init::initial_state(scene);
     let mut rates = Vec::new();
     let mut erates = Vec::new();
     let mut bytes = 0;
@@ -203,7 +203,7 @@ fn measure_whole(s: &Scene, reps: usize, code_path: String) -> Point {
 }
 
 pub fn machine() -> String {
-    let m = crate::cost::machine::machine();
+    let m = crate::base::machine::machine();
     format!("{}; {} cores; single-threaded event loop", m.cpu, m.nproc)
 }
 

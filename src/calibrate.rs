@@ -7,8 +7,8 @@
 //! Calibration by injection is the only direct measure of a test's power (project notes,
 //! statistics.md).
 
-use crate::compare::harness::{self, Comparison};
-use crate::observe::output::{atomic_write, write_json, OutputError};
+use crate::harness::{self, Comparison};
+use crate::base::io::{atomic_write, write_json, OutputError};
 use crate::plot::{Axis, Label, Panel, Plot, Series, Style, COLORS};
 use crate::scene::{Scene, SceneError};
 use serde::Serialize;
@@ -302,7 +302,7 @@ pub fn run(file: &Path, out: &Path, opts: &Options) -> Result<Calibration, Calib
     let nominal = trials.iter().map(|t| t.nominal).fold(0.0, f64::max);
     let cal = Calibration {
         nutcracker_version: crate::VERSION.into(),
-        git_commit: crate::cost::machine::git_commit(file.parent().unwrap_or(Path::new("."))),
+        git_commit: crate::base::machine::git_commit(file.parent().unwrap_or(Path::new("."))),
         scene_file: file.display().to_string(),
         scene_name: scene.name.clone(),
         scene_hash: scene.hash.clone(),
@@ -318,7 +318,7 @@ pub fn run(file: &Path, out: &Path, opts: &Options) -> Result<Calibration, Calib
         power,
         settings: chosen,
         trials,
-        machine: format!("{:?}", crate::cost::machine::machine()),
+        machine: format!("{:?}", crate::base::machine::machine()),
         wall_seconds: start.elapsed().as_secs_f64(),
         method: METHOD.into(),
     };

@@ -787,7 +787,7 @@ fn compare_cmd(a: CompareArgs) -> Result<()> {
         timeout,
         quiet,
     } = a;
-    use nutcracker::compare::harness;
+    use nutcracker::harness;
     check_out_dir("--out", &out)?;
     let mut opts = harness::Options {
         engines: engines.map(|v| v.iter().map(value_name).collect()),

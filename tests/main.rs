@@ -9,6 +9,7 @@ mod cost;
 mod decks;
 mod fn_length;
 mod hard;
+mod layers;
 mod physics;
 mod props;
 mod reports;

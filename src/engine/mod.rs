@@ -3,16 +3,19 @@
 //! switches match the effects the scene asks for; [`run_scene`] drives it through
 //! warm-up and sampling.
 
-pub mod init;
 mod mem;
 pub mod queue;
 pub mod sim;
 
-use crate::observe::Frame;
+use crate::base::Frame;
 use crate::scene::{Scene, Top, Waveform};
 pub use queue::QueueKind;
 use serde::Serialize;
 pub use sim::{SimOptions, Simulation};
+
+/// Kept for callers outside the library; the initial state is the scene's, shared by
+/// every engine.
+pub use crate::scene::init;
 
 #[derive(Debug, thiserror::Error)]
 pub enum EngineError {
@@ -190,7 +193,7 @@ impl Probe {
     /// ten effective samples, so the test had some power.
     fn stationary(&self, dt: f64) -> bool {
         self.z.iter().chain(&self.t).all(|x| {
-            let st = crate::observe::series::stationarity(x, 0.0, dt);
+            let st = crate::stats::series::stationarity(x, 0.0, dt);
             st.stationary && st.n_eff >= 10.0
         })
     }

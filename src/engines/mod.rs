@@ -9,10 +9,13 @@
 //! byte-identical files.
 
 pub mod deck;
-pub mod group;
 pub mod lammps;
 pub mod liggghts;
 pub mod runner;
+
+/// Engine sessions, kept here for callers outside the library; the bottom layer holds
+/// them so that the signal handler can end them.
+pub use crate::base::group;
 
 #[cfg(test)]
 mod engine_tests;
@@ -22,8 +25,8 @@ pub use runner::{
     find_binary, run, run_deck, run_with_state, Progress, RunMeta, RunOptions, RunResult,
 };
 
-use crate::engine::init::initial_state;
-use crate::observe::Frame;
+use crate::base::Frame;
+use crate::scene::init::initial_state;
 use crate::scene::Scene;
 use serde::Serialize;
 use std::fmt;
@@ -308,7 +311,7 @@ pub fn write_deck(deck: &Deck, dir: &Path) -> Result<(), EngineError> {
     std::fs::create_dir_all(dir).map_err(io(dir))?;
     for (name, text) in &deck.files {
         let dest = dir.join(name);
-        let mut tmp = crate::observe::output::temp_file_in(dir).map_err(io(dir))?;
+        let mut tmp = crate::base::io::temp_file_in(dir).map_err(io(dir))?;
         tmp.write_all(text.as_bytes()).map_err(io(&dest))?;
         tmp.flush().map_err(io(&dest))?;
         tmp.persist(&dest).map_err(|e| EngineError::Io {

@@ -1,12 +1,14 @@
-//! Report stage. For now: the outputs of one run (`summary.json`, `profiles.csv`,
+//! Report stage: the outputs of one run (`summary.json`, `profiles.csv`,
 //! `gr.csv`, optional dump), the same for every engine. Each file is written to a
 //! temporary name and renamed; `summary.json` is written last, so its presence marks a
-//! complete result.
+//! complete result. [`compare`]: the comparison report (HTML and Markdown) of a
+//! [`crate::compare::record::Comparison`].
 
 pub mod compare;
 pub mod html;
 
-use crate::observe::output::{write_gr_csv, write_json, write_profiles_csv, OutputError};
+use crate::base::io::{write_json, OutputError};
+use crate::observe::output::{write_gr_csv, write_profiles_csv};
 use crate::observe::profiles::Observables;
 use crate::observe::stats::Estimate;
 use crate::scene::Scene;

@@ -7,7 +7,7 @@
 pub mod claims;
 pub mod kinetic;
 
-use crate::observe::output::{atomic_write, write_json};
+use crate::base::io::{atomic_write, write_json};
 use crate::observe::stats::Estimate;
 use crate::plot::{Axis, Label, Mark, Panel, Plot, Series, Style, COLORS};
 use crate::report::html;
@@ -26,7 +26,7 @@ pub enum ReproduceError {
     #[error(transparent)]
     Sweep(#[from] SweepError),
     #[error(transparent)]
-    Output(#[from] crate::observe::output::OutputError),
+    Output(#[from] crate::base::io::OutputError),
 }
 
 #[derive(Clone, Default)]
@@ -740,7 +740,7 @@ fn write_report(
         &cf.mode.full
     };
     let (compute, n_points, n_done, sweep_lines) = sweep_summary(jobs);
-    let date = crate::cost::machine::now_utc();
+    let date = crate::base::machine::now_utc();
     let mut md = String::new();
     md.push_str("# Brito & Soto (2009): claims checked by nutcracker\n\n");
     md.push_str(&format!(
@@ -802,7 +802,7 @@ fn write_report(
     if !figs.is_empty() {
         let fdir = out.join("figures");
         std::fs::create_dir_all(&fdir)
-            .map_err(|e| crate::observe::output::OutputError::io(&fdir, e))?;
+            .map_err(|e| crate::base::io::OutputError::io(&fdir, e))?;
         for f in &figs {
             atomic_write(&fdir.join(&f.name), f.svg.as_bytes())?;
         }
