@@ -97,6 +97,10 @@ fn hard_mass_ratio() {
     run_hard("mass-ratio.toml");
 }
 #[test]
+fn hard_resting_monolayer() {
+    run_hard("resting-monolayer.toml");
+}
+#[test]
 fn hard_tiny_gravity() {
     run_hard("tiny-gravity.toml");
 }
