@@ -7,8 +7,8 @@
 //! Calibration by injection is the only direct measure of a test's power (project notes,
 //! statistics.md).
 
-use crate::harness::{self, Comparison};
 use crate::base::io::{atomic_write, write_json, OutputError};
+use crate::harness::{self, Comparison};
 use crate::plot::{Axis, Label, Panel, Plot, Series, Style, COLORS};
 use crate::scene::{Scene, SceneError};
 use serde::Serialize;

@@ -463,11 +463,7 @@ pub const DEFINITION: &str = "DEM over EDMD CPU seconds to reach the same total 
 /// The ratio and its error as every page prints them (three significant digits), so the
 /// headline reads the same in `cost.md`, `compare`'s report and `reference/benchmarks.md`.
 pub fn ratio_text(ratio: f64, err: f64) -> String {
-    format!(
-        "{}× ± {}×",
-        super::report::secs(ratio),
-        super::report::secs(err)
-    )
+    format!("{}× ± {}×", super::fmt::secs(ratio), super::fmt::secs(err))
 }
 
 /// The headline's one-line summary, for `compare`'s report and the cost report.

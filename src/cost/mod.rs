@@ -17,6 +17,7 @@
 mod analyse;
 mod execute;
 pub mod fit;
+mod fmt;
 pub mod headline;
 pub mod plan;
 pub mod report;

@@ -1,6 +1,7 @@
 //! The cost report: `cost.json` (everything), `cost.csv` (one row per run, done or
 //! planned), `cost.md` and `cost.html` (the same tables; the HTML adds inline SVG plots).
 
+use super::fmt::{g, secs};
 use super::{CostStudy, Entry, Status, Study};
 use crate::base::io::{atomic_write, write_json, OutputError};
 use crate::plot::{Axis, Label, Panel, Plot, Series, Style, COLORS};
@@ -13,43 +14,6 @@ fn f(x: Option<f64>, d: usize) -> String {
     match x {
         Some(v) if v.is_finite() => format!("{v:.d$}"),
         _ => "".into(),
-    }
-}
-
-/// CPU seconds and time units in one format down a column: three significant digits,
-/// and from 100 on whole numbers grouped by thousands ("7 970 s", "412 000 s"), never
-/// "4.12e5" beside "7971".
-pub(crate) fn secs(x: f64) -> String {
-    if !x.is_finite() || x.abs() < 100.0 {
-        return g(x);
-    }
-    let e = x.abs().log10().floor() as i32;
-    let unit = 10f64.powi((e - 2).max(0));
-    let r = ((x / unit).round() * unit) as u64;
-    let digits = r.to_string();
-    let mut out = String::new();
-    for (i, ch) in digits.chars().enumerate() {
-        if i > 0 && (digits.len() - i) % 3 == 0 {
-            out.push('\u{2009}');
-        }
-        out.push(ch);
-    }
-    if x < 0.0 {
-        out.insert(0, '−');
-    }
-    out
-}
-
-fn g(x: f64) -> String {
-    if !x.is_finite() {
-        return "–".into();
-    }
-    if x != 0.0 && (x.abs() >= 1e5 || x.abs() < 1e-3) {
-        format!("{x:.2e}")
-    } else if x.abs() >= 100.0 {
-        format!("{x:.0}")
-    } else {
-        format!("{x:.3}")
     }
 }
 

@@ -801,8 +801,7 @@ fn write_report(
     md.push_str("\nEach sweep's `points.csv` (keys, seed, Z_i ± err, Z_B/Z_A ± err, δ ± err, verdict, wall time, stationary, warm-up used, replicas) is in `sweeps/<sweep>--<reading>/`.\n");
     if !figs.is_empty() {
         let fdir = out.join("figures");
-        std::fs::create_dir_all(&fdir)
-            .map_err(|e| crate::base::io::OutputError::io(&fdir, e))?;
+        std::fs::create_dir_all(&fdir).map_err(|e| crate::base::io::OutputError::io(&fdir, e))?;
         for f in &figs {
             atomic_write(&fdir.join(&f.name), f.svg.as_bytes())?;
         }
