@@ -37,3 +37,9 @@ pub(crate) fn g(x: f64) -> String {
         format!("{x:.3}")
     }
 }
+
+/// The ratio and its error as every page prints them (three significant digits), so the
+/// headline reads the same in `cost.md`, `compare`'s report and `reference/benchmarks.md`.
+pub fn ratio_text(ratio: f64, err: f64) -> String {
+    format!("{}× ± {}×", secs(ratio), secs(err))
+}

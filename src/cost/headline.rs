@@ -460,11 +460,7 @@ pub fn refresh(c: &mut CostStudy) {
 /// One line that says what the headline is.
 pub const DEFINITION: &str = "DEM over EDMD CPU seconds to reach the same total error ε on Z_B/Z_A (statistical ⊕ soft-contact bias), ε = the EDMD reference's own error; the DEM at the softest kn whose bias bound (|slope| + 2σ of the fit against sqrt(kn_base/kn)) is ≤ ε/√2; both statistical constants measured alike; error from the constants' and the slope's errors";
 
-/// The ratio and its error as every page prints them (three significant digits), so the
-/// headline reads the same in `cost.md`, `compare`'s report and `reference/benchmarks.md`.
-pub fn ratio_text(ratio: f64, err: f64) -> String {
-    format!("{}× ± {}×", super::fmt::secs(ratio), super::fmt::secs(err))
-}
+pub use super::fmt::ratio_text;
 
 /// The headline's one-line summary, for `compare`'s report and the cost report.
 pub fn line(h: &Headline, species: &[String]) -> String {

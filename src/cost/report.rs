@@ -157,7 +157,7 @@ fn sections(c: &CostStudy) -> Vec<Section> {
             secs(h.dem_sampling),
             secs(h.dem_cpu),
             secs(h.edmd_cpu),
-            super::headline::ratio_text(h.ratio, h.ratio_err),
+            super::fmt::ratio_text(h.ratio, h.ratio_err),
             format!("{:.0}×", h.per_time_unit_ratio),
         ]);
     }
