@@ -642,3 +642,53 @@ fn gather_works_from_another_directory() {
     );
     assert!(stderr.contains("4 point(s) missing"), "{stderr}");
 }
+
+fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let t = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_tree(&e.path(), &t);
+        } else {
+            std::fs::copy(e.path(), &t).unwrap();
+        }
+    }
+}
+
+/// Issue 15: `reference/reproduce/` is what the code says about the checked-in points.
+/// Re-judging them (`--report-only`, no point run) must give the checked-in `claims.json`
+/// rows exactly; after an intended change of a claim or a rule, rerun
+/// `nutcracker reproduce --out reference/reproduce --report-only --claims
+/// reference/paper-claims.toml` and commit the result.
+#[test]
+fn checked_in_reproduction_is_current() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("repro");
+    copy_tree(&root.join("reference/reproduce"), &dir);
+    let claims = root.join("reference/paper-claims.toml");
+    let (code, _, err) = cli(&[
+        "reproduce",
+        "--out",
+        dir.to_str().unwrap(),
+        "--report-only",
+        "-q",
+        "--claims",
+        claims.to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(0), "{err}");
+    let read = |p: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let want = read(&root.join("reference/reproduce/claims.json"));
+    let got = read(&dir.join("claims.json"));
+    for key in ["rows", "points", "points_finished", "mode"] {
+        assert_eq!(
+            got[key], want[key],
+            "reference/reproduce/claims.json `{key}` is not what the code says about its points"
+        );
+    }
+    let rows = want["rows"].as_array().unwrap();
+    assert!(rows.len() >= 50, "{} claim rows", rows.len());
+}
