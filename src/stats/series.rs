@@ -62,7 +62,8 @@ impl Autocorr {
 /// outputs are needed: a butterfly k of a stage feeds positions k and k + half of its
 /// block in every later stage, so stages stop at k < keep and the outputs kept are
 /// computed by the same operations as in the full transform.
-fn fft(re: &mut [f64], im: &mut [f64], inverse: bool, keep: usize) {
+/// The bit-reversal permutation both transforms start with.
+fn bit_reverse(re: &mut [f64], im: &mut [f64]) {
     let n = re.len();
     let mut j = 0;
     for i in 1..n {
@@ -77,6 +78,11 @@ fn fft(re: &mut [f64], im: &mut [f64], inverse: bool, keep: usize) {
             im.swap(i, j);
         }
     }
+}
+
+fn fft(re: &mut [f64], im: &mut [f64], inverse: bool, keep: usize) {
+    let n = re.len();
+    bit_reverse(re, im);
     // Each stage's twiddles, made by the same recurrence every block of the stage would
     // run (so the values, and the transform, are bit for bit those of the recurrence in
     // the loop), then read from the table: 40 % fewer flops per butterfly. Real and
@@ -191,19 +197,7 @@ fn butterflies(
 #[cfg(test)]
 fn fft_reference(re: &mut [f64], im: &mut [f64], inverse: bool) {
     let n = re.len();
-    let mut j = 0;
-    for i in 1..n {
-        let mut bit = n >> 1;
-        while j & bit != 0 {
-            j ^= bit;
-            bit >>= 1;
-        }
-        j |= bit;
-        if i < j {
-            re.swap(i, j);
-            im.swap(i, j);
-        }
-    }
+    bit_reverse(re, im);
     let sign = if inverse { 1.0 } else { -1.0 };
     // Each stage's twiddles, made once by the same recurrence every block of the stage
     // would run (so the values, and the transform, are bit for bit those of the
