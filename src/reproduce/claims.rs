@@ -577,6 +577,11 @@ fn over_replicas(dir: &Path, f: impl Fn(&Path) -> Option<f64>) -> Option<Estimat
         .iter()
         .filter_map(|d| f(d.path()))
         .collect();
+    replica_mean(&vals)
+}
+
+/// Mean of per-replica values with its error from their spread; None below 2 values.
+fn replica_mean(vals: &[f64]) -> Option<Estimate> {
     if vals.len() < 2 {
         return None;
     }
@@ -595,29 +600,30 @@ fn on_grid(e: Estimate, step: f64) -> Estimate {
 }
 
 /// A per-profile number with its error: the replicas' spread when the point has them,
-/// else the value of the ensemble profile with `resolution` as its error (a bin width:
-/// the resolution, not a statistical error — the note says so).
+/// else the value of the ensemble profile. `grid` is the step of the grid the number is
+/// read off (a location: its quantisation error enters, and a single run's error is that
+/// step, a resolution, not a statistical error — the note says so); None for a number
+/// that is not a grid location (a single run's error is then unknown).
 fn profile_number(
     dir: &Path,
     pr: &Profiles,
     f: impl Fn(&Profiles) -> f64,
-    resolution: f64,
+    grid: Option<f64>,
     notes: &mut Vec<String>,
 ) -> Estimate {
     let rep = over_replicas(dir, |d| read_profiles(d).ok().map(|p| f(&p)));
-    match rep {
-        // A location on the grid (`resolution` finite) keeps its quantisation error.
-        Some(e) if resolution.is_finite() => {
+    match (rep, grid) {
+        (Some(e), Some(step)) => {
             notes.push("error = spread of the replicas ⊕ grid step/√12".into());
-            on_grid(e, resolution)
+            on_grid(e, step)
         }
-        Some(e) => {
+        (Some(e), None) => {
             notes.push("error = spread of the replicas".into());
             e
         }
-        None => {
+        (None, _) => {
             notes.push("one run: error = bin width (a resolution, not a statistical error)".into());
-            Estimate::new(f(pr), resolution)
+            Estimate::new(f(pr), grid.unwrap_or(f64::NAN))
         }
     }
 }
@@ -723,7 +729,7 @@ fn profile_check(
                     &p.dir,
                     &pr,
                     |q| q.z[q.peak(|b| q.n[1][b].value)] - q.z[q.peak(|b| q.n[0][b].value)],
-                    pr.dz() * 2f64.sqrt(),
+                    Some(pr.dz() * 2f64.sqrt()),
                     &mut acc.notes,
                 );
                 acc.target = Target::Below(0.0);
@@ -742,7 +748,13 @@ fn profile_check(
                     });
                     q.z[b] - q.z[q.peak(|b| q.total(b).value)]
                 };
-                let d = profile_number(&p.dir, &pr, tmin, pr.dz() * 2f64.sqrt(), &mut acc.notes);
+                let d = profile_number(
+                    &p.dir,
+                    &pr,
+                    tmin,
+                    Some(pr.dz() * 2f64.sqrt()),
+                    &mut acc.notes,
+                );
                 acc.target = Target::Above(0.0);
                 acc.ms.push((lab("z_Tmin − z_nmax"), d));
             }
@@ -853,7 +865,7 @@ fn density_peak(
         &p.dir,
         pr,
         |q| q.z[q.peak(|b| q.total(b).value)],
-        pr.dz(),
+        Some(pr.dz()),
         &mut acc.notes,
     );
     let b = pr.peak(|b| pr.total(b).value);
@@ -944,7 +956,7 @@ fn narrower(p: &PointResult, pr: &Profiles, label: &str, acc: &mut Tally) {
         &p.dir,
         &pr,
         |q| spread(q, 1) / spread(q, 0),
-        f64::NAN,
+        None,
         &mut acc.notes,
     );
     acc.target = Target::Below(1.0);
@@ -1038,20 +1050,33 @@ fn ratio_theory(
 /// `gr_contact_peak`: the contact peak of g(r) and its height over the next shell.
 fn gr_contact_peak(p: &PointResult, label: &str, pair: &str, at: f64, ratio: f64, acc: &mut Tally) {
     let lab = |s: &str| labelled(label, s);
-    let f = |d: &Path, pos: bool| {
-        let (r, g) = read_gr(d, pair).ok()?;
-        gr_contact(&r, &g, at).map(|(x, h)| if pos { x } else { h })
-    };
-    match (
-        over_replicas(&p.dir, |d| f(d, true)),
-        over_replicas(&p.dir, |d| f(d, false)),
-    ) {
+    // Each replica's g(r) is read once, for both the peak's position and its height.
+    let peaks: Vec<(f64, f64)> = RunDir::new(&p.dir)
+        .replicas()
+        .iter()
+        .filter_map(|d| {
+            let (r, g) = read_gr(d.path(), pair).ok()?;
+            gr_contact(&r, &g, at)
+        })
+        .collect();
+    let xs: Vec<f64> = peaks.iter().map(|p| p.0).collect();
+    let hs: Vec<f64> = peaks.iter().map(|p| p.1).collect();
+    let ensemble = read_gr(&p.dir, pair).ok();
+    match (replica_mean(&xs), replica_mean(&hs)) {
         (Some(x), Some(h)) => {
-            let step = read_gr(&p.dir, pair)
-                .ok()
-                .and_then(|(r, _)| Some(r.get(1)? - r.first()?))
-                .unwrap_or(0.0);
-            let x = on_grid(x, step);
+            let step = ensemble
+                .as_ref()
+                .and_then(|(r, _)| Some(r.get(1)? - r.first()?));
+            let x = match step {
+                Some(step) => on_grid(x, step),
+                None => {
+                    acc.notes.push(format!(
+                        "g_{pair}: the ensemble's g(r) has fewer than 2 shells, so the peak's \
+                         grid error is not included"
+                    ));
+                    x
+                }
+            };
             acc.extra.push(judge(x, Target::Near(at + 0.1, 0.15)));
             acc.extra.push(judge(h, Target::Above(ratio)));
             acc.ms.push((lab(&format!("g_{pair} peak at r")), x));
@@ -1061,7 +1086,7 @@ fn gr_contact_peak(p: &PointResult, label: &str, pair: &str, at: f64, ratio: f64
             acc.extra.push(One::Unclear);
             acc.notes
                 .push("g(r) needs ≥ 2 replicas for an error".into());
-            if let (Some(x), Some(h)) = (f(&p.dir, true), f(&p.dir, false)) {
+            if let Some((x, h)) = ensemble.and_then(|(r, g)| gr_contact(&r, &g, at)) {
                 acc.ms.push((
                     lab(&format!("g_{pair} peak at r")),
                     Estimate::new(x, f64::NAN),
