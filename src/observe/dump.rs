@@ -867,6 +867,17 @@ mod tests {
                 ..
             }
         ));
+        // Issue 18: types wrapped modulo 256 (type 257 read as type 1), even with no
+        // species count to check against.
+        let t = lammps(2).replacen("2 1 1.5", "2 257 1.5", 1);
+        let o = ParseOptions {
+            n_species: None,
+            ..opts()
+        };
+        assert!(matches!(
+            err(&t, &o),
+            DumpError::UnknownType { atom_type: 257, .. }
+        ));
     }
 
     #[test]
