@@ -104,3 +104,7 @@ fn hard_resting_monolayer() {
 fn hard_tiny_gravity() {
     run_hard("tiny-gravity.toml");
 }
+#[test]
+fn hard_resting_monolayer_long() {
+    run_hard("resting-monolayer-long.toml");
+}

@@ -86,6 +86,9 @@ pub struct RestStats {
     /// Times a disk was put to sleep, and woken.
     pub sleeps: u64,
     pub wakes: u64,
+    /// Times a disk that bounced off an asleep one and touched another it approached
+    /// had the approaching velocity removed (it would have met it again at once).
+    pub unwedged: u64,
 }
 
 macro_rules! pick_rule {

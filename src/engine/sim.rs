@@ -1269,6 +1269,7 @@ impl<
         let dv = dn.hypot(dt);
         let ma = self.mass_of(self.d[a].sp);
         self.virial += self.sig_of(self.d[a].sp, self.d[s].sp) * (ma * dv).abs();
+        self.unwedge(a);
         let on_floor = self.d[a].resting;
         self.d[a].resting = false;
         self.d[a].ctr = self.d[a].ctr.wrapping_add(1);
@@ -1281,6 +1282,66 @@ impl<
         // s's trajectory is unchanged (its counter too, so others' events with it hold),
         // but the popped event may have been its own.
         self.predict_full(s);
+    }
+
+    /// Disk a (at `now`, just bounced off an asleep disk) in contact with asleep disks
+    /// it now approaches would meet them at once, again and again: a disk slid between
+    /// two asleep neighbours on the floor, touching both, bounced from one to the other
+    /// at the same instant 10⁷ times (TC makes such repeats elastic, and below it `wmin`
+    /// keeps them going). The limit of those bounces is the velocity with no approaching
+    /// component along any contact normal: project it out (Gauss–Seidel over the
+    /// contacts, as a rigid-body solver does for resting contacts), v = 0 if that does
+    /// not settle. Only energy is removed.
+    fn unwedge(&mut self, a: usize) {
+        let mut contacts = [(0.0f64, 0.0f64); 6];
+        let mut nc = 0;
+        let (xa, za, sa) = (self.d[a].x, self.d[a].z, self.d[a].sp);
+        for c in self.block(a) {
+            let mut k = self.head[c as usize];
+            while k != NONE {
+                let ku = k as usize;
+                let dk = &self.d[ku];
+                k = dk.next;
+                if ku == a || !dk.asleep {
+                    continue;
+                }
+                let (dx, dz) = self.min_image(dk.x - xa, dk.z - za);
+                let s = self.sig_of(sa, dk.sp);
+                let reach = s + self.support_gap(s);
+                let r2 = dx * dx + dz * dz;
+                if r2 <= reach * reach && nc < contacts.len() {
+                    let r = r2.sqrt();
+                    contacts[nc] = (dx / r, dz / r);
+                    nc += 1;
+                }
+            }
+        }
+        let (mut vx, mut vz) = (self.d[a].vx, self.d[a].vz);
+        let approaching = |vx: f64, vz: f64| {
+            contacts[..nc]
+                .iter()
+                .find(|&&(nx, nz)| vx * nx + vz * nz > 0.0)
+                .copied()
+        };
+        if approaching(vx, vz).is_none() {
+            return;
+        }
+        for _ in 0..8 {
+            match approaching(vx, vz) {
+                Some((nx, nz)) => {
+                    let u = vx * nx + vz * nz;
+                    vx -= u * nx;
+                    vz -= u * nz;
+                }
+                None => break,
+            }
+        }
+        if approaching(vx, vz).is_some() {
+            (vx, vz) = (0.0, 0.0);
+        }
+        self.d[a].vx = vx;
+        self.d[a].vz = vz;
+        self.rest.unwedged += 1;
     }
 
     /// Whether disk a (at `now`) has asleep supports below its centre on both sides.
