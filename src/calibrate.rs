@@ -42,6 +42,9 @@ pub struct Setting {
     /// Restitution: absolute offset; mass and amplitude: relative offset.
     pub size: f64,
     pub sets: Vec<String>,
+    /// The same error for an EDMD standing in for the DEM (`--stand-in`): the EDMD has
+    /// no `dem.restitution_offset`, so it is applied to every species and pair.
+    pub stand_in_sets: Vec<String>,
 }
 
 impl Setting {
@@ -66,32 +69,55 @@ pub fn settings(scene: &Scene) -> Vec<Setting> {
         injected: "none".into(),
         size: 0.0,
         sets: vec![],
+        stand_in_sets: vec![],
     }];
     for d in [0.005, 0.01, 0.02, 0.05] {
+        // What the DEM deck's offset does (`Scene::dem_restitution`): every pair's
+        // restitution − d, clamped; pairs default to the mean of their species', so
+        // offsetting each species offsets those pairs, and explicit pairs are offset too.
+        let off = |e: f64| clean((e - d).clamp(1e-6, 1.0));
+        let mut eq: Vec<String> = scene
+            .species
+            .iter()
+            .map(|s| format!("species.{}.restitution={}", s.name, off(s.restitution)))
+            .collect();
+        eq.extend(
+            scene
+                .raw
+                .pair
+                .iter()
+                .enumerate()
+                .map(|(p, pr)| format!("pair.{p}.restitution={}", off(pr.restitution))),
+        );
         v.push(Setting {
             injected: "restitution".into(),
             size: d,
             sets: vec![format!("dem.restitution_offset={}", -d)],
+            stand_in_sets: eq,
         });
     }
     if let Some(b) = scene.species.get(1) {
         for f in [0.05, 0.10, 0.25] {
+            let sets = vec![format!(
+                "species.{}.mass={}",
+                b.name,
+                clean(b.mass * (1.0 + f))
+            )];
             v.push(Setting {
                 injected: format!("mass_{}", b.name),
                 size: f,
-                sets: vec![format!(
-                    "species.{}.mass={}",
-                    b.name,
-                    clean(b.mass * (1.0 + f))
-                )],
+                stand_in_sets: sets.clone(),
+                sets,
             });
         }
     }
     if let Some(fl) = scene.floor.as_ref().filter(|f| f.moving()) {
+        let sets = vec![format!("floor.amplitude={}", clean(fl.amplitude * 1.05))];
         v.push(Setting {
             injected: "amplitude".into(),
             size: 0.05,
-            sets: vec![format!("floor.amplitude={}", clean(fl.amplitude * 1.05))],
+            stand_in_sets: sets.clone(),
+            sets,
         });
     }
     v
@@ -112,6 +138,26 @@ pub struct Trial {
     #[serde(default)]
     pub nominal: f64,
     pub wall_seconds: f64,
+    /// Every test's normal deviate (matched scalars, profiles' z_χ, the combined test,
+    /// the protocol check's scalars as `protocol <name>`): the null widths are read
+    /// from these.
+    #[serde(default)]
+    pub z: std::collections::BTreeMap<String, f64>,
+}
+
+/// One test's z over the seeds of zero injection: unit width and zero mean when the
+/// test is calibrated (the combined test's z is a two-sided deviate, |N(0, 1)| under the
+/// null: mean 0.80, SD 0.60).
+#[derive(Debug, Clone, Serialize)]
+pub struct NullWidth {
+    pub test: String,
+    pub seeds: usize,
+    pub mean: f64,
+    pub mean_err: f64,
+    pub sd: f64,
+    /// Seeds on which the test flagged (its own side: |z| for scalars, z > tol for
+    /// profiles and the combined test).
+    pub flagged: usize,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -136,6 +182,10 @@ pub struct Calibration {
     #[serde(default)]
     pub sets: Vec<String>,
     pub engines: Vec<crate::base::EngineId>,
+    /// The EDMD stood in for the DEM engines (`--stand-in`): the null hypothesis held
+    /// exactly, so the rates measure the harness's statistics, not the DEM's physics.
+    #[serde(default)]
+    pub stand_in: bool,
     /// The DEM protocol (`compare.dem`) every trial ran: the scene hash leaves the
     /// [compare] section out, so this is what says which calibration a scene has.
     pub dem_protocol: Vec<String>,
@@ -154,6 +204,9 @@ pub struct Calibration {
     /// 95 % Clopper–Pearson-free (Wilson) interval of the false-alarm rate.
     pub false_alarm_interval: Option<(f64, f64)>,
     pub power: Vec<PowerRow>,
+    /// Every test's z at zero injection (`null-widths.csv`).
+    #[serde(default)]
+    pub null_widths: Vec<NullWidth>,
     pub settings: Vec<Setting>,
     pub trials: Vec<Trial>,
     pub machine: String,
@@ -161,7 +214,7 @@ pub struct Calibration {
     pub method: String,
 }
 
-pub const METHOD: &str = "Each trial is one full `nutcracker compare` of the scene with init.seed = 1 + 1000 k (the DEM runs take seeds s … s + K_DEM − 1, the matched EDMD replicas the next K): the DEM engines run the scene's [compare] protocol with the setting's overrides applied to them only; the EDMD runs it without. At zero injection every flag is a false alarm; with an injection, the detection rate is the fraction of seeds on which the report (exit code 1) or a given quantity was flagged. Intervals: Wilson score, 95 %.";
+pub const METHOD: &str = "Each trial is one full `nutcracker compare` of the scene with init.seed = 1 + 1000 k (the DEM runs take seeds s … s + K_DEM − 1, the matched EDMD replicas the next K): the DEM engines run the scene's [compare] protocol with the setting's overrides applied to them only; the EDMD runs it without. At zero injection every flag is a false alarm; with an injection, the detection rate is the fraction of seeds on which the report (exit code 1) or a given quantity was flagged. With --stand-in the EDMD runs in place of each DEM engine (same protocol, injections, seeds s … s + K_DEM − 1; the restitution offset applied to every species and pair): the null hypothesis then holds exactly, so the rates measure the harness's statistics alone, apart from any difference between the DEM's physics and the EDMD's. Intervals: Wilson score, 95 %.";
 
 /// Wilson score interval of k successes in n at 95 %.
 pub fn wilson(k: usize, n: usize) -> (f64, f64) {
@@ -198,6 +251,21 @@ fn trial_of(setting: &Setting, seed: u64, c: &Comparison) -> Trial {
     }
     flagged.sort();
     flagged.dedup();
+    let mut z = std::collections::BTreeMap::new();
+    for p in c.matched.iter().filter(|p| p.a == "edmd-matched") {
+        for s in &p.scalars {
+            z.insert(s.name.clone(), s.z);
+        }
+        for pr in &p.profiles {
+            z.insert(pr.name.clone(), pr.z_chi2);
+        }
+        if let Some(cb) = &p.combined {
+            z.insert(harness::COMBINED.to_string(), cb.z);
+        }
+    }
+    for s in c.protocol_check.iter().flat_map(|p| &p.scalars) {
+        z.insert(format!("protocol {}", s.name), s.z);
+    }
     Trial {
         setting: setting.id(),
         seed,
@@ -206,7 +274,46 @@ fn trial_of(setting: &Setting, seed: u64, c: &Comparison) -> Trial {
         flagged,
         nominal: c.family_false_alarm_rate,
         wall_seconds: c.wall_seconds,
+        z,
     }
+}
+
+/// The null widths of every test, from the trials at zero injection; `tol` decides
+/// which z's count as flagged.
+pub fn null_widths(trials: &[Trial], tol: f64) -> Vec<NullWidth> {
+    let null: Vec<&Trial> = trials.iter().filter(|t| t.setting == "none").collect();
+    let mut names: Vec<&String> = null.iter().flat_map(|t| t.z.keys()).collect();
+    names.sort();
+    names.dedup();
+    names
+        .into_iter()
+        .filter_map(|name| {
+            let v: Vec<f64> = null
+                .iter()
+                .filter_map(|t| t.z.get(name).copied())
+                .filter(|x| x.is_finite())
+                .collect();
+            if v.len() < 2 {
+                return None;
+            }
+            let n = v.len() as f64;
+            let mean = v.iter().sum::<f64>() / n;
+            let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+            let one_sided = name.ends_with("(z)") || name == harness::COMBINED;
+            let flagged = v
+                .iter()
+                .filter(|x| if one_sided { **x > tol } else { x.abs() > tol })
+                .count();
+            Some(NullWidth {
+                test: name.clone(),
+                seeds: v.len(),
+                mean,
+                mean_err: sd / n.sqrt(),
+                sd,
+                flagged,
+            })
+        })
+        .collect()
 }
 
 pub struct Options {
@@ -224,6 +331,8 @@ pub struct Options {
     pub timeout: std::time::Duration,
     /// `--set` overrides applied to the scene of every trial, before its seed.
     pub sets: Vec<String>,
+    /// The EDMD stands in for every DEM engine ([`crate::harness::Options::stand_in`]).
+    pub stand_in: bool,
 }
 
 /// Whether every run of a trial in `dir` is complete.
@@ -284,7 +393,13 @@ pub fn run(file: &Path, out: &Path, opts: &Options) -> Result<Calibration, Calib
         .compare
         .engines
         .iter()
-        .map(|e| e.name().to_string())
+        .map(|e| {
+            if opts.stand_in && e.is_dem() {
+                format!("edmd-as-{}", e.name())
+            } else {
+                e.name().to_string()
+            }
+        })
         .collect();
     file_engines.extend(["edmd-matched".to_string()]);
     if first > 1_000_000 {
@@ -321,6 +436,7 @@ pub fn run(file: &Path, out: &Path, opts: &Options) -> Result<Calibration, Calib
         scene_hash: scene.hash.clone(),
         sets: opts.sets.clone(),
         engines: scene.compare.engines.clone(),
+        stand_in: opts.stand_in,
         dem_protocol: scene.compare.dem.clone(),
         tolerance: tol,
         dem_replicas: scene.compare.dem_replicas,
@@ -331,6 +447,7 @@ pub fn run(file: &Path, out: &Path, opts: &Options) -> Result<Calibration, Calib
         false_alarms: fa.map(|(k, _)| k),
         false_alarm_interval: fa.map(|(k, n)| wilson(k, n)),
         power,
+        null_widths: null_widths(&trials, tol),
         settings: chosen,
         trials,
         machine: format!("{:?}", crate::base::machine::machine()),
@@ -379,16 +496,26 @@ fn run_trials(
                     progress: false,
                     timeout: opts.timeout,
                     force: false,
-                    inject: st.sets.clone(),
+                    inject: if opts.stand_in {
+                        st.stand_in_sets.clone()
+                    } else {
+                        st.sets.clone()
+                    },
+                    stand_in: opts.stand_in,
                 };
                 let mut sets = opts.sets.clone();
                 sets.push(format!("init.seed={seed}"));
+                // Each trial keeps its comparison.json, so that every test's z can be
+                // read back (null widths, tails) without judging the runs again.
                 let r = harness::compare(file, &sets, &dir, &o)
-                    .map(|(c, _)| trial_of(st, seed, &c))
                     .map_err(|e| CalibrateError::Compare {
                         seed,
                         setting: st.id(),
                         source: e,
+                    })
+                    .and_then(|(c, _)| {
+                        write_json(&dir.join("comparison.json"), &c)?;
+                        Ok(trial_of(st, seed, &c))
                     });
                 let n = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
                 if opts.progress {
@@ -466,6 +593,14 @@ pub fn write(out: &Path, c: &Calibration) -> Result<(), OutputError> {
         ));
     }
     atomic_write(&out.join("power.csv"), csv.as_bytes())?;
+    let mut w = String::from("test,seeds,mean,mean_err,sd,flagged\n");
+    for r in &c.null_widths {
+        w.push_str(&format!(
+            "\"{}\",{},{:.4},{:.4},{:.4},{}\n",
+            r.test, r.seeds, r.mean, r.mean_err, r.sd, r.flagged
+        ));
+    }
+    atomic_write(&out.join("null-widths.csv"), w.as_bytes())?;
     let mut kinds: Vec<&str> = Vec::new();
     for s in &c.settings {
         if s.injected != "none" && !kinds.contains(&s.injected.as_str()) {

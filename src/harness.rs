@@ -49,6 +49,10 @@ pub struct Options {
     /// `KEY=VALUE` overrides applied to the DEM runs only, after `compare.dem` — an
     /// error injected on purpose (calibration); the matched EDMD runs without them.
     pub inject: Vec<String>,
+    /// Run the EDMD in place of each DEM engine (label `edmd-as-<engine>`, the DEM's
+    /// protocol and injections, its own seeds): the null hypothesis then holds exactly,
+    /// so what the report flags measures the harness's statistics alone (calibration).
+    pub stand_in: bool,
 }
 
 impl Default for Options {
@@ -64,6 +68,7 @@ impl Default for Options {
             timeout: std::time::Duration::from_secs(6 * 3600),
             force: false,
             inject: vec![],
+            stand_in: false,
         }
     }
 }
@@ -71,6 +76,8 @@ impl Default for Options {
 struct Task {
     label: String,
     which: Which,
+    /// Judged as a DEM run (a DEM engine, or the EDMD standing in for one).
+    dem_side: bool,
     role: Role,
     scene: Scene,
     sets: Vec<String>,
@@ -118,7 +125,7 @@ pub fn compare(
             "tolerance must be a positive number, got {tol}"
         )));
     }
-    let (tasks, use_twin) = plan_tasks(file, sets, &scene, &engines, &opts.inject)?;
+    let (tasks, use_twin) = plan_tasks(file, sets, &scene, &engines, &opts.inject, opts.stand_in)?;
     let runs_dir = out.join("runs");
     std::fs::create_dir_all(&runs_dir).map_err(|e| OutputError::io(&runs_dir, e))?;
     let reused = run_tasks(&tasks, &runs_dir, opts)?;
@@ -136,9 +143,7 @@ pub fn compare(
     let mut notes = lower_bound_notes(&data);
     let (verdict_counts, matched_reps) = matched_verdicts(&runs_dir, &tasks, matched_idx);
     let entries = run_entries(&tasks, &data, &reused, matched_idx, &verdict_counts);
-    let dem_idx: Vec<usize> = (0..tasks.len())
-        .filter(|&k| matches!(tasks[k].which, Which::Dem(_)))
-        .collect();
+    let dem_idx: Vec<usize> = (0..tasks.len()).filter(|&k| tasks[k].dem_side).collect();
     let pairs = steady_state_pairs(&tasks, &data, reference, &dem_idx, tol, &matched_reps);
     let matched = matched_pairs(&tasks, &data, matched_idx, &dem_idx, tol, &matched_reps);
     let mut stationarity_failures = Vec::new();
@@ -241,6 +246,7 @@ fn plan_tasks(
     scene: &Scene,
     engines: &[EngineId],
     inject: &[String],
+    stand_in: bool,
 ) -> Result<(Vec<Task>, bool), CompareError> {
     let spec = &scene.compare;
     let dem: Vec<EngineId> = engines.iter().copied().filter(|e| e.is_dem()).collect();
@@ -259,9 +265,15 @@ fn plan_tasks(
     injected_sets.extend(inject.iter().cloned());
     let mut tasks = Vec::new();
     for e in &dem {
+        let (label, which) = if stand_in {
+            (format!("edmd-as-{}", e.name()), Which::Edmd)
+        } else {
+            (e.name().to_string(), Which::from(*e))
+        };
         tasks.push(Task {
-            label: e.name().into(),
-            which: Which::from(*e),
+            label,
+            which,
+            dem_side: true,
             role: if use_twin { Role::Twin } else { Role::Scene },
             scene: Scene::load(file, &injected_sets)?,
             sets: injected_sets.clone(),
@@ -282,6 +294,7 @@ fn plan_tasks(
         tasks.push(Task {
             label: "edmd".into(),
             which: Which::Edmd,
+            dem_side: false,
             role: Role::Scene,
             scene: scene.clone(),
             sets: sets.to_vec(),
@@ -291,6 +304,7 @@ fn plan_tasks(
             tasks.push(Task {
                 label: "edmd-twin".into(),
                 which: Which::Edmd,
+                dem_side: false,
                 role: Role::Twin,
                 scene: Scene::load(file, &twin_sets)?,
                 sets: twin_sets.clone(),
@@ -302,6 +316,7 @@ fn plan_tasks(
             tasks.push(Task {
                 label: "edmd-matched".into(),
                 which: Which::Edmd,
+                dem_side: false,
                 role: if use_twin { Role::Twin } else { Role::Scene },
                 scene: Scene::load(file, &matched_sets)?,
                 sets: matched_sets.clone(),

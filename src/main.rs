@@ -373,6 +373,11 @@ struct CalibrateArgs {
     /// Kill a DEM engine that runs longer than this many seconds
     #[arg(long, value_name = "SECONDS", default_value_t = 3600.0, value_parser = seconds)]
     timeout: f64,
+    /// Run the EDMD in place of every DEM engine (its protocol, injections and seeds):
+    /// the null hypothesis holds exactly, so this measures the harness's statistics
+    /// alone, hundreds of seeds in minutes
+    #[arg(long = "stand-in")]
+    stand_in: bool,
     /// No progress lines
     #[arg(long, short)]
     quiet: bool,
@@ -927,6 +932,7 @@ fn calibrate_cmd(a: CalibrateArgs) -> Result<()> {
         only,
         jobs,
         timeout,
+        stand_in,
         quiet,
     } = a;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -950,6 +956,7 @@ fn calibrate_cmd(a: CalibrateArgs) -> Result<()> {
         progress: !quiet,
         timeout: duration(timeout),
         sets,
+        stand_in,
     };
     check_out_dir("--out", &out)?;
     let c = nutcracker::calibrate::run(&scene, &out, &opts)

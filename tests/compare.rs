@@ -253,6 +253,80 @@ fn reduced_calibration_sees_a_restitution_offset_and_few_false_alarms() {
     assert!(dir.path().join("power.csv").exists() && dir.path().join("power.svg").exists());
 }
 
+/// The harness's own statistics, calibrated (issue 14): with the EDMD standing in for
+/// the DEM (`calibrate --stand-in`) the null hypothesis holds exactly, so on 30 seeds of
+/// the calibration scene's full protocol the report may flag only about its nominal
+/// family-wise rate (6.0 %; the checked-in 120 seeds: reference/calibration/), every
+/// matched scalar's z must have unit width, and a restitution offset of 0.005 — a
+/// quarter of the DEM target's 0.02 — must be seen on most seeds. No engine is needed.
+#[test]
+fn stand_in_calibration_holds_its_false_alarm_rate_and_sees_a_small_offset() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_nutcracker"))
+        .arg("calibrate")
+        .arg(root().join("reference/scenes/calib-small.toml"))
+        .args([
+            "--stand-in",
+            "--seeds",
+            "30",
+            "--only",
+            "none,restitution-0.005",
+            "--seeds-for",
+            "restitution-0.005=6",
+            "--jobs",
+            "2",
+            "--quiet",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .expect("run nutcracker");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    println!("{}", String::from_utf8_lossy(&o.stdout));
+    let read = |p: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let c = read(&dir.path().join("calibration.json"));
+    assert_eq!(c["stand_in"], true);
+    let fa = c["false_alarms"].as_u64().unwrap();
+    // Nominal 6.0 %: 1.8 of 30 expected; 6 or more has a probability of 3 % at the
+    // nominal rate and of 50 % at 3× it.
+    assert!(fa <= 5, "false alarms on {fa} of 30 seeds: {c:#}");
+    let row = c["power"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["injected"] == "restitution" && r["quantity"] == "report")
+        .unwrap()
+        .clone();
+    assert!(row["detections"].as_u64().unwrap() >= 5, "{row:#}");
+    // Unit width of the matched scalar tests over the null seeds (180 z's: the SD of
+    // their SD is about 5 %).
+    let mut zs = Vec::new();
+    for k in 0..30u64 {
+        let t = dir
+            .path()
+            .join(format!("trials/none/seed-{}/comparison.json", 1 + 1000 * k));
+        let cmp = read(&t);
+        for m in cmp["matched"].as_array().unwrap() {
+            if m["a"] == "edmd-matched" {
+                for s in m["scalars"].as_array().unwrap() {
+                    zs.push(s["z"].as_f64().unwrap());
+                }
+            }
+        }
+    }
+    assert_eq!(zs.len(), 180);
+    let n = zs.len() as f64;
+    let mean = zs.iter().sum::<f64>() / n;
+    let sd = (zs.iter().map(|z| (z - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    println!("matched scalar z over 30 null seeds: mean {mean:+.3}, SD {sd:.3}");
+    assert!(
+        mean.abs() < 0.3 && (0.8..1.25).contains(&sd),
+        "mean {mean}, SD {sd}"
+    );
+}
+
 #[test]
 fn edmd_only_comparison_reuses_complete_runs_and_reports_errors_with_exit_2() {
     let dir = tempfile::tempdir().unwrap();
@@ -410,4 +484,62 @@ fn checked_in_calibration_is_the_scenes_and_sees_a_restitution_offset() {
         n >= 5 && p >= 0.8,
         "restitution 0.02: detected on {p} of {n} seeds"
     );
+}
+
+/// Issue 14: the checked-in stand-in calibration (`calib-small-stand-in/`: the EDMD in
+/// place of the DEM, so the null hypothesis holds exactly) is that of the scene as it is
+/// now, and on it the harness meets the issue's targets: ≤ 10 % false alarms over ≥ 100
+/// seeds, a 0.02 restitution offset and a 10 % heavier B each seen on ≥ 80 % of ≥ 20
+/// seeds; every matched scalar test has a null SD within 0.8–1.25.
+#[test]
+fn checked_in_stand_in_calibration_meets_the_targets() {
+    let dir = root().join("reference/calibration/calib-small-stand-in");
+    let c: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("calibration.json")).unwrap())
+            .unwrap();
+    let s = nutcracker::scene::Scene::load(&root().join("reference/scenes/calib-small.toml"), &[])
+        .unwrap();
+    assert_eq!(c["stand_in"], true);
+    assert_eq!(
+        c["scene_hash"],
+        s.hash.as_str(),
+        "the scene's physics changed"
+    );
+    assert_eq!(
+        c["dem_protocol"],
+        serde_json::json!(s.compare.dem),
+        "compare.dem changed"
+    );
+    assert_eq!(c["matched_replicas"], s.compare.matched_replicas);
+    let row = |injected: &str, size: f64| -> (f64, u64) {
+        let r = c["power"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| {
+                r["injected"] == injected
+                    && r["quantity"] == "report"
+                    && (r["size"].as_f64().unwrap() - size).abs() < 1e-12
+            })
+            .unwrap_or_else(|| panic!("no report row for {injected} {size}"));
+        (
+            r["detection_rate"].as_f64().unwrap(),
+            r["seeds"].as_u64().unwrap(),
+        )
+    };
+    let (fa, n) = row("none", 0.0);
+    assert!(n >= 100 && fa <= 0.10, "false alarms {fa} over {n} seeds");
+    for (kind, size) in [("restitution", 0.02), ("mass_B", 0.1)] {
+        let (p, n) = row(kind, size);
+        assert!(n >= 20 && p >= 0.8, "{kind} {size}: {p} over {n} seeds");
+    }
+    let widths = c["null_widths"].as_array().unwrap();
+    for name in ["Z_A", "Z_B", "T_A (mean)", "T_B (mean)", "Z_B/Z_A", "δ"] {
+        let w = widths
+            .iter()
+            .find(|w| w["test"] == name)
+            .unwrap_or_else(|| panic!("no null width of {name}"));
+        let sd = w["sd"].as_f64().unwrap();
+        assert!((0.8..1.25).contains(&sd), "{name}: null SD {sd}");
+    }
 }
