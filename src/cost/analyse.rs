@@ -4,8 +4,9 @@
 
 use super::execute::read_summary;
 use super::{
-    fit, quantities, CostError, Entry, Extrapolation, Options, Quantity, SamplingLaw, Study,
+    fit, quantities, CostError, Entry, Extrapolation, Fitted, Options, Quantity, SamplingLaw, Study,
 };
+use crate::base::EngineId;
 use crate::compare::{calibrate_errors, RunData};
 use crate::observe::stats::Estimate;
 use crate::scene::Scene;
@@ -28,7 +29,7 @@ pub(super) struct Analysis {
     pub species: Vec<String>,
     pub laws: Vec<SamplingLaw>,
     pub extrapolations: Vec<Extrapolation>,
-    pub versions: Vec<(String, String)>,
+    pub versions: Vec<(EngineId, String)>,
 }
 
 pub(super) fn analyse(
@@ -58,13 +59,13 @@ fn fill_entries(
     ref_label: &str,
     refd: &RunData,
     ref_q: &[Quantity],
-) -> Result<Vec<(String, String)>, CostError> {
-    let mut versions: Vec<(String, String)> = Vec::new();
+) -> Result<Vec<(EngineId, String)>, CostError> {
+    let mut versions: Vec<(EngineId, String)> = Vec::new();
     for e in entries.iter_mut() {
         let Some(dir) = e.dir.clone() else { continue };
         let raw = RunData::load(&dir)?;
-        if !versions.iter().any(|(m, _)| raw.engine == *m.as_str()) {
-            versions.push((raw.engine.name().into(), raw.engine_version.clone()));
+        if !versions.iter().any(|(m, _)| raw.engine == *m) {
+            versions.push((raw.engine, raw.engine_version.clone()));
         }
         let mut d = raw.clone();
         if e.label != ref_label {
@@ -166,21 +167,18 @@ fn sampling_laws(
 fn extrapolate(inp: &Inputs, entries: &[Entry], ref_q: &[Quantity]) -> Vec<Extrapolation> {
     let engines = &inp.opts.engines;
     let mut extrapolations = Vec::new();
-    let mut groups: Vec<(String, Vec<&str>)> = engines
+    let mut groups: Vec<(Fitted, Vec<EngineId>)> = engines
         .iter()
-        .map(|e| (e.name().to_string(), vec![e.name()]))
+        .map(|e| (Fitted::Engine(e.id()), vec![e.id()]))
         .collect();
     if engines.len() > 1 {
-        groups.push((
-            "dem (all engines)".into(),
-            engines.iter().map(|e| e.name()).collect(),
-        ));
+        groups.push((Fitted::ALL_DEM, engines.iter().map(|e| e.id()).collect()));
     }
     for (gname, members) in &groups {
         let pts: Vec<&Entry> = entries
             .iter()
             .filter(|e| {
-                members.contains(&e.method.as_str())
+                members.contains(&e.method)
                     && e.study == Study::Kn
                     && e.status.done()
                     && e.steps_per_contact == Some(inp.spc0)
@@ -196,7 +194,7 @@ fn extrapolate(inp: &Inputs, entries: &[Entry], ref_q: &[Quantity]) -> Vec<Extra
                 .map(|l| crate::observe::stats::z_score(l.intercept, r.value))
                 .unwrap_or(f64::NAN);
             extrapolations.push(Extrapolation {
-                method: gname.clone(),
+                method: *gname,
                 quantity: r.name.clone(),
                 line,
                 kn: pts.iter().filter_map(|e| e.kn).collect(),

@@ -13,11 +13,19 @@ use crate::observe::profiles::Observer;
 use crate::observe::record::{EngineInfo, Extras, RunDir, RunSummary};
 use crate::run::{self, Which};
 use crate::scene::Scene;
-use serde_json::{json, Value};
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 pub(super) const TIMES: &str = "cost-times.json";
+
+/// `cost-times.json` beside a run: what the study measured of it (the run's own summary
+/// does not hold CPU time).
+#[derive(Serialize, Deserialize)]
+struct Times {
+    cpu_seconds: f64,
+    wall_seconds: f64,
+}
 
 /// Measured rates that turn a planned run into an estimated time.
 #[derive(Default)]
@@ -25,7 +33,7 @@ pub(super) struct Rates {
     /// (N, CPU s per time unit, wall s per time unit).
     edmd: Vec<(usize, f64, f64)>,
     /// (engine, N, kn, CPU s per step, wall s per step).
-    dem: Vec<(String, usize, f64, f64, f64)>,
+    dem: Vec<(EngineId, usize, f64, f64, f64)>,
 }
 
 impl Rates {
@@ -37,7 +45,13 @@ impl Rates {
         Some((c * s, w * s))
     }
 
-    pub(super) fn dem(&self, engine: &str, n: usize, kn: f64, steps: u64) -> Option<(f64, f64)> {
+    pub(super) fn dem(
+        &self,
+        engine: EngineId,
+        n: usize,
+        kn: f64,
+        steps: u64,
+    ) -> Option<(f64, f64)> {
         let d = |m: usize, k: f64| ((n as f64) / (m as f64)).ln().abs() + (kn / k).ln().abs();
         let (_, m, _, c, w) = self
             .dem
@@ -65,11 +79,8 @@ fn cached(dir: &Path, engine: EngineId, hash: &str) -> Option<(f64, f64)> {
     if !RunDir::new(dir).complete()?.made_by(engine, hash) {
         return None;
     }
-    let t: Value = serde_json::from_str(&std::fs::read_to_string(dir.join(TIMES)).ok()?).ok()?;
-    Some((
-        t.get("wall_seconds")?.as_f64()?,
-        t.get("cpu_seconds")?.as_f64()?,
-    ))
+    let t: Times = serde_json::from_str(&std::fs::read_to_string(dir.join(TIMES)).ok()?).ok()?;
+    Some((t.wall_seconds, t.cpu_seconds))
 }
 
 pub(super) fn read_summary(dir: &Path) -> Result<RunSummary, CostError> {
@@ -194,8 +205,8 @@ impl Ctx<'_> {
     }
 
     fn estimate(&self, e: &mut Entry, scene: &Scene) {
-        let est = match e.method.as_str() {
-            "edmd" => self.rates.edmd(e.n, e.warmup + e.sampling),
+        let est = match e.method {
+            EngineId::Edmd => self.rates.edmd(e.n, e.warmup + e.sampling),
             m => e
                 .dem_steps
                 .and_then(|s| self.rates.dem(m, e.n, scene.dem.kn, s)),
@@ -275,10 +286,11 @@ impl Ctx<'_> {
                     (Some(a), Some(b)) => b - a,
                     _ => wall,
                 };
-                let _ = write_json(
-                    &dir.join(TIMES),
-                    &json!({"wall_seconds": wall, "cpu_seconds": cpu}),
-                );
+                let times = Times {
+                    cpu_seconds: cpu,
+                    wall_seconds: wall,
+                };
+                let _ = write_json(&dir.join(TIMES), &times);
                 e.status = Status::Run;
                 e.wall_seconds = Some(wall);
                 e.cpu_seconds = Some(cpu);
@@ -300,7 +312,7 @@ impl Ctx<'_> {
         // The CPU clock ticks every 10 ms: a shorter run (a fast probe) reads 0 and would
         // estimate every run free; time it by the wall clock instead.
         let c = if c < 0.01 { w } else { c };
-        if e.method == "edmd" {
+        if e.method == EngineId::Edmd {
             let t = e.warmup + e.sampling;
             self.rates.edmd.push((e.n, c / t, w / t));
         } else if let Some(dir) = &e.dir {
@@ -310,7 +322,7 @@ impl Ctx<'_> {
                 if let Some(s) = steps.filter(|&s| s > 0) {
                     e.dem_steps = Some(s);
                     self.rates.dem.push((
-                        e.method.clone(),
+                        e.method,
                         e.n,
                         e.kn.unwrap_or(0.0),
                         c / s as f64,
@@ -405,10 +417,11 @@ fn run_prefixes(ctx: &mut Ctx, entries: &mut [Entry], scenes: &[Scene]) -> Resul
             extra,
         };
         RunDir::new(&dir).write(s, &o.finish(), &info)?;
-        write_json(
-            &dir.join(TIMES),
-            &json!({"wall_seconds": marks[k].0, "cpu_seconds": marks[k].1}),
-        )?;
+        let times = Times {
+            cpu_seconds: marks[k].1,
+            wall_seconds: marks[k].0,
+        };
+        write_json(&dir.join(TIMES), &times)?;
         e.status = Status::Run;
         e.wall_seconds = Some(marks[k].0);
         e.cpu_seconds = Some(marks[k].1);

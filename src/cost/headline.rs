@@ -22,14 +22,17 @@
 //! median of n by 1.25× that / sqrt(n). The ratio's error combines, in quadrature, its
 //! changes under ±1σ of k, of C_EDMD and of the slope.
 
-use super::{fit, ratio_name, CostStudy, Entry, FrontierRow, Headline, Recommendation, Study};
+use super::{
+    fit, ratio_name, CostStudy, Entry, Fitted, FrontierRow, Headline, Recommendation, Study,
+};
+use crate::base::EngineId;
 use crate::observe::stats::Estimate;
 use serde::{Deserialize, Serialize};
 
 /// One method's statistical constant C = σ(ratio) sqrt(t), with its error.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ErrorConstant {
-    pub method: String,
+    pub method: EngineId,
     pub c: f64,
     pub err: f64,
     pub how: String,
@@ -56,7 +59,7 @@ struct Edmd {
 
 /// One DEM engine's measured inputs.
 struct Dem {
-    engine: String,
+    engine: EngineId,
     kn0: f64,
     spc0: f64,
     /// dt at (kn0, spc0).
@@ -125,7 +128,7 @@ fn edmd(c: &CostStudy, rname: &str) -> Option<Edmd> {
     })
 }
 
-fn dem(c: &CostStudy, ed: &Edmd, engine: &str, rname: &str) -> Option<Dem> {
+fn dem(c: &CostStudy, ed: &Edmd, engine: EngineId, rname: &str) -> Option<Dem> {
     let mine = |e: &&Entry| e.method == engine && e.status.done();
     let probe = c
         .entries
@@ -179,7 +182,7 @@ fn dem(c: &CostStudy, ed: &Edmd, engine: &str, rname: &str) -> Option<Dem> {
     let ex = c
         .extrapolations
         .iter()
-        .find(|x| x.method == engine && x.quantity == rname)
+        .find(|x| x.method == Fitted::Engine(engine) && x.quantity == rname)
         .and_then(|x| x.line);
     let (slope, slope_err, how_bias) = match (ex, base.and_then(|b| b.dist(rname))) {
         (Some(l), _) => (
@@ -200,7 +203,7 @@ fn dem(c: &CostStudy, ed: &Edmd, engine: &str, rname: &str) -> Option<Dem> {
         .filter_map(|e| Some((e.steps_per_contact?, e.quantity(rname)?.value)))
         .collect();
     Some(Dem {
-        engine: engine.into(),
+        engine,
         kn0,
         spc0,
         dt0,
@@ -270,11 +273,11 @@ impl Edmd {
     }
 }
 
-fn engines(c: &CostStudy) -> Vec<String> {
-    let mut v: Vec<String> = Vec::new();
+fn engines(c: &CostStudy) -> Vec<EngineId> {
+    let mut v: Vec<EngineId> = Vec::new();
     for e in &c.entries {
-        if e.method != "edmd" && !v.contains(&e.method) {
-            v.push(e.method.clone());
+        if e.method.is_dem() && !v.contains(&e.method) {
+            v.push(e.method);
         }
     }
     v
@@ -312,7 +315,7 @@ fn headline_of(c: &CostStudy, ed: &Edmd, d: &Dem, eps: f64, rname: &str) -> Opti
     let c_dem = d.k * ed.c;
     let c_dem_err = c_dem * (d.k_err / d.k).hypot(ed.c_err / ed.c);
     Some(Headline {
-        engine: d.engine.clone(),
+        engine: d.engine,
         kn: dc.kn,
         steps_per_contact: dc.steps_per_contact,
         accuracy: eps,
@@ -351,7 +354,7 @@ pub fn command(c: &CostStudy) -> String {
     if let Some(e) = c
         .entries
         .iter()
-        .find(|e| e.method != "edmd" && e.study == Study::Kn)
+        .find(|e| e.method.is_dem() && e.study == Study::Kn)
     {
         s.push_str(&format!(
             " --dem-warmup {} --dem-sampling {}",
@@ -366,7 +369,7 @@ fn recommendation(ed: &Edmd, d: &Dem, eps: f64) -> Option<Recommendation> {
     let dc = d.cost(eps, d.k * ed.c, d.slope)?;
     let kn = kn_arg(dc.kn);
     Some(Recommendation {
-        engine: d.engine.clone(),
+        engine: d.engine,
         accuracy: eps,
         kn: dc.kn,
         steps_per_contact: dc.steps_per_contact,
@@ -396,17 +399,17 @@ pub fn refresh(c: &mut CostStudy) {
     };
     let dems: Vec<Dem> = engines(c)
         .iter()
-        .filter_map(|e| dem(c, &ed, e, &rname))
+        .filter_map(|&e| dem(c, &ed, e, &rname))
         .collect();
     let mut constants = vec![ErrorConstant {
-        method: "edmd".into(),
+        method: EngineId::Edmd,
         c: ed.c,
         err: ed.c_err,
         how: "1/sqrt(t) law of the prefixes at t ≥ the correlation time × blocks".into(),
     }];
     for d in &dems {
         constants.push(ErrorConstant {
-            method: d.engine.clone(),
+            method: d.engine,
             c: d.k * ed.c,
             err: d.k * ed.c * (d.k_err / d.k).hypot(ed.c_err / ed.c),
             how: format!(
@@ -452,7 +455,7 @@ pub fn refresh(c: &mut CostStudy) {
         .iter()
         .filter_map(|d| headline_of(c, &ed, d, ed.reference.stderr, &rname))
         .collect();
-    c.error_constants = constants.iter().map(|k| (k.method.clone(), k.c)).collect();
+    c.error_constants = constants.iter().map(|k| (k.method, k.c)).collect();
     c.constants = constants;
     c.headline_definition = DEFINITION.into();
 }
@@ -492,13 +495,17 @@ mod tests {
         );
         let mut c: CostStudy = serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
         refresh(&mut c);
-        let h = c.headline.iter().find(|h| h.engine == "lammps").unwrap();
+        let h = c
+            .headline
+            .iter()
+            .find(|h| h.engine == EngineId::Lammps)
+            .unwrap();
         let e = |l: &str| c.entries.iter().find(|e| e.label == l).unwrap();
         // By hand: B from the fit, kn for B sqrt(kn0/kn) = ε/√2, σ = ε/√2.
         let line = c
             .extrapolations
             .iter()
-            .find(|x| x.method == "lammps" && x.quantity == "Z_B/Z_A")
+            .find(|x| x.method == Fitted::Engine(EngineId::Lammps) && x.quantity == "Z_B/Z_A")
             .unwrap()
             .line
             .unwrap();
@@ -528,7 +535,11 @@ mod tests {
         assert!((h.ratio / (dem_cpu / edmd_cpu) - 1.0).abs() < 1e-9);
         // One function: the frontier at the same ε says the same.
         let row = c.frontier.iter().find(|r| r.accuracy == eps).unwrap();
-        let f = row.dem.iter().find(|d| d.engine == "lammps").unwrap();
+        let f = row
+            .dem
+            .iter()
+            .find(|d| d.engine == EngineId::Lammps)
+            .unwrap();
         assert_eq!(f.cpu_seconds, Some(h.dem_cpu));
         assert_eq!(row.edmd_cpu, h.edmd_cpu);
         // Its error: positive and smaller than the ratio (each input known to ≲ 50 %).

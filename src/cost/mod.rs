@@ -27,6 +27,7 @@ pub mod report;
 pub use crate::base::machine;
 
 use crate::base::io::OutputError;
+use crate::base::EngineId;
 use crate::compare::RunData;
 use crate::engines::Engine;
 use crate::observe::stats::Estimate;
@@ -136,8 +137,7 @@ pub struct Quantity {
 pub struct Entry {
     pub label: String,
     pub study: Study,
-    /// "edmd", "lammps" or "liggghts".
-    pub method: String,
+    pub method: EngineId,
     pub status: Status,
     pub note: String,
     pub sets: Vec<String>,
@@ -172,11 +172,17 @@ pub struct Entry {
 }
 
 impl Entry {
-    fn new(label: String, study: Study, method: &str, scene: &Scene, sets: Vec<String>) -> Entry {
+    fn new(
+        label: String,
+        study: Study,
+        method: EngineId,
+        scene: &Scene,
+        sets: Vec<String>,
+    ) -> Entry {
         Entry {
             label,
             study,
-            method: method.into(),
+            method,
             status: Status::Planned,
             note: String::new(),
             sets,
@@ -187,7 +193,7 @@ impl Entry {
             t_c_dem: None,
             tc_over_period: None,
             dem_steps: None,
-            tc: Some(scene.tc).filter(|_| method == "edmd"),
+            tc: Some(scene.tc).filter(|_| method == EngineId::Edmd),
             warmup: scene.run.warmup,
             sampling: scene.run.sampling,
             estimated_cpu: None,
@@ -217,6 +223,43 @@ impl Entry {
     }
 }
 
+/// What an extrapolation fits: one DEM engine's runs, or all DEM engines' together
+/// (written "dem (all engines)").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Fitted {
+    Engine(EngineId),
+    AllDem(AllDem),
+}
+
+/// The name of the all-DEM fit in files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum AllDem {
+    #[serde(rename = "dem (all engines)")]
+    AllDem,
+}
+
+impl Fitted {
+    pub const ALL_DEM: Fitted = Fitted::AllDem(AllDem::AllDem);
+
+    /// Whether `e`'s runs are among the fitted ones.
+    pub fn includes(self, e: EngineId) -> bool {
+        match self {
+            Fitted::Engine(x) => x == e,
+            Fitted::AllDem(_) => e.is_dem(),
+        }
+    }
+}
+
+impl std::fmt::Display for Fitted {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Fitted::Engine(e) => e.fmt(f),
+            Fitted::AllDem(_) => f.write_str("dem (all engines)"),
+        }
+    }
+}
+
 /// Fits and conclusions of the study.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SamplingLaw {
@@ -229,7 +272,7 @@ pub struct SamplingLaw {
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Extrapolation {
-    pub method: String,
+    pub method: Fitted,
     pub quantity: String,
     /// Fit of the value against x = sqrt(kn_base / kn) (∝ t_c).
     pub line: Option<fit::Line>,
@@ -241,7 +284,7 @@ pub struct Extrapolation {
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Recommendation {
-    pub engine: String,
+    pub engine: EngineId,
     pub accuracy: f64,
     pub kn: f64,
     pub steps_per_contact: f64,
@@ -264,7 +307,7 @@ pub struct FrontierRow {
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Headline {
-    pub engine: String,
+    pub engine: EngineId,
     pub kn: f64,
     pub steps_per_contact: f64,
     pub accuracy: f64,
@@ -320,7 +363,7 @@ pub struct CostStudy {
     pub entries: Vec<Entry>,
     pub laws: Vec<SamplingLaw>,
     /// Per method: C = σ(Z_B/Z_A) sqrt(t) (the values of `constants`).
-    pub error_constants: Vec<(String, f64)>,
+    pub error_constants: Vec<(EngineId, f64)>,
     /// Per method: C with its error and how it was measured.
     #[serde(default)]
     pub constants: Vec<headline::ErrorConstant>,
@@ -338,7 +381,7 @@ pub struct CostStudy {
     pub frontier: Vec<FrontierRow>,
     pub recommendation: Vec<Recommendation>,
     pub headline: Vec<Headline>,
-    pub engine_versions: Vec<(String, String)>,
+    pub engine_versions: Vec<(EngineId, String)>,
     pub notes: Vec<String>,
 }
 

@@ -3,6 +3,7 @@
 //! or skips the planned runs; the analysis reads what they left.
 
 use super::{CostError, Entry, Options, Study};
+use crate::base::EngineId;
 use crate::engines::{DeckParams, Engine};
 use crate::run::Which;
 use crate::scene::Scene;
@@ -100,7 +101,7 @@ pub fn dem_entry(
     scene: &Scene,
     sets: Vec<String>,
 ) -> Entry {
-    let mut e = Entry::new(label, study, engine.name(), scene, sets);
+    let mut e = Entry::new(label, study, engine.id(), scene, sets);
     e.kn = Some(scene.dem.kn);
     e.steps_per_contact = Some(scene.dem.steps_per_contact);
     let init = crate::scene::init::initial_state(scene);
@@ -145,7 +146,7 @@ pub fn plan(file: &Path, sets: &[String], opts: &Options) -> Result<Plan, CostEr
     let probe_t = (reference.run.sampling / 100.0).clamp(20.0 * reference.run.interval, 200.0);
     let (ps, pset) = sc.with(&sc.ref_sets, &[format!("run.sampling={probe_t}")])?;
     let mut probes = vec![Planned {
-        entry: Entry::new("edmd-probe".into(), Study::Probe, "edmd", &ps, pset),
+        entry: Entry::new("edmd-probe".into(), Study::Probe, EngineId::Edmd, &ps, pset),
         scene: ps,
         which: Which::Edmd,
     }];
@@ -165,7 +166,13 @@ pub fn plan(file: &Path, sets: &[String], opts: &Options) -> Result<Plan, CostEr
     let mut prefixes = Vec::new();
     for &t in &samplings {
         let (s, st) = sc.with(&sc.ref_sets, &[format!("run.sampling={t}")])?;
-        let e = Entry::new(format!("edmd-t{t}"), Study::Sampling, "edmd", &s, st);
+        let e = Entry::new(
+            format!("edmd-t{t}"),
+            Study::Sampling,
+            EngineId::Edmd,
+            &s,
+            st,
+        );
         prefixes.push(Planned {
             entry: e,
             scene: s,
@@ -179,7 +186,7 @@ pub fn plan(file: &Path, sets: &[String], opts: &Options) -> Result<Plan, CostEr
     let mut notes = Vec::new();
     let t_c_dem = probes
         .iter()
-        .find(|p| p.entry.method != "edmd")
+        .find(|p| p.entry.method.is_dem())
         .and_then(|p| p.entry.t_c_dem)
         .or_else(|| {
             DeckParams::new(&sc.dem, &crate::scene::init::initial_state(&sc.dem), true)
@@ -289,7 +296,7 @@ fn tc_runs(
                     format!("edmd-tc{tc:e}")
                 };
                 todo.push(Planned {
-                    entry: Entry::new(l, Study::Tc, "edmd", &s, st),
+                    entry: Entry::new(l, Study::Tc, EngineId::Edmd, &s, st),
                     scene: s,
                     which: Which::Edmd,
                 });
@@ -314,7 +321,7 @@ fn size_runs(sc: &Scenes, opts: &Options, psets: &[String]) -> Result<Vec<Planne
         let e = Entry::new(
             format!("edmd-n{}", s.n_total()),
             Study::Size,
-            "edmd",
+            EngineId::Edmd,
             &s,
             st,
         );

@@ -4,11 +4,15 @@
 use super::fmt::{g, secs};
 use super::{CostStudy, Entry, Status, Study};
 use crate::base::io::{atomic_write, write_json, OutputError};
+use crate::base::EngineId;
 use crate::plot::{Axis, Label, Panel, Plot, Series, Style, COLORS};
 use crate::report::html;
 use serde::Serialize;
 use std::fmt::Write;
 use std::path::Path;
+
+/// The DEM engines, in the plots' colour order.
+const DEM: [EngineId; 2] = [EngineId::Lammps, EngineId::Liggghts];
 
 fn f(x: Option<f64>, d: usize) -> String {
     match x {
@@ -150,7 +154,7 @@ fn sections(c: &CostStudy) -> Vec<Section> {
     ]);
     for h in &c.headline {
         t.rows.push(vec![
-            h.engine.clone(),
+            h.engine.to_string(),
             format!("{:.2e}, t_c/{}", h.kn, h.steps_per_contact),
             g(h.accuracy),
             g(h.bias_bound),
@@ -181,12 +185,12 @@ fn sections(c: &CostStudy) -> Vec<Section> {
 
     // Frontier table.
     let mut head = vec!["ε on ratio".to_string(), "EDMD".to_string()];
-    let engines: Vec<String> = c
+    let engines: Vec<EngineId> = c
         .frontier
         .first()
-        .map(|r| r.dem.iter().map(|d| d.engine.clone()).collect())
+        .map(|r| r.dem.iter().map(|d| d.engine).collect())
         .unwrap_or_default();
-    head.extend(engines.iter().cloned());
+    head.extend(engines.iter().map(|e| e.to_string()));
     let mut t = Table {
         head,
         rows: Vec::new(),
@@ -242,7 +246,7 @@ fn recommendation_sections(c: &CostStudy, rname: &str, out: &mut Vec<Section>) {
     ]);
     for r in &c.recommendation {
         t.rows.push(vec![
-            r.engine.clone(),
+            r.engine.to_string(),
             g(r.accuracy),
             format!("{:.2e}", r.kn),
             format!("t_c/{}", r.steps_per_contact),
@@ -336,7 +340,7 @@ fn run_sections(c: &CostStudy, rname: &str, out: &mut Vec<Section>) {
     for x in &c.extrapolations {
         let Some(l) = x.line else { continue };
         t.rows.push(vec![
-            x.method.clone(),
+            x.method.to_string(),
             x.quantity.clone(),
             x.kn.iter()
                 .map(|k| format!("{k:e}"))
@@ -386,7 +390,7 @@ fn run_sections(c: &CostStudy, rname: &str, out: &mut Vec<Section>) {
         t.rows.push(vec![
             display_label(&e.label),
             format!("{:?}", e.study).to_lowercase(),
-            e.method.clone(),
+            e.method.to_string(),
             config(e),
             e.n.to_string(),
             sampling,
@@ -483,12 +487,12 @@ fn plots(c: &CostStudy) -> Vec<String> {
             (e.cpu_seconds.unwrap_or(f64::NAN), y, y * rel_err)
         })),
     ];
-    for (k, m) in ["lammps", "liggghts"].iter().enumerate() {
+    for (k, m) in DEM.into_iter().enumerate() {
         let runs: Vec<&Entry> = c
             .entries
             .iter()
             .filter(|e| {
-                e.method == *m && matches!(e.study, Study::Kn | Study::Dt) && e.status.done()
+                e.method == m && matches!(e.study, Study::Kn | Study::Dt) && e.status.done()
             })
             .collect();
         if runs.is_empty() {
@@ -510,7 +514,7 @@ fn plots(c: &CostStudy) -> Vec<String> {
             Series::new("EDMD C/sqrt(t)", COLORS[0], Style::Dashed)
                 .xy(c.frontier.iter().map(|r| r.edmd_cpu).collect(), eps.clone()),
         );
-        let engines: Vec<String> = c.frontier[0].dem.iter().map(|d| d.engine.clone()).collect();
+        let engines: Vec<EngineId> = c.frontier[0].dem.iter().map(|d| d.engine).collect();
         for (k, name) in engines.iter().enumerate() {
             series.push(
                 Series::new(
@@ -571,11 +575,11 @@ fn more_plots(c: &CostStudy, rname: &str, v: &mut Vec<String>) {
             .find(|e| e.study == Study::Probe && e.kn.is_some())
             .and_then(|e| e.kn)
             .unwrap_or(1.0);
-        for (k, m) in ["lammps", "liggghts"].iter().enumerate() {
+        for (k, m) in DEM.into_iter().enumerate() {
             let mut runs: Vec<&Entry> = c
                 .entries
                 .iter()
-                .filter(|e| e.method == *m && e.study == Study::Kn && e.status.done())
+                .filter(|e| e.method == m && e.study == Study::Kn && e.status.done())
                 .collect();
             runs.sort_by(|a, b| b.kn.unwrap_or(0.0).total_cmp(&a.kn.unwrap_or(0.0)));
             let pts: Vec<(f64, f64, f64)> = runs
@@ -616,12 +620,12 @@ fn more_plots(c: &CostStudy, rname: &str, v: &mut Vec<String>) {
     }
     // Cost per time unit against N.
     let mut series = Vec::new();
-    for (k, m) in ["edmd", "lammps", "liggghts"].iter().enumerate() {
+    for (k, m) in EngineId::ALL.into_iter().enumerate() {
         let mut pts: Vec<(f64, f64)> = c
             .entries
             .iter()
             .filter(|e| {
-                e.method == *m && matches!(e.study, Study::Size | Study::Probe) && e.status.done()
+                e.method == m && matches!(e.study, Study::Size | Study::Probe) && e.status.done()
             })
             .filter_map(|e| Some((e.n as f64, e.cpu_per_time_unit()?)))
             .collect();
