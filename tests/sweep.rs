@@ -621,10 +621,8 @@ fn gather_works_from_another_directory() {
         "{}",
         String::from_utf8_lossy(&st.stderr)
     );
-    let m: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.path().join("out/sweep.json")).unwrap())
-            .unwrap();
-    let file = m["sweep_file"].as_str().unwrap();
+    let m = nutcracker::sweep::manifest::Manifest::load(&d.path().join("out")).unwrap();
+    let file = &m.sweep_file;
     assert!(Path::new(file).is_absolute(), "{file}");
     let elsewhere = tempfile::tempdir().unwrap();
     let o = Command::new(bin())

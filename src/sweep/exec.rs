@@ -3,19 +3,18 @@
 //! scene hash matches are skipped, so an interrupted sweep resumes where it stopped.
 //! Also the Slurm array script, `gather`, and `points.csv`.
 
+use super::manifest::{Manifest, PointRecord};
 use super::spec::{Point, Sweep, SweepError};
 use super::{verdict, Verdict};
-use crate::base::io::{atomic_write, write_json};
+use crate::base::io::atomic_write;
 use crate::observe::record::{finite, RunDir, RunSummary, SUMMARY};
 use crate::observe::stats::Estimate;
 use crate::run;
 use rayon::prelude::*;
-use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
-pub const MANIFEST: &str = "sweep.json";
 pub const POINTS_CSV: &str = "points.csv";
 pub const SLURM: &str = "sweep.slurm";
 
@@ -104,29 +103,6 @@ pub fn finished(sweep: &Sweep, out: &Path, p: &Point) -> Option<RunSummary> {
         .then_some(s)
 }
 
-fn manifest(sweep: &Sweep) -> Value {
-    json!({
-        "nutcracker_version": crate::VERSION,
-        "name": sweep.name,
-        "description": sweep.description,
-        "sweep_file": sweep.file.display().to_string(),
-        "scene_file": sweep.scene_file.display().to_string(),
-        "extra_sets": sweep.extra_sets,
-        "engine": sweep.engine.name(),
-        "mpi_ranks": sweep.mpi_ranks,
-        "dem_timeout": sweep.dem_timeout,
-        "keys": sweep.keys,
-        "species": sweep.species,
-        "points": sweep.points.iter().map(|p| json!({
-            "id": p.id,
-            "keys": p.keys.iter().map(|(k, v)| json!([k, v.to_string()])).collect::<Vec<_>>(),
-            "seed": p.seed,
-            "sets": p.sets,
-            "hash": p.scene.hash,
-        })).collect::<Vec<_>>(),
-    })
-}
-
 fn io_err(path: &Path, e: impl std::fmt::Display) -> SweepError {
     SweepError::Output {
         path: path.display().to_string(),
@@ -148,14 +124,7 @@ fn run_point(sweep: &Sweep, out: &Path, p: &Point, opts: &SweepOptions) -> Resul
     RunDir::new(&dir)
         .forget()
         .map_err(|e| io_err(&dir.join(SUMMARY), e))?;
-    write_json(
-        &dir.join("point.json"),
-        &json!({
-            "id": p.id,
-            "keys": p.keys.iter().map(|(k, v)| json!([k, v.to_string()])).collect::<Vec<_>>(),
-            "seed": p.seed, "sets": p.sets, "hash": p.scene.hash,
-        }),
-    )?;
+    PointRecord::of(p).write(&dir)?;
     let opts = run::Options {
         mpi_ranks: sweep.mpi_ranks,
         timeout: point_timeout(sweep, opts),
@@ -191,7 +160,7 @@ pub fn run_sweep(
 ) -> Result<SweepOutcome, SweepError> {
     let start = std::time::Instant::now();
     std::fs::create_dir_all(out).map_err(|e| io_err(out, e))?;
-    write_json(&out.join(MANIFEST), &manifest(sweep))?;
+    Manifest::of(sweep).write(out)?;
     let chosen: Vec<&Point> = match opts.point {
         Some(i) => vec![sweep.points.get(i).ok_or_else(|| {
             SweepError::Failed(format!(
@@ -548,7 +517,7 @@ pub fn write_slurm(sweep: &Sweep, out: &Path, o: &SlurmOptions) -> Result<PathBu
     std::fs::create_dir_all(out).map_err(|e| io_err(out, e))?;
     let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
     let script = slurm_script(sweep, &abs(&sweep.file), &abs(out), o);
-    write_json(&out.join(MANIFEST), &manifest(sweep))?;
+    Manifest::of(sweep).write(out)?;
     let path = out.join(SLURM);
     atomic_write(&path, script.as_bytes())?;
     Ok(path)
@@ -557,30 +526,8 @@ pub fn write_slurm(sweep: &Sweep, out: &Path, o: &SlurmOptions) -> Result<PathBu
 /// Merge what the array tasks wrote: re-read the sweep named in `DIR/sweep.json`,
 /// write `points.csv`, return (the sweep, missing point ids).
 pub fn gather(out: &Path) -> Result<(Sweep, Vec<String>), SweepError> {
-    let mpath = out.join(MANIFEST);
-    let text = std::fs::read_to_string(&mpath).map_err(|e| SweepError::Io {
-        file: mpath.display().to_string(),
-        msg: format!("{e} (run `nutcracker sweep … --slurm` or a sweep first)"),
-    })?;
-    let m: Value = serde_json::from_str(&text).map_err(|e| SweepError::Parse {
-        file: mpath.display().to_string(),
-        msg: e.to_string(),
-    })?;
-    let key = |k: &str| SweepError::Key {
-        file: mpath.display().to_string(),
-        key: k.into(),
-        msg: "missing or not a string".into(),
-    };
-    let file = m["sweep_file"].as_str().ok_or_else(|| key("sweep_file"))?;
-    let extra: Vec<String> = m["extra_sets"]
-        .as_array()
-        .map(|a| {
-            a.iter()
-                .filter_map(|s| s.as_str().map(String::from))
-                .collect()
-        })
-        .unwrap_or_default();
-    let sweep = Sweep::load(Path::new(file), &extra)?;
+    let m = Manifest::load(out)?;
+    let sweep = Sweep::load(Path::new(&m.sweep_file), &m.extra_sets)?;
     let missing = write_points_csv(&sweep, out)?;
     Ok((sweep, missing))
 }

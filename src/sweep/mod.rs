@@ -5,6 +5,7 @@
 
 pub mod derive;
 pub mod exec;
+pub mod manifest;
 pub mod spec;
 
 pub use exec::{gather, run_sweep, write_slurm, SlurmOptions, SweepOptions, SweepOutcome};
