@@ -9,11 +9,12 @@
 //! left out: tests may reach up. `mod x;` declarations are structure, not imports; a
 //! path through a `pub use` counts as a use of the file that defines the item.
 //!
-//! Cycles are counted between files, except between a folder's `mod.rs` and a file
-//! directly in that folder: the face re-exports and assembles its children, which share
-//! the types it holds (`engine/mod.rs` builds a `sim::Sim`, which returns an
-//! `EngineError`). Siblings (`engine/queue.rs` ↔ `engine/sim.rs`) and files of different
-//! folders count.
+//! Cycles are counted between all files, a folder's `mod.rs` and its children included.
+//! A `mod.rs` may re-export a child's item (`pub use sim::Simulation`) without that being
+//! an import of the child: the re-export is an edge only if the face itself uses the name,
+//! and a path through it counts as a use of the child that defines the item, not of the
+//! face. So a child may use its face's own items (`super::EngineError`) as long as the
+//! face does not use the child's; what both need lives in a file below them.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -588,7 +589,8 @@ fn refs(m: &FileMod) -> Vec<Ref> {
 
 /// Import edges between file modules (`from → {to}`), self edges left out. A path through
 /// a `pub use` is followed to the file that defines the item; a `pub use` line itself is
-/// an edge only if the file also uses the name it binds.
+/// an edge only if the file also uses the name it binds (not counting fields and
+/// bindings of that name).
 fn edges(mods: &[FileMod]) -> BTreeMap<ModPath, BTreeSet<ModPath>> {
     let files: BTreeSet<ModPath> = mods.iter().map(|m| m.path.clone()).collect();
     let absolute = |m: &FileMod, r: &Ref| -> Option<ModPath> {
@@ -674,10 +676,15 @@ fn edges(mods: &[FileMod]) -> BTreeMap<ModPath, BTreeSet<ModPath>> {
     for (k, r, abs) in &all {
         let m = &mods[*k];
         if let Some(name) = r.reexport.as_ref().filter(|n| *n != "*") {
-            let used = m
-                .toks
-                .iter()
-                .filter(|x| ident(Some(x)) == Some(name))
+            // Besides the `pub use` itself; a name before `:` (a field or binding being
+            // declared) or after `.` (a field or method) is not the item.
+            let t = &m.toks;
+            let used = (0..t.len())
+                .filter(|&k| {
+                    ident(t.get(k)) == Some(name)
+                        && !is_p(t.get(k + 1), ':')
+                        && !(k > 0 && is_p(t.get(k - 1), '.'))
+                })
                 .count()
                 > 1;
             if !used {
@@ -768,14 +775,7 @@ fn problems(files: &BTreeMap<PathBuf, String>, layers: &[Layer]) -> Vec<String> 
         }
     }
     let g = edges(&mods);
-    // A folder's face (mod.rs) and the files directly in it may use each other: the face
-    // re-exports and assembles its children, which share the types it holds.
-    let child = |a: &ModPath, b: &ModPath| b.len() == a.len() + 1 && b.starts_with(a);
-    let mut fg = g.clone();
-    for (a, tos) in fg.iter_mut() {
-        tos.retain(|b| !child(a, b) && !child(b, a));
-    }
-    for c in cycles(&fg) {
+    for c in cycles(&g) {
         let names: Vec<String> = c.iter().map(|m| show(m)).collect();
         let arrows: Vec<String> = c
             .iter()
@@ -942,10 +942,42 @@ fn checker_finds_a_cycle_through_super_and_a_child_path() {
         ("b.rs", "use crate::a::{self, x::H}; pub fn go() {}"),
     ]);
     let bad = problems(&files, TWO);
-    // a ↔ a::y (a face and its child) is allowed; the siblings' cycle is not.
+    // The face and its child, then the siblings, in one strongly connected component.
     assert_eq!(
         bad,
-        vec!["import cycle between files: a::x ↔ a::y (a::x → a::y, a::y → a::x)".to_string()]
+        vec!["import cycle between files: a ↔ a::x ↔ a::y (a → a::y, a::x → a::y, a::y → a, a::y → a::x)".to_string()]
+    );
+}
+
+#[test]
+fn checker_takes_a_faces_reexport_for_no_import_of_the_child() {
+    // a/mod.rs re-exports y's items and holds E, which y uses; b and x reach Y through
+    // the face. No cycle: the face never uses Y or f itself (E's field `f` is not f).
+    let files = crate_of(&[
+        ("lib.rs", "pub mod a; pub mod b;"),
+        ("main.rs", ""),
+        (
+            "a/mod.rs",
+            "pub mod x; pub mod y; pub use y::{f, Y}; pub struct E { f: u8 } fn g(e: E) -> u8 { e.f }",
+        ),
+        ("a/x.rs", "use super::Y; fn f(_: Y) {}"),
+        ("a/y.rs", "pub struct Y(super::E); pub fn f() {}"),
+        ("b.rs", "fn g(_: crate::a::Y) {}"),
+    ]);
+    let one: &[Layer] = &[Layer {
+        name: "all",
+        units: &["lib", "a", "b", "main"],
+    }];
+    assert_eq!(problems(&files, one), Vec::<String>::new());
+    // Once the face uses what it re-exports, face and child import each other.
+    let mut files = files;
+    files.insert(
+        "a/mod.rs".into(),
+        "pub mod x; pub mod y; pub use y::{f, Y}; pub struct E { f: u8 } fn h() { f() }".into(),
+    );
+    assert_eq!(
+        problems(&files, one),
+        vec!["import cycle between files: a ↔ a::y (a → a::y, a::y → a)".to_string()]
     );
 }
 

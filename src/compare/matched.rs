@@ -17,12 +17,14 @@
 //! flags with 80 % probability (non-central χ² by Patnaik's two-moment approximation,
 //! Biometrika 36, 202 (1949)).
 
-use super::{key, PairComparison, ProfileDiff, RunData, ScalarDiff, MIN_DENSITY_FRACTION};
+use super::diff::{
+    key, CombinedTest, PairComparison, ProfileDiff, ScalarDiff, MIN_DENSITY_FRACTION,
+};
+use super::RunData;
 use crate::observe::stats::dist::{
     chi2_quantile, chi2_sf, f_sf, normal_cdf, normal_quantile, t_quantile, t_to_z,
 };
 use crate::observe::stats::{z_score, Estimate};
-use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
 /// Power at which minimal detectable differences are quoted.
@@ -288,21 +290,6 @@ pub fn compare_matched(
         profiles,
         combined,
     }
-}
-
-/// Hotelling's T² of every species' Z and T at once.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct CombinedTest {
-    pub quantities: Vec<String>,
-    /// T² = dᵀ S⁻¹ d / (1/K_a + 1/K_b), S the replicas' covariance of one run.
-    pub t2: f64,
-    /// F = (K − p)/(p (K − 1)) T², F(p, K − p) under the null.
-    pub f: f64,
-    pub dof: (f64, f64),
-    pub p_value: f64,
-    /// The normal deviate with the same (two-sided) tail probability.
-    pub z: f64,
-    pub beyond: bool,
 }
 
 /// The species' Z_i and T_i of `a` against `b` in one test, Hotelling's T² (Hotelling,

@@ -22,21 +22,12 @@
 //! median of n by 1.25× that / sqrt(n). The ratio's error combines, in quadrature, its
 //! changes under ±1σ of k, of C_EDMD and of the slope.
 
+pub use super::ErrorConstant;
 use super::{
     fit, ratio_name, CostStudy, Entry, Fitted, FrontierRow, Headline, Recommendation, Study,
 };
 use crate::base::EngineId;
 use crate::observe::stats::Estimate;
-use serde::{Deserialize, Serialize};
-
-/// One method's statistical constant C = σ(ratio) sqrt(t), with its error.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct ErrorConstant {
-    pub method: EngineId,
-    pub c: f64,
-    pub err: f64,
-    pub how: String,
-}
 
 /// Relative error of a block standard error from `b` blocks.
 fn block_rel_err(b: f64) -> f64 {

@@ -19,8 +19,11 @@ mod execute;
 pub mod fit;
 mod fmt;
 pub mod headline;
+mod pipeline;
 pub mod plan;
 pub mod report;
+
+pub use pipeline::study;
 
 /// Machine, clock and git provenance, kept here for callers outside the library; it is
 /// the bottom layer's, shared with bench, calibrate and reproduce.
@@ -33,8 +36,7 @@ use crate::engines::Engine;
 use crate::observe::stats::Estimate;
 use crate::scene::{Scene, SceneError};
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::path::PathBuf;
 
 #[derive(Debug, thiserror::Error)]
 pub enum CostError {
@@ -174,14 +176,14 @@ pub struct Entry {
 impl Entry {
     fn new(
         label: String,
-        study: Study,
+        kind: Study,
         method: EngineId,
         scene: &Scene,
         sets: Vec<String>,
     ) -> Entry {
         Entry {
             label,
-            study,
+            study: kind,
             method,
             status: Status::Planned,
             note: String::new(),
@@ -258,6 +260,15 @@ impl std::fmt::Display for Fitted {
             Fitted::AllDem(_) => f.write_str("dem (all engines)"),
         }
     }
+}
+
+/// One method's statistical constant C = σ(ratio) sqrt(t), with its error.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ErrorConstant {
+    pub method: EngineId,
+    pub c: f64,
+    pub err: f64,
+    pub how: String,
 }
 
 /// Fits and conclusions of the study.
@@ -366,7 +377,7 @@ pub struct CostStudy {
     pub error_constants: Vec<(EngineId, f64)>,
     /// Per method: C with its error and how it was measured.
     #[serde(default)]
-    pub constants: Vec<headline::ErrorConstant>,
+    pub constants: Vec<ErrorConstant>,
     /// What the headline means ([`headline::DEFINITION`]); empty in studies written
     /// before it had one definition.
     #[serde(default)]
@@ -442,88 +453,4 @@ fn profile_rel_err(d: &RunData) -> Option<f64> {
             .map(|e| e.stderr / e.value)
             .collect(),
     )
-}
-
-/// Run the cost study of scene file `file` with `sets`, writing runs under `out/runs/`:
-/// plan, execute, analyse. Does not write the report (see [`report::write`]).
-pub fn study(
-    file: &Path,
-    sets: &[String],
-    out: &Path,
-    opts: &Options,
-) -> Result<CostStudy, CostError> {
-    let start = Instant::now();
-    let date = machine::now_utc();
-    // The commit the runs start from (read again at the end it would name whatever was
-    // checked out meanwhile, not the code that ran).
-    let git_commit = machine::git_commit(file.parent().unwrap_or(Path::new(".")));
-    let mach = machine::machine();
-    let mut plan = plan::plan(file, sets, opts)?;
-    let mut notes = std::mem::take(&mut plan.notes);
-    let (kn0, spc0) = (plan.kn0, plan.spc0);
-    let (mut ex, ctx) = execute::execute(plan, opts, out, start)?;
-    let sc = std::mem::take(&mut ex.scenes).expect("execution hands the scenes back");
-    let inputs = analyse::Inputs {
-        runs: &ctx.runs,
-        opts,
-        reference: &sc.reference,
-        kn0,
-        spc0,
-        longest: &ex.longest,
-    };
-    let a = analyse::analyse(&inputs, &mut ex.entries, &mut notes)?;
-    if sc.use_twin {
-        notes.push(format!(
-            "the EDMD reference and every DEM run use the twin scene ({}), which the EDMD shows equivalent to the scene (`nutcracker compare`)",
-            sc.base.compare.twin.join(", ")
-        ));
-    }
-    notes.push("EDMD sampling points are prefixes of one run: their errors are correlated, each is computed from its own samples only".into());
-    notes.push("cost = CPU seconds of the run (engine, dump parsing, observation); on an unloaded core it equals wall time — the machine is shared, so wall seconds are listed but not used".into());
-    let mut dem_hash = sc.dem.hash.clone();
-    if opts.engines.is_empty() {
-        dem_hash.clear();
-    }
-    let mut entries = ex.entries;
-    for e in entries.iter_mut() {
-        if e.status == Status::Planned && e.note.is_empty() {
-            e.note = match e.estimated_cpu {
-                Some(c) => format!("planned, not run, estimated {c:.0} s"),
-                None => "planned, not run (no rate measured)".into(),
-            };
-        }
-    }
-    let mut c = CostStudy {
-        nutcracker_version: crate::VERSION.into(),
-        git_commit,
-        date,
-        machine: mach,
-        load_average_end: machine::load_average(),
-        scene_file: file.display().to_string(),
-        scene_name: sc.base.name.clone(),
-        scene_hash: sc.base.hash.clone(),
-        command_sets: sets.to_vec(),
-        reference_sets: sc.ref_sets.clone(),
-        dem_sets: sc.dem_sets.clone(),
-        reference_hash: sc.reference.hash.clone(),
-        dem_hash,
-        budget: opts.budget,
-        wall_seconds: ctx.spent(),
-        species: a.species,
-        entries,
-        laws: a.laws,
-        error_constants: Vec::new(),
-        constants: Vec::new(),
-        headline_definition: String::new(),
-        reference_blocks: sc.reference.run.blocks,
-        accuracy: opts.accuracy,
-        extrapolations: a.extrapolations,
-        frontier: Vec::new(),
-        recommendation: Vec::new(),
-        headline: Vec::new(),
-        engine_versions: a.versions,
-        notes,
-    };
-    headline::refresh(&mut c);
-    Ok(c)
 }

@@ -18,8 +18,8 @@
 //! an event touches them; a pair event is stale when the partner's counter moved on.
 
 use super::mem::{big_vec, prefetch};
+use super::outcome::{EngineError, RestStats, RunStats};
 use super::queue::{Queue, QueueKind};
-use super::{EngineError, RestStats, RunStats};
 use crate::base::Frame;
 use crate::physics::roots::{self, Earliest, NEVER};
 use crate::physics::{pair_impulse, FloorMotion};

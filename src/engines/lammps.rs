@@ -7,8 +7,8 @@
 //! LAMMPS manual (pair_style granular, fix wall/gran, fix wall/gran/region, region move);
 //! each verified by running LAMMPS 29Sep2021 (the deck tests in `engine_tests.rs`).
 
-use super::deck::{data_file, fnum, run_section, sim_box, DeckParams};
-use super::{header, DATA, INPUT};
+use super::deck::{data_file, fnum, header, run_section, sim_box, DeckParams};
+use super::{DATA, INPUT};
 use crate::base::Frame;
 use crate::scene::{Scene, Top, Waveform};
 

@@ -10,8 +10,8 @@
 //! strips about 2σ long (one long strip fails the mesh-quality check) with its own
 //! material type, moved by `fix move/mesh ... linear/variable` with the floor velocity.
 
-use super::deck::{data_file, fnum, run_section, sim_box, DeckParams};
-use super::{header, DATA, FLOOR_STL, INPUT};
+use super::deck::{data_file, fnum, header, run_section, sim_box, DeckParams};
+use super::{DATA, FLOOR_STL, INPUT};
 use crate::base::Frame;
 use crate::scene::{Scene, Top, Waveform};
 

@@ -9,6 +9,7 @@
 //! byte-identical files.
 
 pub mod deck;
+mod deckgen;
 pub mod lammps;
 pub mod liggghts;
 pub mod runner;
@@ -21,17 +22,18 @@ pub use crate::base::group;
 mod engine_tests;
 
 pub use deck::{Contact, DeckParams};
+pub use deckgen::{generate, generate_with_state, write_deck, Deck, GenOptions};
 pub use runner::{
     find_binary, run, run_deck, run_with_state, Progress, RunMeta, RunOptions, RunResult,
 };
 
-use crate::base::{EngineId, Frame};
-use crate::scene::init::initial_state;
-use crate::scene::Scene;
+use crate::base::EngineId;
 use serde::Serialize;
 use std::fmt;
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
+// What the tests below and in the children reach through `super::*`.
+#[cfg(test)]
+use {crate::base::Frame, crate::scene::init::initial_state, crate::scene::Scene};
 
 /// Name of the input script in every deck.
 pub const INPUT: &str = "in.nutcracker";
@@ -201,148 +203,6 @@ pub enum EngineError {
         detail: String,
         log: LogTail,
     },
-}
-
-/// Options of deck generation.
-#[derive(Debug, Clone, Default)]
-pub struct GenOptions {
-    /// Write the deck even when it cannot resolve the floor or the contacts.
-    pub force: bool,
-}
-
-/// A generated deck: file names and contents, plus what the numbers derive from.
-#[derive(Debug, Clone)]
-pub struct Deck {
-    pub engine: Engine,
-    pub files: Vec<(String, String)>,
-    pub params: DeckParams,
-    /// Number of disks (atoms) the deck starts with.
-    pub n_atoms: usize,
-    /// Number of species: atom types 1..=n_species.
-    pub n_species: usize,
-    /// Box width (x is periodic on [0, width)); parsed x is wrapped into it.
-    pub width: f64,
-}
-
-impl Deck {
-    pub fn file(&self, name: &str) -> Option<&str> {
-        self.files
-            .iter()
-            .find(|(n, _)| n == name)
-            .map(|(_, c)| c.as_str())
-    }
-    /// The input script.
-    pub fn input(&self) -> &str {
-        self.file(INPUT).expect("every deck has an input script")
-    }
-    /// Write every file into `dir` (created if needed), each atomically.
-    pub fn write(&self, dir: &Path) -> Result<(), EngineError> {
-        write_deck(self, dir)
-    }
-}
-
-/// Generate the deck of a scene started from its [`initial_state`].
-pub fn generate(engine: Engine, scene: &Scene, opts: &GenOptions) -> Result<Deck, EngineError> {
-    generate_with_state(engine, scene, &initial_state(scene), opts)
-}
-
-/// Generate the deck of a scene started from `state` (positions in the scene frame,
-/// species indices into the scene's list).
-pub fn generate_with_state(
-    engine: Engine,
-    scene: &Scene,
-    state: &Frame,
-    opts: &GenOptions,
-) -> Result<Deck, EngineError> {
-    check_state(scene, state)?;
-    let params = DeckParams::new(scene, state, opts.force)?;
-    let files = match engine {
-        Engine::Lammps => lammps::files(scene, state, &params),
-        Engine::Liggghts => liggghts::files(scene, state, &params),
-    };
-    Ok(Deck {
-        engine,
-        files,
-        params,
-        n_atoms: state.len(),
-        n_species: scene.species.len(),
-        width: scene.width,
-    })
-}
-
-fn check_state(scene: &Scene, s: &Frame) -> Result<(), EngineError> {
-    let n = s.len();
-    if n == 0 {
-        return Err(EngineError::InvalidState("no disks".into()));
-    }
-    if [s.species.len(), s.z.len(), s.vx.len(), s.vz.len()]
-        .iter()
-        .any(|&l| l != n)
-    {
-        return Err(EngineError::InvalidState(
-            "species, x, z, vx, vz differ in length".into(),
-        ));
-    }
-    for k in 0..n {
-        if s.species[k] as usize >= scene.species.len() {
-            return Err(EngineError::InvalidState(format!(
-                "disk {k} has species {} but the scene has {}",
-                s.species[k],
-                scene.species.len()
-            )));
-        }
-        if ![s.x[k], s.z[k], s.vx[k], s.vz[k]]
-            .iter()
-            .all(|v| v.is_finite())
-        {
-            return Err(EngineError::InvalidState(format!("disk {k} is not finite")));
-        }
-        if s.x[k] < 0.0 || s.x[k] >= scene.width {
-            return Err(EngineError::InvalidState(format!(
-                "disk {k} at x = {} lies outside [0, {})",
-                s.x[k], scene.width
-            )));
-        }
-    }
-    Ok(())
-}
-
-/// Write a deck's files into `dir`, each through a temporary file renamed into place.
-pub fn write_deck(deck: &Deck, dir: &Path) -> Result<(), EngineError> {
-    let io = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| EngineError::Io { path, source }
-    };
-    std::fs::create_dir_all(dir).map_err(io(dir))?;
-    for (name, text) in &deck.files {
-        let dest = dir.join(name);
-        let mut tmp = crate::base::io::temp_file_in(dir).map_err(io(dir))?;
-        tmp.write_all(text.as_bytes()).map_err(io(&dest))?;
-        tmp.flush().map_err(io(&dest))?;
-        tmp.persist(&dest).map_err(|e| EngineError::Io {
-            path: dest.clone(),
-            source: e.error,
-        })?;
-    }
-    Ok(())
-}
-
-/// The header comment shared by both engines' scripts.
-pub(crate) fn header(engine: Engine, scene: &Scene, p: &DeckParams) -> String {
-    let mut h = String::new();
-    h.push_str(&format!(
-        "# {engine} deck generated by nutcracker {} from scene `{}` (hash {})\n",
-        crate::VERSION,
-        scene.name,
-        scene.hash
-    ));
-    h.push_str(
-        "# Frictionless linear spring-dashpot; damping from the restitution by the closed form.\n",
-    );
-    for l in p.header_lines() {
-        h.push_str(&format!("# {l}\n"));
-    }
-    h
 }
 
 #[cfg(test)]

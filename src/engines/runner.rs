@@ -4,11 +4,9 @@
 //! consistent run; every failure names the engine, the log and its last lines.
 
 use super::deck::DeckParams;
+use super::deckgen::{generate_with_state, write_deck, Deck, GenOptions};
 use super::group::Group;
-use super::{
-    generate_with_state, write_deck, Deck, Engine, EngineError, GenOptions, LogTail, DUMP, INPUT,
-    LOG,
-};
+use super::{Engine, EngineError, LogTail, DUMP, INPUT, LOG};
 use crate::base::Frame;
 use crate::scene::init::initial_state;
 use crate::scene::Scene;
