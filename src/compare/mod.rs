@@ -198,32 +198,25 @@ pub fn compare_runs_with(
             continue;
         };
         let (pa, pb) = (&a.profiles, &b.profiles);
-        profiles.push(compare_profile(
-            &format!("n_{n}(z)"),
-            &pa.z,
-            &pa.density[s],
-            &pa.density[s],
-            &pb.z,
-            &pb.density[t],
-            &pb.density[t],
-            nu,
-            z_min,
-            tol,
-            &matched::replica_bins(replicas, n, false),
-        ));
-        profiles.push(compare_profile(
-            &format!("T_{n}(z)"),
-            &pa.z,
-            &pa.temperature[s],
-            &pa.density[s],
-            &pb.z,
-            &pb.temperature[t],
-            &pb.density[t],
-            nu,
-            z_min,
-            tol,
-            &matched::replica_bins(replicas, n, true),
-        ));
+        // Density, then temperature; both tested on the bins the densities allow.
+        for (q, va, vb, temp) in [
+            ("n", &pa.density, &pb.density, false),
+            ("T", &pa.temperature, &pb.temperature, true),
+        ] {
+            profiles.push(compare_profile(
+                &format!("{q}_{n}(z)"),
+                &pa.z,
+                &va[s],
+                &pa.density[s],
+                &pb.z,
+                &vb[t],
+                &pb.density[t],
+                nu,
+                z_min,
+                tol,
+                &matched::replica_bins(replicas, n, temp),
+            ));
+        }
     }
     PairComparison {
         a: la.into(),
