@@ -210,12 +210,6 @@ mod tests {
     }
 
     #[test]
-    fn no_gravity_no_gravity_fix() {
-        let s = scene_with(MIX, &["gravity=0"]);
-        assert!(!deck(&s).contains("gravity"));
-    }
-
-    #[test]
     fn one_species_one_pair_coeff() {
         let mut text = MIX.to_string();
         let cut = text.find("[[species]]\nname = \"B\"").unwrap();

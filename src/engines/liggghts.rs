@@ -252,12 +252,6 @@ mod tests {
     }
 
     #[test]
-    fn no_gravity_no_gravity_fix() {
-        let s = scene_with(MIX, &["gravity=0"]);
-        assert!(!deck(&s).contains("gravity"));
-    }
-
-    #[test]
     fn stl_strips_about_two_diameters() {
         let stl = floor_stl(12.0, 3.0, 0.75);
         assert_eq!(stl.matches("facet normal").count(), 8);

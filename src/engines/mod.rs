@@ -370,6 +370,15 @@ mod tests {
     }
 
     #[test]
+    fn no_gravity_no_gravity_fix() {
+        let s = scene_with(MIX, &["gravity=0"]);
+        for e in Engine::ALL {
+            let d = generate(e, &s, &GenOptions::default()).unwrap();
+            assert!(!d.input().contains("gravity"), "{e}");
+        }
+    }
+
+    #[test]
     fn bad_state_is_refused() {
         let s = scene(MIX);
         let mut st = initial_state(&s);

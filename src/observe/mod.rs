@@ -46,32 +46,25 @@ pub(crate) mod testutil {
         (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
     }
 
-    /// Open box of width 20 over a sine floor of amplitude 0.1; species A (m = 1) and
-    /// B (m = 2), bins of 0.5, 10 blocks.
-    pub fn floor_scene(n_a: usize, n_b: usize) -> Scene {
+    /// Species A (m = 1) and B (m = 2) of diameter 1 and restitution `alpha` under the
+    /// scene head `head` (box, floor, gravity), bins of 0.5, 10 blocks.
+    fn two_species(head: &str, n_a: usize, n_b: usize, alpha: f64) -> Scene {
         let text = format!(
             r#"
 version = 1
-name = "t"
-gravity = 1.0
-[box]
-width = 20.0
-[floor]
-waveform = "sine"
-amplitude = 0.1
-omega = 10.0
+{head}
 [[species]]
 name = "A"
 count = {n_a}
 diameter = 1.0
 mass = 1.0
-restitution = 0.9
+restitution = {alpha:?}
 [[species]]
 name = "B"
 count = {n_b}
 diameter = 1.0
 mass = 2.0
-restitution = 0.9
+restitution = {alpha:?}
 [run]
 warmup = 0.0
 sampling = 100.0
@@ -84,37 +77,21 @@ gr_every = 1
         Scene::from_str(&text, "test", &[]).expect("test scene")
     }
 
+    /// Open box of width 20 over a sine floor of amplitude 0.1; species A (m = 1) and
+    /// B (m = 2), bins of 0.5, 10 blocks.
+    pub fn floor_scene(n_a: usize, n_b: usize) -> Scene {
+        let head = "name = \"t\"\ngravity = 1.0\n[box]\nwidth = 20.0\n[floor]\nwaveform = \"sine\"\namplitude = 0.1\nomega = 10.0";
+        two_species(head, n_a, n_b, 0.9)
+    }
+
     /// Periodic square box of side `w`, species A (m = 1) and B (m = 2).
     pub fn periodic_scene(w: f64, n_a: usize, n_b: usize) -> Scene {
-        let text = format!(
-            r#"
-version = 1
-[box]
-width = {w}
-height = {w}
-top = "periodic"
-[[species]]
-name = "A"
-count = {n_a}
-diameter = 1.0
-mass = 1.0
-restitution = 1.0
-[[species]]
-name = "B"
-count = {n_b}
-diameter = 1.0
-mass = 2.0
-restitution = 1.0
-[run]
-warmup = 0.0
-sampling = 100.0
-interval = 1.0
-bin_width = 0.5
-blocks = 10
-gr_every = 1
-"#
-        );
-        Scene::from_str(&text, "test", &[]).expect("test scene")
+        two_species(
+            &format!("[box]\nwidth = {w}\nheight = {w}\ntop = \"periodic\""),
+            n_a,
+            n_b,
+            1.0,
+        )
     }
 
     /// Disks uniform over the periodic box, Maxwellian velocities at T = 1.
