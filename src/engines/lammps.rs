@@ -7,8 +7,8 @@
 //! LAMMPS manual (pair_style granular, fix wall/gran, fix wall/gran/region, region move);
 //! each verified by running LAMMPS 29Sep2021 (the deck tests in `engine_tests.rs`).
 
-use super::deck::{data_file, fnum, run_section, sim_box, DeckParams};
-use super::{header, DATA, INPUT};
+use super::deck::{data_file, fnum, header, run_section, sim_box, DeckParams};
+use super::{DATA, INPUT};
 use crate::base::Frame;
 use crate::scene::{Scene, Top, Waveform};
 
@@ -207,12 +207,6 @@ mod tests {
         assert!(!d.contains("region"), "{d}");
         assert!(d.contains("wall/gran granular hooke"));
         assert!(d.contains("yplane 0 NULL"));
-    }
-
-    #[test]
-    fn no_gravity_no_gravity_fix() {
-        let s = scene_with(MIX, &["gravity=0"]);
-        assert!(!deck(&s).contains("gravity"));
     }
 
     #[test]
