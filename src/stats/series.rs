@@ -57,12 +57,9 @@ impl Autocorr {
     }
 }
 
-/// In-place iterative radix-2 FFT of (re, im); `inverse` uses the conjugate roots and
-/// does not normalise. The length must be a power of two. Only the first `keep`
-/// outputs are needed: a butterfly k of a stage feeds positions k and k + half of its
-/// block in every later stage, so stages stop at k < keep and the outputs kept are
-/// computed by the same operations as in the full transform.
-/// The bit-reversal permutation both transforms start with.
+/// The bit-reversal permutation the transforms start with (the reference's; the fast
+/// one reads it from a table, [`bit_reverse_real`]).
+#[cfg(test)]
 fn bit_reverse(re: &mut [f64], im: &mut [f64]) {
     let n = re.len();
     let mut j = 0;
@@ -80,9 +77,56 @@ fn bit_reverse(re: &mut [f64], im: &mut [f64]) {
     }
 }
 
+/// [`bit_reverse`] of `re` alone, by a table of the swaps (i, j), i < j, made once per
+/// length: the same permutation without the carry loop per index (a third of the
+/// FFTs' instructions). `im` is +0.0 everywhere when both callers transform, so
+/// permuting it would change nothing.
+fn bit_reverse_real(re: &mut [f64]) {
+    let n = re.len();
+    SWAPS.with(|t| {
+        let mut t = t.borrow_mut();
+        let (len_of, swaps) = &mut *t;
+        if *len_of != n {
+            swaps.clear();
+            let mut j = 0;
+            for i in 1..n {
+                let mut bit = n >> 1;
+                while j & bit != 0 {
+                    j ^= bit;
+                    bit >>= 1;
+                }
+                j |= bit;
+                if i < j {
+                    swaps.push((i as u32, j as u32));
+                }
+            }
+            *len_of = n;
+        }
+        let p = re.as_mut_ptr();
+        for &(i, j) in swaps.iter() {
+            debug_assert!(i < j && (j as usize) < n);
+            // SAFETY: the table was made for this length: i < j < n.
+            unsafe { std::ptr::swap(p.add(i as usize), p.add(j as usize)) };
+        }
+    });
+}
+
+thread_local! {
+    /// The bit-reversal swaps of the last transform length: (length, pairs).
+    static SWAPS: std::cell::RefCell<(usize, Vec<(u32, u32)>)> =
+        const { std::cell::RefCell::new((0, Vec::new())) };
+}
+
+/// In-place iterative radix-2 FFT of (re, im); `inverse` uses the conjugate roots and
+/// does not normalise. The length must be a power of two, and `im` +0.0 everywhere on
+/// entry (see [`bit_reverse_real`]). Only the first `keep` outputs are needed: a
+/// butterfly k of a stage feeds positions k and k + half of its block in every later
+/// stage, so stages stop at k < keep and the outputs kept are computed by the same
+/// operations as in the full transform.
 fn fft(re: &mut [f64], im: &mut [f64], inverse: bool, keep: usize) {
     let n = re.len();
-    bit_reverse(re, im);
+    debug_assert!(im.iter().all(|v| v.to_bits() == 0));
+    bit_reverse_real(re);
     // Each stage's twiddles, made by the same recurrence every block of the stage would
     // run (so the values, and the transform, are bit for bit those of the recurrence in
     // the loop), then read from the table: 40 % fewer flops per butterfly. Real and
