@@ -269,3 +269,44 @@ pub fn run_scene(
         equilibrated,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Issue 19: the overlap scan of the samples (each pair met once) gives the plain
+    /// scan's value bit for bit. The states are the engines' after 20 000 events, then
+    /// flown on without events for 0 to 1 time units, so pairs interpenetrate and disks
+    /// sink into the floor by every amount: open boxes of one and of two sizes (fig1b,
+    /// fig1a, stress-large) and a periodic box (pairs only).
+    #[test]
+    fn fast_overlap_scan_is_bit_identical() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("reference/scenes");
+        let scenes = [
+            Scene::load(&dir.join("fig1b.toml"), &[]).unwrap(),
+            Scene::load(&dir.join("fig1a.toml"), &[]).unwrap(),
+            Scene::load(&dir.join("stress-large.toml"), &[]).unwrap(),
+            crate::observe::testutil::periodic_scene(40.0, 700, 300),
+        ];
+        for scene in &scenes {
+            let init = init::initial_state(scene);
+            let mut sim = build(scene, &init, Default::default()).unwrap();
+            sim.run_events(20_000).unwrap();
+            let t = sim.time();
+            let mut overlapping = 0;
+            for k in 0..40 {
+                let dt = 1e-3 * 1.2f64.powi(k);
+                let (fast, plain) = sim.overlap_scans_at(t + dt.min(1.0));
+                assert_eq!(
+                    fast.to_bits(),
+                    plain.to_bits(),
+                    "{}: t + {dt}: {fast} vs {plain}",
+                    scene.name
+                );
+                overlapping += usize::from(fast > 1e-6);
+            }
+            assert!(overlapping >= 30, "{}: {overlapping} of 40", scene.name);
+            assert_eq!(sim.overlap_scans_at(t).0, sim.check().unwrap());
+        }
+    }
+}

@@ -1566,7 +1566,8 @@ impl<
 
     /// The frame as `fill_frame` wrote it before issue 19 (a push per value, the floor
     /// state per disk), compared bit for bit with `self.frame` when [`FRAME_CHECK`]
-    /// is on (the bit-identity test of the sampling speed-ups).
+    /// is on (the bit-identity test of the sampling speed-ups), and the fast overlap
+    /// scan with the plain one.
     #[cfg(test)]
     fn compare_frame_with_reference(&self) {
         if !FRAME_CHECK.with(|c| c.get().0) {
@@ -1587,7 +1588,8 @@ impl<
         }
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<u64>>();
         let g = &self.frame;
-        let same = f.t.to_bits() == g.t.to_bits()
+        let same = self.max_overlap().to_bits() == self.worst_overlap().0.to_bits()
+            && f.t.to_bits() == g.t.to_bits()
             && f.species == g.species
             && [(&f.x, &g.x), (&f.z, &g.z), (&f.vx, &g.vx), (&f.vz, &g.vz)]
                 .iter()
@@ -1598,9 +1600,74 @@ impl<
         });
     }
 
-    /// Largest overlap (relative to σ_ij) and penetration of the floor at `now`.
+    /// Largest overlap (relative to σ_ij) and penetration of the floor at `now`: the
+    /// value of [`Sim::worst_overlap`] bit for bit, with half its pair visits (it is the
+    /// sampling's health figure). Each pair is met once from one side: disk i's own cell
+    /// from i on along the list, and the four cells after it in its 3×3 block (right;
+    /// up-left, up, up-right). The block's nine cells are distinct (nx ≥ 5, nz ≥ 3), so
+    /// of two neighbouring cells exactly one is after the other: the same pairs as
+    /// `worst_overlap`'s "j > i in the block". A pair met from j has the separation
+    /// x_i − x_j = −(x_j − x_i) exactly (rounding to nearest is symmetric, and so is the
+    /// minimum image by compare), hence the same d² and overlap; the maximum of the same
+    /// values is the same.
     fn max_overlap(&self) -> f64 {
-        self.worst_overlap().0
+        let n = self.n;
+        if self.nx < 3 || self.nz < 3 {
+            return self.worst_overlap().0;
+        }
+        let pos: Vec<(f64, f64)> = (0..n)
+            .map(|i| {
+                let (x, z, _, _) = self.at(i, self.now);
+                (x, z)
+            })
+            .collect();
+        let floor_y = if W != W_PERIODIC {
+            self.floor_state(self.now).0
+        } else {
+            0.0
+        };
+        let mut worst: f64 = 0.0;
+        for (i, &(xi, zi)) in pos.iter().enumerate() {
+            let (rows, cols) = self.stencil(i);
+            let di = &self.d[i];
+            let si = di.sp;
+            let mut walk = |mut j: u32| {
+                while j != NONE {
+                    let ju = j as usize;
+                    debug_assert!(ju < n);
+                    // SAFETY: cell lists only ever hold disk indices < n = pos.len().
+                    let ((xj, zj), dj) =
+                        unsafe { (*pos.get_unchecked(ju), self.d.get_unchecked(ju)) };
+                    let (dx, dz) = self.min_image(xj - xi, zj - zi);
+                    let d2 = dx * dx + dz * dz;
+                    if d2 < self.sig2_of(si, dj.sp) {
+                        let s = self.sig_of(si, dj.sp);
+                        let ov = (s - d2.sqrt()) / s;
+                        if ov > worst {
+                            worst = ov;
+                        }
+                    }
+                    j = dj.next;
+                }
+            };
+            walk(di.next);
+            for c in [
+                rows[1] + cols[2],
+                rows[2] + cols[0],
+                rows[2] + cols[1],
+                rows[2] + cols[2],
+            ] {
+                walk(self.head[c as usize]);
+            }
+            if W != W_PERIODIC {
+                let r = self.rad_of(si);
+                let ov = (floor_y + r - zi) / (2.0 * r);
+                if ov > worst {
+                    worst = ov;
+                }
+            }
+        }
+        worst
     }
 
     /// Worst overlap and a description of where it is. Runs at every sample, so it is
@@ -1842,6 +1909,11 @@ pub trait Simulation {
     fn momentum(&self) -> (f64, f64);
     fn bytes(&self) -> usize;
     fn variant(&self) -> String;
+    /// (`max_overlap`, `worst_overlap`'s value) with every disk flown to `t` without
+    /// events (so disks overlap and sink into the floor): the bit-identity test of the
+    /// fast overlap scan. The cell lists are those of now, the same for both scans.
+    #[cfg(test)]
+    fn overlap_scans_at(&mut self, t: f64) -> (f64, f64);
 }
 
 impl<
@@ -1899,6 +1971,13 @@ impl<
     fn frame(&mut self) -> Frame {
         self.fill_frame();
         self.frame.clone()
+    }
+    #[cfg(test)]
+    fn overlap_scans_at(&mut self, t: f64) -> (f64, f64) {
+        let now = std::mem::replace(&mut self.now, t);
+        let r = (self.max_overlap(), self.worst_overlap().0);
+        self.now = now;
+        r
     }
     fn stats(&self) -> RunStats {
         let mut s = self.stats.clone();
