@@ -1548,12 +1548,21 @@ impl<
             (0.0, 0.0)
         };
         let (lx, lz) = (self.lx, self.lz);
-        for ((((d, x), z), vx), vz) in self.d[..n]
+        // Parabolic flight, no resting disks, open top: four disks at a time.
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+        let done = if G && !REST && W != W_PERIODIC {
+            self.fill_flight_avx2(&mut f)
+        } else {
+            0
+        };
+        #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+        let done = 0;
+        for ((((d, x), z), vx), vz) in self.d[done..n]
             .iter()
-            .zip(&mut f.x)
-            .zip(&mut f.z)
-            .zip(&mut f.vx)
-            .zip(&mut f.vz)
+            .zip(&mut f.x[done..])
+            .zip(&mut f.z[done..])
+            .zip(&mut f.vx[done..])
+            .zip(&mut f.vz[done..])
         {
             let (px, pz, ux, uz) = self.state_with(d, t, || fl);
             *x = wrap(px, lx);
@@ -1562,6 +1571,82 @@ impl<
             *vz = uz;
         }
         self.frame = f;
+    }
+
+    /// `fill_frame`'s loop for free parabolic flight in an open box, four disks per
+    /// step in AVX2 lanes: the four 64-byte disk records' (x, z, vx, vz) loaded and
+    /// transposed, then [`Sim::state_with`]'s own operations in its order (x + vx τ,
+    /// z + (vz − (g/2) τ) τ, vz − g τ; no fused multiply-add), so every value is the
+    /// scalar loop's to the bit; an x outside [0, lx) goes through [`wrap`] after the
+    /// store. The fill of a fig1b run (100 + 2 000 units) took 63 M instructions in the
+    /// scalar loop, 27 M so. Returns how many disks it did (a multiple of four).
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    fn fill_flight_avx2(&self, f: &mut Frame) -> usize {
+        use std::arch::x86_64::*;
+        debug_assert!(G && !REST && W != W_PERIODIC);
+        let n4 = self
+            .n
+            .min(f.x.len())
+            .min(f.z.len())
+            .min(f.vx.len())
+            .min(f.vz.len())
+            / 4
+            * 4;
+        let (t, lx) = (self.now, self.lx);
+        let d = &self.d[..n4];
+        let (fx, fz, fvx, fvz) = (
+            &mut f.x[..n4],
+            &mut f.z[..n4],
+            &mut f.vx[..n4],
+            &mut f.vz[..n4],
+        );
+        // SAFETY: AVX2 is enabled for the whole build (the cfg above); loads read disks
+        // k .. k + 4 ≤ n4 ≤ d.len() (x, z, vx, vz are the first four f64 of the repr(C)
+        // record, read through a pointer to the whole record), stores write k .. k + 4
+        // ≤ n4 of slices that long.
+        unsafe {
+            let vt = _mm256_set1_pd(t);
+            let vg = _mm256_set1_pd(self.g);
+            let vhg = _mm256_set1_pd(0.5 * self.g);
+            let (zero, vlx) = (_mm256_setzero_pd(), _mm256_set1_pd(lx));
+            let mut k = 0;
+            while k < n4 {
+                let p = d.as_ptr().add(k);
+                let r0 = _mm256_loadu_pd(p as *const f64);
+                let r1 = _mm256_loadu_pd(p.add(1) as *const f64);
+                let r2 = _mm256_loadu_pd(p.add(2) as *const f64);
+                let r3 = _mm256_loadu_pd(p.add(3) as *const f64);
+                let (a0, a1) = (_mm256_unpacklo_pd(r0, r1), _mm256_unpackhi_pd(r0, r1));
+                let (a2, a3) = (_mm256_unpacklo_pd(r2, r3), _mm256_unpackhi_pd(r2, r3));
+                let x = _mm256_permute2f128_pd::<0x20>(a0, a2);
+                let vx = _mm256_permute2f128_pd::<0x31>(a0, a2);
+                let z = _mm256_permute2f128_pd::<0x20>(a1, a3);
+                let vz = _mm256_permute2f128_pd::<0x31>(a1, a3);
+                let t0 = _mm256_set_pd((*p.add(3)).t, (*p.add(2)).t, (*p.add(1)).t, (*p).t);
+                let tau = _mm256_sub_pd(vt, t0);
+                let px = _mm256_add_pd(x, _mm256_mul_pd(vx, tau));
+                let pz = _mm256_add_pd(
+                    z,
+                    _mm256_mul_pd(_mm256_sub_pd(vz, _mm256_mul_pd(vhg, tau)), tau),
+                );
+                let uz = _mm256_sub_pd(vz, _mm256_mul_pd(vg, tau));
+                _mm256_storeu_pd(fx.as_mut_ptr().add(k), px);
+                _mm256_storeu_pd(fz.as_mut_ptr().add(k), pz);
+                _mm256_storeu_pd(fvx.as_mut_ptr().add(k), vx);
+                _mm256_storeu_pd(fvz.as_mut_ptr().add(k), uz);
+                let inside = _mm256_and_pd(
+                    _mm256_cmp_pd::<_CMP_GE_OQ>(px, zero),
+                    _mm256_cmp_pd::<_CMP_LT_OQ>(px, vlx),
+                );
+                if _mm256_movemask_pd(inside) != 0xF {
+                    for x in &mut fx[k..k + 4] {
+                        *x = wrap(*x, lx);
+                    }
+                }
+                k += 4;
+            }
+        }
+        n4
     }
 
     /// The frame as `fill_frame` wrote it before issue 19 (a push per value, the floor
