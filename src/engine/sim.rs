@@ -1609,12 +1609,21 @@ impl<
             (0.0, 0.0)
         };
         let (lx, lz) = (self.lx, self.lz);
-        for ((((d, x), z), vx), vz) in self.d[..n]
+        // Parabolic flight, no resting disks, open top: four disks at a time.
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+        let done = if G && !REST && W != W_PERIODIC {
+            self.fill_flight_avx2(&mut f)
+        } else {
+            0
+        };
+        #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+        let done = 0;
+        for ((((d, x), z), vx), vz) in self.d[done..n]
             .iter()
-            .zip(&mut f.x)
-            .zip(&mut f.z)
-            .zip(&mut f.vx)
-            .zip(&mut f.vz)
+            .zip(&mut f.x[done..])
+            .zip(&mut f.z[done..])
+            .zip(&mut f.vx[done..])
+            .zip(&mut f.vz[done..])
         {
             let (px, pz, ux, uz) = self.state_with(d, t, || fl);
             *x = wrap(px, lx);
@@ -1625,9 +1634,86 @@ impl<
         self.frame = f;
     }
 
+    /// `fill_frame`'s loop for free parabolic flight in an open box, four disks per
+    /// step in AVX2 lanes: the four 64-byte disk records' (x, z, vx, vz) loaded and
+    /// transposed, then [`Sim::state_with`]'s own operations in its order (x + vx τ,
+    /// z + (vz − (g/2) τ) τ, vz − g τ; no fused multiply-add), so every value is the
+    /// scalar loop's to the bit; an x outside [0, lx) goes through [`wrap`] after the
+    /// store. The fill of a fig1b run (100 + 2 000 units) took 63 M instructions in the
+    /// scalar loop, 27 M so. Returns how many disks it did (a multiple of four).
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    fn fill_flight_avx2(&self, f: &mut Frame) -> usize {
+        use std::arch::x86_64::*;
+        debug_assert!(G && !REST && W != W_PERIODIC);
+        let n4 = self
+            .n
+            .min(f.x.len())
+            .min(f.z.len())
+            .min(f.vx.len())
+            .min(f.vz.len())
+            / 4
+            * 4;
+        let (t, lx) = (self.now, self.lx);
+        let d = &self.d[..n4];
+        let (fx, fz, fvx, fvz) = (
+            &mut f.x[..n4],
+            &mut f.z[..n4],
+            &mut f.vx[..n4],
+            &mut f.vz[..n4],
+        );
+        // SAFETY: AVX2 is enabled for the whole build (the cfg above); loads read disks
+        // k .. k + 4 ≤ n4 ≤ d.len() (x, z, vx, vz are the first four f64 of the repr(C)
+        // record, read through a pointer to the whole record), stores write k .. k + 4
+        // ≤ n4 of slices that long.
+        unsafe {
+            let vt = _mm256_set1_pd(t);
+            let vg = _mm256_set1_pd(self.g);
+            let vhg = _mm256_set1_pd(0.5 * self.g);
+            let (zero, vlx) = (_mm256_setzero_pd(), _mm256_set1_pd(lx));
+            let mut k = 0;
+            while k < n4 {
+                let p = d.as_ptr().add(k);
+                let r0 = _mm256_loadu_pd(p as *const f64);
+                let r1 = _mm256_loadu_pd(p.add(1) as *const f64);
+                let r2 = _mm256_loadu_pd(p.add(2) as *const f64);
+                let r3 = _mm256_loadu_pd(p.add(3) as *const f64);
+                let (a0, a1) = (_mm256_unpacklo_pd(r0, r1), _mm256_unpackhi_pd(r0, r1));
+                let (a2, a3) = (_mm256_unpacklo_pd(r2, r3), _mm256_unpackhi_pd(r2, r3));
+                let x = _mm256_permute2f128_pd::<0x20>(a0, a2);
+                let vx = _mm256_permute2f128_pd::<0x31>(a0, a2);
+                let z = _mm256_permute2f128_pd::<0x20>(a1, a3);
+                let vz = _mm256_permute2f128_pd::<0x31>(a1, a3);
+                let t0 = _mm256_set_pd((*p.add(3)).t, (*p.add(2)).t, (*p.add(1)).t, (*p).t);
+                let tau = _mm256_sub_pd(vt, t0);
+                let px = _mm256_add_pd(x, _mm256_mul_pd(vx, tau));
+                let pz = _mm256_add_pd(
+                    z,
+                    _mm256_mul_pd(_mm256_sub_pd(vz, _mm256_mul_pd(vhg, tau)), tau),
+                );
+                let uz = _mm256_sub_pd(vz, _mm256_mul_pd(vg, tau));
+                _mm256_storeu_pd(fx.as_mut_ptr().add(k), px);
+                _mm256_storeu_pd(fz.as_mut_ptr().add(k), pz);
+                _mm256_storeu_pd(fvx.as_mut_ptr().add(k), vx);
+                _mm256_storeu_pd(fvz.as_mut_ptr().add(k), uz);
+                let inside = _mm256_and_pd(
+                    _mm256_cmp_pd::<_CMP_GE_OQ>(px, zero),
+                    _mm256_cmp_pd::<_CMP_LT_OQ>(px, vlx),
+                );
+                if _mm256_movemask_pd(inside) != 0xF {
+                    for x in &mut fx[k..k + 4] {
+                        *x = wrap(*x, lx);
+                    }
+                }
+                k += 4;
+            }
+        }
+        n4
+    }
+
     /// The frame as `fill_frame` wrote it before issue 19 (a push per value, the floor
     /// state per disk), compared bit for bit with `self.frame` when [`FRAME_CHECK`]
-    /// is on (the bit-identity test of the sampling speed-ups).
+    /// is on (the bit-identity test of the sampling speed-ups), and the fast overlap
+    /// scan with the plain one.
     #[cfg(test)]
     fn compare_frame_with_reference(&self) {
         if !FRAME_CHECK.with(|c| c.get().0) {
@@ -1648,7 +1734,8 @@ impl<
         }
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<u64>>();
         let g = &self.frame;
-        let same = f.t.to_bits() == g.t.to_bits()
+        let same = self.max_overlap().to_bits() == self.worst_overlap().0.to_bits()
+            && f.t.to_bits() == g.t.to_bits()
             && f.species == g.species
             && [(&f.x, &g.x), (&f.z, &g.z), (&f.vx, &g.vx), (&f.vz, &g.vz)]
                 .iter()
@@ -1659,9 +1746,74 @@ impl<
         });
     }
 
-    /// Largest overlap (relative to σ_ij) and penetration of the floor at `now`.
+    /// Largest overlap (relative to σ_ij) and penetration of the floor at `now`: the
+    /// value of [`Sim::worst_overlap`] bit for bit, with half its pair visits (it is the
+    /// sampling's health figure). Each pair is met once from one side: disk i's own cell
+    /// from i on along the list, and the four cells after it in its 3×3 block (right;
+    /// up-left, up, up-right). The block's nine cells are distinct (nx ≥ 5, nz ≥ 3), so
+    /// of two neighbouring cells exactly one is after the other: the same pairs as
+    /// `worst_overlap`'s "j > i in the block". A pair met from j has the separation
+    /// x_i − x_j = −(x_j − x_i) exactly (rounding to nearest is symmetric, and so is the
+    /// minimum image by compare), hence the same d² and overlap; the maximum of the same
+    /// values is the same.
     fn max_overlap(&self) -> f64 {
-        self.worst_overlap().0
+        let n = self.n;
+        if self.nx < 3 || self.nz < 3 {
+            return self.worst_overlap().0;
+        }
+        let pos: Vec<(f64, f64)> = (0..n)
+            .map(|i| {
+                let (x, z, _, _) = self.at(i, self.now);
+                (x, z)
+            })
+            .collect();
+        let floor_y = if W != W_PERIODIC {
+            self.floor_state(self.now).0
+        } else {
+            0.0
+        };
+        let mut worst: f64 = 0.0;
+        for (i, &(xi, zi)) in pos.iter().enumerate() {
+            let (rows, cols) = self.stencil(i);
+            let di = &self.d[i];
+            let si = di.sp;
+            let mut walk = |mut j: u32| {
+                while j != NONE {
+                    let ju = j as usize;
+                    debug_assert!(ju < n);
+                    // SAFETY: cell lists only ever hold disk indices < n = pos.len().
+                    let ((xj, zj), dj) =
+                        unsafe { (*pos.get_unchecked(ju), self.d.get_unchecked(ju)) };
+                    let (dx, dz) = self.min_image(xj - xi, zj - zi);
+                    let d2 = dx * dx + dz * dz;
+                    if d2 < self.sig2_of(si, dj.sp) {
+                        let s = self.sig_of(si, dj.sp);
+                        let ov = (s - d2.sqrt()) / s;
+                        if ov > worst {
+                            worst = ov;
+                        }
+                    }
+                    j = dj.next;
+                }
+            };
+            walk(di.next);
+            for c in [
+                rows[1] + cols[2],
+                rows[2] + cols[0],
+                rows[2] + cols[1],
+                rows[2] + cols[2],
+            ] {
+                walk(self.head[c as usize]);
+            }
+            if W != W_PERIODIC {
+                let r = self.rad_of(si);
+                let ov = (floor_y + r - zi) / (2.0 * r);
+                if ov > worst {
+                    worst = ov;
+                }
+            }
+        }
+        worst
     }
 
     /// Worst overlap and a description of where it is. Runs at every sample, so it is
@@ -1903,6 +2055,11 @@ pub trait Simulation {
     fn momentum(&self) -> (f64, f64);
     fn bytes(&self) -> usize;
     fn variant(&self) -> String;
+    /// (`max_overlap`, `worst_overlap`'s value) with every disk flown to `t` without
+    /// events (so disks overlap and sink into the floor): the bit-identity test of the
+    /// fast overlap scan. The cell lists are those of now, the same for both scans.
+    #[cfg(test)]
+    fn overlap_scans_at(&mut self, t: f64) -> (f64, f64);
 }
 
 impl<
@@ -1960,6 +2117,13 @@ impl<
     fn frame(&mut self) -> Frame {
         self.fill_frame();
         self.frame.clone()
+    }
+    #[cfg(test)]
+    fn overlap_scans_at(&mut self, t: f64) -> (f64, f64) {
+        let now = std::mem::replace(&mut self.now, t);
+        let r = (self.max_overlap(), self.worst_overlap().0);
+        self.now = now;
+        r
     }
     fn stats(&self) -> RunStats {
         let mut s = self.stats.clone();
