@@ -426,6 +426,25 @@ fn the_html_report_renders_in_headless_chromium() {
     );
 }
 
+/// The report's detection rate and seed count for `injected` of `size` in a
+/// calibration.json.
+fn report_row(c: &serde_json::Value, injected: &str, size: f64) -> (f64, u64) {
+    let r = c["power"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| {
+            r["injected"] == injected
+                && r["quantity"] == "report"
+                && (r["size"].as_f64().unwrap() - size).abs() < 1e-12
+        })
+        .unwrap_or_else(|| panic!("no report row for {injected} {size}"));
+    (
+        r["detection_rate"].as_f64().unwrap(),
+        r["seeds"].as_u64().unwrap(),
+    )
+}
+
 /// Issue 14: the checked-in calibration (`reference/calibration/calib-small/`) is that
 /// of the scene as it is now — same physics hash, same DEM protocol and replica counts —
 /// with ≥ 20 seeds at zero injection and for a 10 % heavier B, and the harness sees a
@@ -458,22 +477,7 @@ fn checked_in_calibration_is_the_scenes_and_sees_a_restitution_offset() {
         "{}",
         c["sets"]
     );
-    let report = |injected: &str, size: f64| -> (f64, u64) {
-        let r = c["power"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|r| {
-                r["injected"] == injected
-                    && r["quantity"] == "report"
-                    && (r["size"].as_f64().unwrap() - size).abs() < 1e-12
-            })
-            .unwrap_or_else(|| panic!("no report row for {injected} {size}"));
-        (
-            r["detection_rate"].as_f64().unwrap(),
-            r["seeds"].as_u64().unwrap(),
-        )
-    };
+    let report = |injected: &str, size: f64| report_row(&c, injected, size);
     let (fa, n) = report("none", 0.0);
     assert!(n >= 20, "{n} null seeds");
     assert_eq!(c["false_alarm_rate"].as_f64().unwrap(), fa);
@@ -511,22 +515,7 @@ fn checked_in_stand_in_calibration_meets_the_targets() {
         "compare.dem changed"
     );
     assert_eq!(c["matched_replicas"], s.compare.matched_replicas);
-    let row = |injected: &str, size: f64| -> (f64, u64) {
-        let r = c["power"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|r| {
-                r["injected"] == injected
-                    && r["quantity"] == "report"
-                    && (r["size"].as_f64().unwrap() - size).abs() < 1e-12
-            })
-            .unwrap_or_else(|| panic!("no report row for {injected} {size}"));
-        (
-            r["detection_rate"].as_f64().unwrap(),
-            r["seeds"].as_u64().unwrap(),
-        )
-    };
+    let row = |injected: &str, size: f64| report_row(&c, injected, size);
     let (fa, n) = row("none", 0.0);
     assert!(n >= 100 && fa <= 0.10, "false alarms {fa} over {n} seeds");
     for (kind, size) in [("restitution", 0.02), ("mass_B", 0.1)] {

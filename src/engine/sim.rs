@@ -1295,27 +1295,14 @@ impl<
     fn unwedge(&mut self, a: usize) {
         let mut contacts = [(0.0f64, 0.0f64); 6];
         let mut nc = 0;
-        let (xa, za, sa) = (self.d[a].x, self.d[a].z, self.d[a].sp);
-        for c in self.block(a) {
-            let mut k = self.head[c as usize];
-            while k != NONE {
-                let ku = k as usize;
-                let dk = &self.d[ku];
-                k = dk.next;
-                if ku == a || !dk.asleep {
-                    continue;
-                }
-                let (dx, dz) = self.min_image(dk.x - xa, dk.z - za);
-                let s = self.sig_of(sa, dk.sp);
-                let reach = s + self.support_gap(s);
-                let r2 = dx * dx + dz * dz;
-                if r2 <= reach * reach && nc < contacts.len() {
-                    let r = r2.sqrt();
-                    contacts[nc] = (dx / r, dz / r);
-                    nc += 1;
-                }
+        self.for_each_asleep_near(a, |dx, dz, reach| {
+            let r2 = dx * dx + dz * dz;
+            if r2 <= reach * reach && nc < contacts.len() {
+                let r = r2.sqrt();
+                contacts[nc] = (dx / r, dz / r);
+                nc += 1;
             }
-        }
+        });
         let (mut vx, mut vz) = (self.d[a].vx, self.d[a].vz);
         let approaching = |vx: f64, vz: f64| {
             contacts[..nc]
@@ -1346,8 +1333,20 @@ impl<
 
     /// Whether disk a (at `now`) has asleep supports below its centre on both sides.
     fn supported(&self, a: usize) -> bool {
-        let (xa, za, sa) = (self.d[a].x, self.d[a].z, self.d[a].sp);
         let (mut left, mut right) = (false, false);
+        self.for_each_asleep_near(a, |dx, dz, reach| {
+            if dz < 0.0 && dx * dx + dz * dz <= reach * reach {
+                left |= dx < 0.0;
+                right |= dx > 0.0;
+            }
+        });
+        left && right
+    }
+
+    /// `f(dx, dz, reach)` for every asleep disk in a's 3×3 cell block: its minimum-image
+    /// separation from a and the distance within which it supports or wedges a.
+    fn for_each_asleep_near(&self, a: usize, mut f: impl FnMut(f64, f64, f64)) {
+        let (xa, za, sa) = (self.d[a].x, self.d[a].z, self.d[a].sp);
         for c in self.block(a) {
             let mut k = self.head[c as usize];
             while k != NONE {
@@ -1359,14 +1358,9 @@ impl<
                 }
                 let (dx, dz) = self.min_image(dk.x - xa, dk.z - za);
                 let s = self.sig_of(sa, dk.sp);
-                let reach = s + self.support_gap(s);
-                if dz < 0.0 && dx * dx + dz * dz <= reach * reach {
-                    left |= dx < 0.0;
-                    right |= dx > 0.0;
-                }
+                f(dx, dz, s + self.support_gap(s));
             }
         }
-        left && right
     }
 
     /// Put disk a (at `now`, supported) to sleep: v = 0, position frozen.
