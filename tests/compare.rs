@@ -204,6 +204,17 @@ fn a_dem_run_inside_its_transient_is_not_stationary_and_matches_its_protocol() {
         .any(|l| l.contains("DEM too short: not stationary")));
 }
 
+/// The report's row of the (only) restitution setting of a calibration.json.
+fn restitution_report_row(c: &serde_json::Value) -> serde_json::Value {
+    c["power"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["injected"] == "restitution" && r["quantity"] == "report")
+        .unwrap()
+        .clone()
+}
+
 /// A reduced calibration: the harness still sees a 0.05 restitution offset in the DEM
 /// and does not raise false alarms on most seeds. The DEM protocol is shortened with
 /// `--set` (warm-up 200, window 150: the scene's own 400 + 500 is set for the power of
@@ -242,13 +253,7 @@ fn reduced_calibration_sees_a_restitution_offset_and_few_false_alarms() {
     );
     let fa = c["false_alarms"].as_u64().unwrap();
     assert!(fa <= 1, "false alarms on {fa} of 3 seeds: {c:#}");
-    let row = c["power"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|r| r["injected"] == "restitution" && r["quantity"] == "report")
-        .unwrap()
-        .clone();
+    let row = restitution_report_row(&c);
     assert!(row["detections"].as_u64().unwrap() >= 2, "{row:#}");
     assert!(dir.path().join("power.csv").exists() && dir.path().join("power.svg").exists());
 }
@@ -292,13 +297,7 @@ fn stand_in_calibration_holds_its_false_alarm_rate_and_sees_a_small_offset() {
     // Nominal 6.0 %: 1.8 of 30 expected; 6 or more has a probability of 3 % at the
     // nominal rate and of 50 % at 3× it.
     assert!(fa <= 5, "false alarms on {fa} of 30 seeds: {c:#}");
-    let row = c["power"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|r| r["injected"] == "restitution" && r["quantity"] == "report")
-        .unwrap()
-        .clone();
+    let row = restitution_report_row(&c);
     assert!(row["detections"].as_u64().unwrap() >= 5, "{row:#}");
     // Unit width of the matched scalar tests over the null seeds (180 z's: the SD of
     // their SD is about 5 %).

@@ -1755,17 +1755,7 @@ impl<
         if self.nx < 3 || self.nz < 3 {
             return self.worst_overlap().0;
         }
-        let pos: Vec<(f64, f64)> = (0..n)
-            .map(|i| {
-                let (x, z, _, _) = self.at(i, self.now);
-                (x, z)
-            })
-            .collect();
-        let floor_y = if W != W_PERIODIC {
-            self.floor_state(self.now).0
-        } else {
-            0.0
-        };
+        let (pos, floor_y) = self.positions_now();
         let mut worst: f64 = 0.0;
         for (i, &(xi, zi)) in pos.iter().enumerate() {
             let (rows, cols) = self.stencil(i);
@@ -1810,12 +1800,10 @@ impl<
         worst
     }
 
-    /// Worst overlap and a description of where it is. Runs at every sample, so it is
-    /// kept cheap (it was a fifth of a fig1b run): positions computed once per disk, the
-    /// 3×3 stencil and minimum image by compare, and a square root only for pairs closer
-    /// than contact.
-    fn worst_overlap(&self) -> (f64, String) {
-        let pos: Vec<(f64, f64)> = (0..self.n)
+    /// Every disk's position at `now` and the floor's height (0 when periodic): what
+    /// both overlap scans measure against.
+    fn positions_now(&self) -> (Vec<(f64, f64)>, f64) {
+        let pos = (0..self.n)
             .map(|i| {
                 let (x, z, _, _) = self.at(i, self.now);
                 (x, z)
@@ -1826,6 +1814,15 @@ impl<
         } else {
             0.0
         };
+        (pos, floor_y)
+    }
+
+    /// Worst overlap and a description of where it is. Runs at every sample, so it is
+    /// kept cheap (it was a fifth of a fig1b run): positions computed once per disk, the
+    /// 3×3 stencil and minimum image by compare, and a square root only for pairs closer
+    /// than contact.
+    fn worst_overlap(&self) -> (f64, String) {
+        let (pos, floor_y) = self.positions_now();
         let mut worst: f64 = 0.0;
         // (i, j) of the worst pair, or (i, i) for disk i below the floor.
         let mut where_: Option<(usize, usize)> = None;
