@@ -442,6 +442,10 @@ fn run_dem(
         steps: Some(res.meta.steps),
         binary: Some(res.meta.binary.clone()),
         mpi_ranks: Some(res.meta.mpi_ranks),
+        // A deck warms up for a fixed time: it cannot test its own stationarity while it
+        // runs, so `run.equilibrate = "auto"` does not apply (the window's stationarity
+        // record says whether the warm-up was long enough).
+        warmup_used: Some(scene.run.warmup),
         ..Default::default()
     };
     Ok((

@@ -368,7 +368,20 @@ fn automatic_warm_up_runs_until_stationary_or_says_it_did_not() {
         .unwrap()
         .contains("not stationary after 5"));
     // A fixed warm-up is what it was.
-    let s = go(&["run.sampling=1000"]);
+    let s = go(&["run.equilibrate=fixed", "run.sampling=1000"]);
     assert_eq!(s["warmup_used"], 50.0);
     assert!(s.get("equilibrated").is_none());
+    // Auto is the default on a vibrated bed (session 12), from the same minimum.
+    let s = go(&["run.sampling=1000"]);
+    assert_eq!(s["equilibrated"], true, "{s:#}");
+    assert!(s["warmup_used"].as_f64().unwrap() >= 50.0, "{s:#}");
+    // A bed cooling on a static floor has no steady state to wait for: fixed by default.
+    let s = go(&[
+        "floor.waveform=static",
+        "floor.amplitude=0",
+        "run.warmup=2",
+        "run.sampling=10",
+    ]);
+    assert_eq!(s["warmup_used"], 2.0, "{s:#}");
+    assert!(s.get("equilibrated").is_none(), "{s:#}");
 }

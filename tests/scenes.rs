@@ -319,6 +319,9 @@ fn oversized_and_crashing_inputs_are_refused_at_set_up() {
                 "run.warmup=0",
                 "--set",
                 "run.interval=0.05",
+                // (The automatic warm-up's 2000-unit ceiling would be refused first.)
+                "--set",
+                "run.equilibrate=fixed",
             ]),
             &["key `species[0].count`", "GiB of memory"],
         ),

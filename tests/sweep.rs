@@ -36,6 +36,7 @@ fn tiny(sampling: f64) -> (tempfile::TempDir, PathBuf, PathBuf) {
         &sweep,
         format!(
             "version = 1\nname = \"tiny\"\nscene = \"base.toml\"\n[set]\n\"run.warmup\" = 5.0\n\
+             \"run.equilibrate\" = \"fixed\"\n\
              \"run.sampling\" = {sampling:?}\n\"run.blocks\" = 4\n[grid]\n\
              \"species.B.restitution\" = [0.5, 0.9]\n\"species.B.mass\" = [0.5, 1.0]\n"
         ),

@@ -107,12 +107,19 @@ pub fn bytes(b: f64) -> String {
 /// Simulated duration of a run: the longest warm-up it may take plus the sampling.
 fn duration(s: &Scene) -> (f64, &'static str, f64) {
     let (wkey, w) = match s.run.auto_warmup {
-        Some(m) => ("run.max_warmup", m),
+        Some(m) => (s.run.ceiling_key, m),
         None => ("run.warmup", s.run.warmup),
+    };
+    // The value shown is the key's own (a default ceiling of 10·run.warmup is blamed on
+    // run.warmup, whose value the user wrote).
+    let shown = if wkey == "run.warmup" {
+        s.run.warmup
+    } else {
+        w
     };
     let d = w + s.run.sampling;
     if w > s.run.sampling {
-        (d, wkey, w)
+        (d, wkey, shown)
     } else {
         (d, "run.sampling", s.run.sampling)
     }

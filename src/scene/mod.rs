@@ -334,7 +334,12 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
     let pr = read_pairs(ck, &raw, &species)?;
     let (tc, rest_time) = read_collapse(ck, &raw, &floor, gravity, &species)?;
     let init = read_init(ck, &raw)?;
-    let run = read_run(ck, &raw, &species)?;
+    // A steady state to wait for exists when the floor drives the bed or nothing
+    // dissipates; a bed cooling on a static floor only settles (see `read_run`).
+    let driven = floor.as_ref().is_some_and(|f| f.moving());
+    let conservative = pr.iter().flatten().all(|&a| a == 1.0)
+        && floor.as_ref().is_none_or(|f| f.restitution == 1.0);
+    let run = read_run(ck, &raw, &species, driven || conservative)?;
     let dem = read_dem(ck, &raw)?;
     check_initial_region(ck, width, top, &floor, &species, &init)?;
     let compare = validate_compare(raw.compare.as_ref(), ck)?;
@@ -672,27 +677,44 @@ fn read_init(ck: &Keys, raw: &RawScene) -> Result<Init, SceneError> {
 }
 
 /// The `[run]` table.
-fn read_run(ck: &Keys, raw: &RawScene, species: &[Species]) -> Result<Run, SceneError> {
+fn read_run(
+    ck: &Keys,
+    raw: &RawScene,
+    species: &[Species],
+    steady: bool,
+) -> Result<Run, SceneError> {
     let r = &raw.run;
     let sigma_min = species
         .iter()
         .map(|s| s.diameter)
         .fold(f64::INFINITY, f64::min);
     let warmup = ck.nonneg("run.warmup", r.warmup)?;
-    let auto_warmup = match r.equilibrate.as_deref() {
-        // An explicit "fixed" may keep a ceiling from the file (compare's DEM runs).
-        Some("fixed") => None,
-        None => {
-            if r.max_warmup.is_some() {
-                return Err(ck.bad(
-                    "run.max_warmup",
-                    "only with run.equilibrate = \"auto\"".into(),
-                ));
-            }
-            None
+    // Issue 14: the warm-up comes from stationarity detection unless the scene asks for a
+    // fixed one, so a new scene's window does not silently hold its transient. Without a
+    // steady state (an inelastic bed on a static floor cools and settles) there is nothing
+    // to detect, so such a scene keeps its fixed warm-up unless it asks for "auto".
+    let mode = r
+        .equilibrate
+        .as_deref()
+        .unwrap_or(if steady { "auto" } else { "fixed" });
+    let auto_warmup = match mode {
+        "fixed" if r.equilibrate.is_none() && r.max_warmup.is_some() => {
+            return Err(ck.bad(
+                "run.max_warmup",
+                "only with run.equilibrate = \"auto\" (the default only when the floor \
+                 vibrates or nothing dissipates: a bed cooling on a static floor has no \
+                 steady state to wait for)"
+                    .into(),
+            ));
         }
-        Some("auto") => {
-            let m = r.max_warmup.unwrap_or((10.0 * warmup).max(2000.0));
+        // An explicit "fixed" may keep a ceiling from the file (compare's DEM runs).
+        "fixed" => None,
+        "auto" => {
+            // The default ceiling saturates rather than overflows: a huge warm-up is then
+            // refused by the size limits under its own key.
+            let m = r
+                .max_warmup
+                .unwrap_or((10.0 * warmup).max(2000.0).min(f64::MAX));
             if !(m.is_finite() && m >= warmup && m > 0.0) {
                 return Err(ck.bad(
                     "run.max_warmup",
@@ -701,7 +723,7 @@ fn read_run(ck: &Keys, raw: &RawScene, species: &[Species]) -> Result<Run, Scene
             }
             Some(m)
         }
-        Some(o) => {
+        o => {
             return Err(ck.bad(
                 "run.equilibrate",
                 format!("must be \"fixed\" or \"auto\", got \"{o}\""),
@@ -711,6 +733,11 @@ fn read_run(ck: &Keys, raw: &RawScene, species: &[Species]) -> Result<Run, Scene
     let run = Run {
         warmup,
         auto_warmup,
+        ceiling_key: if r.max_warmup.is_none() && 10.0 * warmup > 2000.0 {
+            "run.warmup"
+        } else {
+            "run.max_warmup"
+        },
         sampling: {
             let s = ck.nonneg("run.sampling", r.sampling)?;
             if s == 0.0 {

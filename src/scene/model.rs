@@ -87,6 +87,10 @@ pub struct Run {
     pub warmup: f64,
     /// Some(ceiling) when the warm-up runs until stationary (`run.equilibrate = "auto"`).
     pub auto_warmup: Option<f64>,
+    /// The key a size limit blames for the ceiling: `run.warmup` when the default ceiling
+    /// is 10·run.warmup (derived from what the user wrote), else `run.max_warmup`.
+    #[serde(skip)]
+    pub ceiling_key: &'static str,
     pub sampling: f64,
     pub interval: f64,
     pub bin_width: f64,
