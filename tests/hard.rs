@@ -3,7 +3,9 @@
 //! <= T`: every disk asleep by then). The run must finish within the budget, with the
 //! strict checker passing every 10⁵ events (no overlap beyond 10⁻⁹ σ) and no overlap at
 //! the end. `collapse.toml` has no budget: it must stall (tests/cli.rs). Scenes marked
-//! `# unsolved:` do not finish yet and are kept to measure (reference/robustness.md).
+//! `# unsolved:` do not finish yet and are kept to measure (reference/robustness.md);
+//! `settle.toml`, one of them, must instead end with the event-rate bound's error within
+//! its budget.
 
 use nutcracker::engine::{self, init, SimOptions};
 use nutcracker::scene::Scene;
@@ -82,6 +84,60 @@ fn every_hard_scene_has_a_budget_or_a_test() {
             "{name} states no event budget"
         );
     }
+}
+
+/// `settle.toml` does not come to rest: from t ≈ 6 the jammed bed rattles TC-elastically
+/// at 10⁸–10⁹ events per time unit and would run for hours. The event-rate bound must
+/// end it with one line naming the rate, the bound, the key to raise and the likely
+/// cause, within the event budget, with no overlap under the strict checker. The run is
+/// `run_events(budget + 1)`, not `run_until(60)`: should the bound not fire, the budget
+/// still ends the test.
+#[test]
+fn hard_settle_ends_with_the_event_rate_bound() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenes/hard/settle.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let budget = header(&text, "events").expect("an event budget") as u64;
+    let s = Scene::load(&path, &[]).unwrap();
+    let f0 = init::initial_state(&s);
+    let opts = SimOptions {
+        check_every: 100_000,
+        strict: true,
+        ..SimOptions::default()
+    };
+    let mut sim = engine::build(&s, &f0, opts).unwrap();
+    let wall = std::time::Instant::now();
+    let err = match sim.run_events(budget + 1) {
+        Ok(()) => panic!(
+            "settle: not ended by the event-rate bound within {budget} events (t = {})",
+            sim.time()
+        ),
+        Err(e) => e.to_string(),
+    };
+    let overlap = sim.check().unwrap_or_else(|e| panic!("settle: {e}"));
+    let st = sim.stats();
+    let events = st.events.total();
+    println!(
+        "settle: ended at t = {:.4} after {events} events (budget {budget}), max overlap \
+         {:.1e}, {:.2} s: {err}",
+        sim.time(),
+        st.max_overlap.max(overlap),
+        wall.elapsed().as_secs_f64()
+    );
+    assert_eq!(err.lines().count(), 1, "{err}");
+    for want in [
+        "events per disk per time unit at t = ",
+        "collapse.max_events_per_tc / collapse.tc = 1e1 / 1e-4 = 1.00e5",
+        "jammed or settled bed",
+        "raise collapse.max_events_per_tc",
+    ] {
+        assert!(err.contains(want), "no {want:?} in {err}");
+    }
+    assert!(
+        events <= budget,
+        "settle: {events} events > budget {budget}"
+    );
+    assert!(st.max_overlap.max(overlap) <= 1e-9, "settle: overlap");
+    assert!(sim.time() < s.run.warmup + s.run.sampling);
 }
 
 #[test]

@@ -75,6 +75,63 @@ const POLL_EVERY: u32 = 1 << 20;
 /// disks advance by about 10⁻⁴ σ/v over 10⁷ events; inelastic collapse by nothing.
 const STALL_POLLS: u32 = 10;
 const STALL_SPAN: f64 = 1e-12;
+/// Polls over which the event-rate bound measures the rate (about 8·10⁶ events): long
+/// enough that a burst (a bed's first impact on the floor) averages out, short enough
+/// that a run past the bound ends within seconds.
+const RATE_POLLS: usize = 8;
+
+/// The event-rate bound (issue 18): the events per disk per unit of simulated time over
+/// the last [`RATE_POLLS`] polls at which the clock advanced, against
+/// `collapse.max_events_per_tc / collapse.tc`. Under TC a collision is elastic when
+/// either disk collided less than t_c ago; a disk with M events within t_c is in the
+/// regime TC is meant to cure and does not — a jammed or settled bed rattling
+/// elastically at ever higher rates (`tests/scenes/hard/settle.toml` reaches 10⁸–10⁹
+/// events per time unit), which would run for hours. Healthy scenes stay four orders
+/// of magnitude below the default (reference/robustness.md). Without TC there is no
+/// such bound: a high rate is then either inelastic collapse, which the zero-advance
+/// detector catches, or a dense near-elastic gas, whose rate is its physics.
+#[derive(Clone, Debug)]
+pub(crate) struct RateWindow {
+    /// (clock, events) at the last `RATE_POLLS` polls, oldest at `next`.
+    ring: [(f64, u64); RATE_POLLS],
+    next: usize,
+    filled: usize,
+    /// Disks, and the bound in events per disk per time unit (∞ when not applied).
+    n: f64,
+    bound: f64,
+}
+
+impl RateWindow {
+    pub(crate) fn new(n: usize, bound: f64) -> Self {
+        RateWindow {
+            ring: [(0.0, 0); RATE_POLLS],
+            next: 0,
+            filled: 0,
+            n: n.max(1) as f64,
+            bound,
+        }
+    }
+
+    /// Record a poll at clock `t` with `events` events so far; the rate over the
+    /// window (events per disk per time unit, and the events in it) if it exceeds the
+    /// bound.
+    pub(crate) fn push(&mut self, t: f64, events: u64) -> Option<(f64, u64)> {
+        let (t0, e0) = self.ring[self.next];
+        self.ring[self.next] = (t, events);
+        self.next = (self.next + 1) % RATE_POLLS;
+        if self.filled < RATE_POLLS {
+            self.filled += 1;
+            return None;
+        }
+        let (dt, de) = (t - t0, events.saturating_sub(e0));
+        // dt = 0 is the zero-advance detector's case, with its own message.
+        if dt.is_nan() || dt <= 0.0 {
+            return None;
+        }
+        let rate = de as f64 / (self.n * dt);
+        (rate > self.bound).then_some((rate, de))
+    }
+}
 
 /// Members of a cell indexed inline (see [`Slots`]).
 const CAP: usize = 4;
@@ -313,6 +370,9 @@ pub struct Sim<
     stall_events: u64,
     stall_samples: u64,
     stall_polls: u32,
+    /// The event-rate bound (TC on an inelastic scene only).
+    rate: RateWindow,
+    max_events_per_tc: f64,
     /// Time scale of the scene, σ_min / v (see [`STALL_EVENTS`]).
     tscale: f64,
     /// Recent events, kept only in strict mode so a violation can be explained.
@@ -424,6 +484,15 @@ impl<
             stall_events: 0,
             stall_samples: 0,
             stall_polls: 0,
+            rate: RateWindow::new(
+                n,
+                if TC {
+                    scene.max_events_per_tc / scene.tc
+                } else {
+                    f64::INFINITY
+                },
+            ),
+            max_events_per_tc: scene.max_events_per_tc,
             tscale: time_scale(scene, init),
             trace: Default::default(),
         };
@@ -1060,7 +1129,11 @@ impl<
             self.stall_events = events;
             self.stall_samples = samples;
             self.stall_polls = 0;
-            return Ok(());
+            return if TC {
+                self.rate_poll(events - samples)
+            } else {
+                Ok(())
+            };
         }
         self.stall_polls += 1;
         if self.stall_polls < STALL_POLLS {
@@ -1094,6 +1167,34 @@ impl<
             "simulated time stuck at t = {t} for {stuck} events (advanced by {:.1e}, less than \
              {span:.1e}); {cause}",
             self.now - self.stall_t
+        )))
+    }
+
+    /// The event-rate bound ([`RateWindow`]) at a poll where the clock advanced; `events`
+    /// leaves out the samples (a sample is one visit to every disk, not an event of one).
+    #[cold]
+    #[inline(never)]
+    fn rate_poll(&mut self, events: u64) -> Result<(), EngineError> {
+        let Some((rate, de)) = self.rate.push(self.now, events) else {
+            return Ok(());
+        };
+        let asleep = if Self::STACK {
+            format!(", {} of {} disks asleep", self.rest.count, self.n)
+        } else {
+            String::new()
+        };
+        Err(EngineError::Stalled(format!(
+            "{rate:.2e} events per disk per time unit at t = {} (over the last {de} events{asleep}) \
+             exceed collapse.max_events_per_tc / collapse.tc = {:e} / {:e} = {:.2e}: each disk has \
+             {:.0} events within tc, so the TC model makes nearly every collision elastic — likely \
+             a jammed or settled bed rattling elastically, which would run for hours; end the run \
+             before the bed jams (run.warmup, run.sampling), lower collapse.tc, or raise \
+             collapse.max_events_per_tc to pay for it",
+            self.now,
+            self.max_events_per_tc,
+            self.tc,
+            self.rate.bound,
+            rate * self.tc,
         )))
     }
 
@@ -2170,5 +2271,75 @@ impl<
             },
             if MIX { "mixed" } else { "equal" }
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Polls of 2^20 events each at `rate` events per disk per time unit, N disks.
+    fn feed(
+        w: &mut RateWindow,
+        polls: usize,
+        n: f64,
+        rate: f64,
+        t: &mut f64,
+        e: &mut u64,
+    ) -> Vec<Option<(f64, u64)>> {
+        (0..polls)
+            .map(|_| {
+                *e += 1 << 20;
+                *t += (1u64 << 20) as f64 / (n * rate);
+                w.push(*t, *e)
+            })
+            .collect()
+    }
+
+    /// The bound fires on a rate above it once the window is full, never on a healthy
+    /// rate (fig1a's 3 per disk per time unit against 10 / 10⁻⁴), nor on one poll's burst
+    /// that the window averages below it, nor when the clock did not advance (the
+    /// zero-advance detector's case).
+    #[test]
+    fn the_event_rate_bound_fires_on_a_high_rate_only() {
+        let (n, bound) = (320.0, 10.0 / 1e-4);
+        let (mut t, mut e) = (0.0, 0);
+        let mut w = RateWindow::new(320, bound);
+        assert!(feed(&mut w, 1000, n, 3.2, &mut t, &mut e)
+            .iter()
+            .all(Option::is_none));
+        // Just below the bound, for as long as it lasts.
+        assert!(feed(&mut w, 100, n, 0.99 * bound, &mut t, &mut e)
+            .iter()
+            .all(Option::is_none));
+        // One poll at 5× the bound among healthy ones: the window's mean stays below.
+        let mut w = RateWindow::new(320, bound);
+        feed(&mut w, 20, n, 1e3, &mut t, &mut e);
+        assert!(feed(&mut w, 1, n, 5.0 * bound, &mut t, &mut e)[0].is_none());
+        assert!(feed(&mut w, 20, n, 1e3, &mut t, &mut e)
+            .iter()
+            .all(Option::is_none));
+        // A sustained rate of 10× the bound: fires once the window holds only it, with
+        // that rate and the window's events.
+        let got = feed(&mut w, RATE_POLLS, n, 10.0 * bound, &mut t, &mut e);
+        assert!(got[..RATE_POLLS - 1].iter().all(Option::is_none), "{got:?}");
+        let (rate, de) = got[RATE_POLLS - 1].expect("fires at a full window of the high rate");
+        assert!((rate / (10.0 * bound) - 1.0).abs() < 1e-6, "{rate}");
+        assert_eq!(de, (RATE_POLLS as u64) << 20);
+        // A fresh window never fires before it is full, whatever the rate.
+        let mut w = RateWindow::new(320, bound);
+        assert!(feed(&mut w, RATE_POLLS, n, 1e12, &mut t, &mut e)
+            .iter()
+            .all(Option::is_none));
+        // The clock not advancing over the window is not a rate (the other detector's).
+        let mut w = RateWindow::new(320, bound);
+        for k in 0..3 * RATE_POLLS as u64 {
+            assert!(w.push(5.0, k << 20).is_none());
+        }
+        // Not applied: an infinite bound.
+        let mut w = RateWindow::new(320, f64::INFINITY);
+        assert!(feed(&mut w, 50, n, 1e15, &mut t, &mut e)
+            .iter()
+            .all(Option::is_none));
     }
 }

@@ -332,7 +332,7 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
     let floor = read_floor(ck, &raw, top, gravity)?;
     let species = read_species(ck, &raw)?;
     let pr = read_pairs(ck, &raw, &species)?;
-    let (tc, rest_time) = read_collapse(ck, &raw, &floor, gravity, &species)?;
+    let (tc, rest_time, max_events_per_tc) = read_collapse(ck, &raw, &floor, gravity, &species)?;
     let init = read_init(ck, &raw)?;
     let run = read_run(ck, &raw, &species)?;
     let dem = read_dem(ck, &raw)?;
@@ -349,6 +349,7 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
         pair_restitution: pr,
         tc,
         rest_time,
+        max_events_per_tc,
         init,
         run,
         dem,
@@ -581,17 +582,26 @@ fn read_pairs(ck: &Keys, raw: &RawScene, species: &[Species]) -> Result<Vec<Vec<
     Ok(pr)
 }
 
-/// The `[collapse]` table: (tc, rest_time).
+/// Default of `collapse.max_events_per_tc`. Measured per disk within t_c over 8 polls
+/// (reference/robustness.md): the vibrated reference and test scenes 3·10⁻⁴ – 7·10⁻³,
+/// stress-settle until it jams (t = 13) 5·10⁻², so at least 200 times below; the jammed
+/// `tests/scenes/hard/settle.toml` passes 10 at t = 6.64 and reaches 45. With 10 events
+/// within t_c a disk's collisions all but never (e⁻¹⁰, were they Poisson) find both
+/// partners free of a collision within t_c: TC makes them all elastic.
+pub const MAX_EVENTS_PER_TC: f64 = 10.0;
+
+/// The `[collapse]` table: (tc, rest_time, max_events_per_tc).
 fn read_collapse(
     ck: &Keys,
     raw: &RawScene,
     floor: &Option<Floor>,
     gravity: f64,
     species: &[Species],
-) -> Result<(f64, f64), SceneError> {
+) -> Result<(f64, f64, f64), SceneError> {
     let c = raw.collapse.clone().unwrap_or(raw::RawCollapse {
         tc: None,
         rest_time: None,
+        max_events_per_tc: None,
     });
     let tc = ck.nonneg("collapse.tc", c.tc.unwrap_or(0.0))?;
     // The simulator puts disks to rest on a static or bi-parabolic inelastic floor, but
@@ -642,7 +652,28 @@ fn read_collapse(
             ));
         }
     }
-    Ok((tc, rest_time))
+    let max_events_per_tc = match c.max_events_per_tc {
+        None => MAX_EVENTS_PER_TC,
+        Some(_) if tc == 0.0 => {
+            return Err(ck.bad(
+                "collapse.max_events_per_tc",
+                "needs collapse.tc > 0: it bounds the events per disk within one tc \
+                 (without TC, inelastic collapse is caught by the clock no longer advancing)"
+                    .to_string(),
+            ))
+        }
+        Some(m) if m.is_finite() && (1.0..=1e9).contains(&m) => m,
+        Some(m) => {
+            return Err(ck.bad(
+                "collapse.max_events_per_tc",
+                format!(
+                    "must be between 1 and 1e9 (below one event per disk within tc the TC \
+                     model works as meant and the bound would end healthy runs), got {m}"
+                ),
+            ))
+        }
+    };
+    Ok((tc, rest_time, max_events_per_tc))
 }
 
 /// The `[init]` table.

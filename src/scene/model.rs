@@ -149,6 +149,9 @@ pub struct Scene {
     pub pair_restitution: Vec<Vec<f64>>,
     pub tc: f64,
     pub rest_time: f64,
+    /// Events per disk within one `tc` beyond which the event loop ends the run
+    /// (`collapse.max_events_per_tc`; applied only with TC on an inelastic scene).
+    pub max_events_per_tc: f64,
     pub init: Init,
     pub run: Run,
     pub dem: Dem,
