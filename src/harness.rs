@@ -345,19 +345,27 @@ fn run_tasks(tasks: &[Task], runs_dir: &Path, opts: &Options) -> Result<Vec<bool
                 let next = queue.lock().expect("queue").pop();
                 let Some((i, t)) = next else { break };
                 let r = run_task(t, &runs_dir, opts, &multi);
+                // One failed run fails the comparison: start no more (a DEM timeout
+                // would otherwise wait for every queued EDMD run before it is told).
+                if r.is_err() {
+                    queue.lock().expect("queue").clear();
+                }
                 results.lock().expect("results")[i] = Some(r);
             });
         }
     });
+    let results = results.into_inner().expect("results");
     let mut reused = Vec::new();
-    for (t, r) in tasks.iter().zip(results.into_inner().expect("results")) {
+    let mut not_run = None;
+    for (t, r) in tasks.iter().zip(results) {
         match r {
             Some(Ok(b)) => reused.push(b),
             Some(Err(e)) => return Err(e),
-            None => {
-                return Err(CompareError::Plan(format!("{}: not run", t.label)));
-            }
+            None => not_run = not_run.or(Some(t.label.clone())),
         }
+    }
+    if let Some(label) = not_run {
+        return Err(CompareError::Plan(format!("{label}: not run")));
     }
     Ok(reused)
 }

@@ -592,6 +592,47 @@ fn a_collapsing_scene_ends_with_a_stall_error_not_a_hang() {
     assert!(left.is_empty(), "left {left:?}");
 }
 
+/// A jammed settling bed (`tests/scenes/hard/settle.toml`, which would run for hours) is
+/// ended by the event-rate bound: exit 2, one line naming the rate, the bound, the key
+/// and the likely cause, nothing written. The bound is lowered to one event per disk
+/// within tc (`--set`, which the key allows) so that it fires at t ≈ 5.9 after about 10⁷
+/// events; `tests/hard.rs` runs the scene with the default bound.
+#[test]
+fn a_jammed_bed_ends_with_the_event_rate_bound_not_a_hang() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let mut c = bin();
+    c.args([
+        "run",
+        root()
+            .join("tests/scenes/hard/settle.toml")
+            .to_str()
+            .unwrap(),
+        "-q",
+        "--set",
+        "collapse.max_events_per_tc=1",
+        "--out",
+    ])
+    .arg(&out)
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped());
+    let o = wait_or_kill(c.spawn().unwrap(), 300.0, "a jammed bed");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    assert!(!shows_panic(&stderr), "{stderr}");
+    for want in [
+        "events per disk per time unit at t = ",
+        "collapse.max_events_per_tc / collapse.tc = 1e0 / 1e-4 = 1.00e4",
+        "jammed or settled bed",
+        "raise collapse.max_events_per_tc",
+    ] {
+        assert!(stderr.contains(want), "no {want:?} in {stderr}");
+    }
+    let left = leftovers(&out);
+    assert!(left.is_empty(), "left {left:?}");
+}
+
 /// Every result names its provenance in summary.json (the `--set` overrides too); the
 /// CSVs are one header line with units, then numbers, as plain CSV readers expect.
 #[test]
@@ -824,6 +865,150 @@ fn a_forked_grandchild_of_the_engine_does_not_survive() {
         assert_eq!(o.status.code(), Some(want), "{what}: {stderr}");
         eprintln!("{what}: ended in {:.2} s", took.as_secs_f64());
     }
+}
+
+/// Every file under `dir`, relative to it (recursively).
+fn files_under(dir: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                todo.push(p);
+            } else {
+                out.push(p.strip_prefix(dir).unwrap().display().to_string());
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Issue 18: `--timeout` under `compare` and `cost`, which had none. A fake `lmp` that
+/// records its pid and sleeps; `--engines lammps` so that no other DEM engine runs, on
+/// the tiny scene (6 disks, 1.2 time units: the EDMD runs beside it take milliseconds).
+/// The command must end within a bounded time with exit 2, its first line naming LAMMPS
+/// and the timeout, no process of the engine left, and no result or temporary file of
+/// the engine's run nor a report in `--out` (complete EDMD runs may stay: they are reused
+/// by the next run of the command). Returns the files left under `--out`.
+fn engine_timeout_under(cmd: &str, extra: &[&str], run_dir: &str, reports: &[&str]) -> Vec<String> {
+    let f = fake_setup();
+    let pidfile = f.tmpdir.join("engine.pid");
+    fake_lmp(
+        &f.bindir,
+        &format!(
+            "echo 'LAMMPS (fake)' > log.lammps; echo $$ > {}; exec sleep 60",
+            pidfile.display()
+        ),
+    );
+    let mut c = bin();
+    c.args([
+        cmd,
+        f.scene.to_str().unwrap(),
+        "--engines",
+        "lammps",
+        "--timeout",
+        "1",
+        "-q",
+        "--out",
+    ])
+    .arg(&f.out)
+    .args(extra)
+    .env("PATH", &f.bindir)
+    .env("TMPDIR", &f.tmpdir)
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped());
+    let t0 = Instant::now();
+    let o = wait_or_kill(c.spawn().unwrap(), 60.0, &format!("{cmd} past --timeout 1"));
+    let took = t0.elapsed();
+    let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+    let left = survivors(&f.tmpdir, 0.5);
+    kill_all(&left);
+    let pid = std::fs::read_to_string(&pidfile)
+        .unwrap_or_else(|_| panic!("{cmd}: the fake engine never started: {stderr}"));
+    let alive = std::fs::read_to_string(format!("/proc/{}/stat", pid.trim()))
+        .ok()
+        .filter(|st| {
+            st.rfind(')')
+                .and_then(|i| st[i + 1..].split_whitespace().next())
+                .is_some_and(|s| s != "Z" && s != "X")
+        });
+    let first = stderr.lines().next().unwrap_or("");
+    eprintln!(
+        "{cmd}: ended {:.2} s after start: {first}",
+        took.as_secs_f64()
+    );
+    assert_eq!(o.status.code(), Some(2), "{cmd}: {stderr}");
+    assert!(!shows_panic(&stderr), "{cmd}: {stderr}");
+    assert!(
+        first.contains("LAMMPS") && first.contains("timed out after 1.0 s"),
+        "{cmd}: first line names no LAMMPS timeout: {stderr}"
+    );
+    assert!(left.is_empty(), "{cmd}: survived the timeout: {left:?}");
+    assert!(
+        alive.is_none(),
+        "{cmd}: the engine (pid {}) is alive",
+        pid.trim()
+    );
+    // Ended by the timeout (1 s, SIGTERM at once, a 3 s grace at most), not the sleep.
+    assert!(took < Duration::from_secs(30), "{cmd}: took {took:?}");
+    let files = files_under(&f.out);
+    for file in &files {
+        let name = file.rsplit('/').next().unwrap();
+        assert!(
+            !name.starts_with(".nutcracker-") && !name.ends_with(".tmp"),
+            "{cmd}: temporary file {file} left"
+        );
+        assert!(
+            !(file.starts_with(&format!("runs/{run_dir}/")) && name == "summary.json"),
+            "{cmd}: the timed-out run has a result: {file}"
+        );
+        assert!(!reports.contains(&file.as_str()), "{cmd}: wrote {file}");
+    }
+    files
+}
+
+/// `compare` on one job: the DEM run goes first (longest first) and times out; the
+/// comparison has failed, so the EDMD runs queued behind it are not started (before,
+/// every queued run ran to its end before the timeout was reported).
+#[test]
+fn compare_ends_an_engine_past_its_timeout() {
+    let files = engine_timeout_under(
+        "compare",
+        &["--jobs", "1"],
+        "lammps",
+        &[
+            "comparison.json",
+            "report.html",
+            "report.md",
+            "comparison-profiles.csv",
+        ],
+    );
+    assert_eq!(
+        files,
+        ["runs/lammps/scene.toml"],
+        "compare ran on past the timeout"
+    );
+}
+
+/// `cost`: the probe of LAMMPS (its smallest run) times out, so no run of LAMMPS fits
+/// the timeout: the study ends there (exit 2) instead of starting every other LAMMPS
+/// run only to time it out in turn — 11 more timeouts and the EDMD size runs, 53 s,
+/// exit 0, before.
+#[test]
+fn cost_ends_an_engine_past_its_timeout() {
+    let files = engine_timeout_under(
+        "cost",
+        &[],
+        "lammps-probe",
+        &["cost.json", "cost.html", "cost.md", "cost.csv"],
+    );
+    // Nothing ran after the probes (EDMD's first, then LAMMPS').
+    assert!(
+        files.iter().all(|f| f.starts_with("runs/edmd-probe/")),
+        "cost ran on past the LAMMPS probe: {files:?}"
+    );
 }
 
 /// Issue 18: `--out` naming an existing file or /dev/null failed only after the whole

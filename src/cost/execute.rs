@@ -126,7 +126,7 @@ pub(super) fn execute<'a>(
         which,
     } in probes
     {
-        ctx.execute(&mut entry, &scene, which);
+        ctx.execute(&mut entry, &scene, which)?;
         entries.push(entry);
     }
     let (mut pre_entries, pre_scenes): (Vec<Entry>, Vec<Scene>) = prefixes
@@ -176,7 +176,7 @@ pub(super) fn execute<'a>(
         which,
     } in todo
     {
-        ctx.execute(&mut entry, &scene, which);
+        ctx.execute(&mut entry, &scene, which)?;
         // Planned runs get the latest estimate.
         if entry.status == Status::Planned {
             ctx.estimate(&mut entry, &scene);
@@ -242,16 +242,18 @@ impl Ctx<'_> {
         true
     }
 
-    /// Run (or reuse) one planned entry if it fits; fill its times and rates.
-    fn execute(&mut self, e: &mut Entry, scene: &Scene, which: Which) {
+    /// Run (or reuse) one planned entry if it fits; fill its times and rates. A failed
+    /// run is recorded as failed (the study explores decks that may fail), but for a
+    /// DEM probe that timed out ([`CostError::ProbeTimeout`]).
+    fn execute(&mut self, e: &mut Entry, scene: &Scene, which: Which) -> Result<(), CostError> {
         self.estimate(e, scene);
         let dir = self.runs.join(&e.label);
         if self.reuse(e, &dir, which.id(), &scene.hash) {
-            return;
+            return Ok(());
         }
         if !self.fits(e) {
             e.status = Status::Planned;
-            return;
+            return Ok(());
         }
         self.say(&format!(
             "run {} (estimated {})",
@@ -298,11 +300,24 @@ impl Ctx<'_> {
                 self.learn(e);
             }
             Err(err) => {
+                if e.study == Study::Probe
+                    && matches!(
+                        err,
+                        run::RunError::Dem(crate::engines::EngineError::Timeout { .. })
+                    )
+                {
+                    return Err(CostError::ProbeTimeout {
+                        label: e.label.clone(),
+                        engine: which.id().to_string(),
+                        source: Box::new(err),
+                    });
+                }
                 e.status = Status::Failed;
                 e.note = err.to_string().lines().next().unwrap_or("").to_string();
                 self.say(&format!("{} failed: {}", e.label, e.note));
             }
         }
+        Ok(())
     }
 
     fn learn(&mut self, e: &mut Entry) {

@@ -50,6 +50,20 @@ pub enum CostError {
     Reference(String),
     #[error("{0}")]
     Plan(String),
+    /// A DEM probe, the smallest run of its engine, timed out: every other run of that
+    /// engine is larger and has no measured rate to be planned by, so each would be
+    /// started only to time out in turn (or, with a longer timeout, fill the budget
+    /// blind).
+    #[error(
+        "{label}, the smallest run of {engine}, timed out: no run of {engine} fits the \
+         timeout, raise --timeout; {source}"
+    )]
+    ProbeTimeout {
+        label: String,
+        engine: String,
+        #[source]
+        source: Box<crate::run::RunError>,
+    },
 }
 
 pub struct Options {
