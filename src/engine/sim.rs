@@ -86,8 +86,8 @@ const RATE_POLLS: usize = 8;
 /// either disk collided less than t_c ago; a disk with M events within t_c is in the
 /// regime TC is meant to cure and does not — a jammed or settled bed rattling
 /// elastically at ever higher rates (`tests/scenes/hard/settle.toml` reaches 10⁸–10⁹
-/// events per time unit), which would run for hours. Healthy scenes stay four orders
-/// of magnitude below the default (reference/robustness.md). Without TC there is no
+/// events per time unit), which would run for hours. Healthy scenes stay at least 200
+/// times below the default, vibrated ones 1 500 times (reference/robustness.md). Without TC there is no
 /// such bound: a high rate is then either inelastic collapse, which the zero-advance
 /// detector catches, or a dense near-elastic gas, whose rate is its physics.
 #[derive(Clone, Debug)]

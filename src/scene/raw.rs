@@ -77,8 +77,8 @@ pub struct RawCollapse {
     /// the floor (exact treatment of the infinite bounce sequence). Default: tc.
     pub rest_time: Option<f64>,
     /// With the TC model on an inelastic scene: end the run (an error, not a hang) when
-    /// the disks' events per disk within one `tc` exceed this, measured over about 10⁷
-    /// events (a jammed bed whose rattling TC makes elastic). Default 10, in [1, 10⁹].
+    /// the disks' events per disk within one `tc` exceed this, measured over about
+    /// 8·10⁶ events (a jammed bed whose rattling TC makes elastic). Default 10, in [1, 10⁹].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_events_per_tc: Option<f64>,
 }
