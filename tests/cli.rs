@@ -560,36 +560,46 @@ fn one_sigterm_stops_a_spinning_run_within_two_seconds() {
     assert!(left.is_empty(), "left {left:?}");
 }
 
+/// Runs a hard scene with `sets` (bounded by `secs`) and asserts that it ends with exit 2,
+/// one line holding every `want`, no panic and nothing written.
+fn ends_with_one_line_error(scene: &str, sets: &[&str], secs: f64, what: &str, wants: &[&str]) {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let mut c = bin();
+    c.arg("run")
+        .arg(root().join("tests/scenes/hard").join(scene))
+        .arg("-q");
+    for s in sets {
+        c.args(["--set", s]);
+    }
+    c.arg("--out")
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    let o = wait_or_kill(c.spawn().unwrap(), secs, what);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    assert!(!shows_panic(&stderr), "{stderr}");
+    for want in wants {
+        assert!(stderr.contains(want), "no {want:?} in {stderr}");
+    }
+    let left = leftovers(&out);
+    assert!(left.is_empty(), "left {left:?}");
+}
+
 /// Inelastic collapse (α = 0.2, no TC model): the clock stops advancing. The stall
 /// detector ends the run with one line naming the cause and the cure, exit 2, within
 /// bounded time (about 10⁷ events: a few seconds), and nothing is written.
 #[test]
 fn a_collapsing_scene_ends_with_a_stall_error_not_a_hang() {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("out");
-    let mut c = bin();
-    c.args([
-        "run",
-        root()
-            .join("tests/scenes/hard/collapse.toml")
-            .to_str()
-            .unwrap(),
-        "-q",
-        "--out",
-    ])
-    .arg(&out)
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped());
-    let o = wait_or_kill(c.spawn().unwrap(), 120.0, "a collapsing run");
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{stderr}");
-    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
-    assert!(!shows_panic(&stderr), "{stderr}");
-    for want in ["stalled", "inelastic collapse", "collapse.tc > 0"] {
-        assert!(stderr.contains(want), "no {want:?} in {stderr}");
-    }
-    let left = leftovers(&out);
-    assert!(left.is_empty(), "left {left:?}");
+    ends_with_one_line_error(
+        "collapse.toml",
+        &[],
+        120.0,
+        "a collapsing run",
+        &["stalled", "inelastic collapse", "collapse.tc > 0"],
+    );
 }
 
 /// A jammed settling bed (`tests/scenes/hard/settle.toml`, which would run for hours) is
@@ -599,38 +609,18 @@ fn a_collapsing_scene_ends_with_a_stall_error_not_a_hang() {
 /// events; `tests/hard.rs` runs the scene with the default bound.
 #[test]
 fn a_jammed_bed_ends_with_the_event_rate_bound_not_a_hang() {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("out");
-    let mut c = bin();
-    c.args([
-        "run",
-        root()
-            .join("tests/scenes/hard/settle.toml")
-            .to_str()
-            .unwrap(),
-        "-q",
-        "--set",
-        "collapse.max_events_per_tc=1",
-        "--out",
-    ])
-    .arg(&out)
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped());
-    let o = wait_or_kill(c.spawn().unwrap(), 300.0, "a jammed bed");
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{stderr}");
-    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
-    assert!(!shows_panic(&stderr), "{stderr}");
-    for want in [
-        "events per disk per time unit at t = ",
-        "collapse.max_events_per_tc / collapse.tc = 1e0 / 1e-4 = 1.00e4",
-        "jammed or settled bed",
-        "raise collapse.max_events_per_tc",
-    ] {
-        assert!(stderr.contains(want), "no {want:?} in {stderr}");
-    }
-    let left = leftovers(&out);
-    assert!(left.is_empty(), "left {left:?}");
+    ends_with_one_line_error(
+        "settle.toml",
+        &["collapse.max_events_per_tc=1"],
+        300.0,
+        "a jammed bed",
+        &[
+            "events per disk per time unit at t = ",
+            "collapse.max_events_per_tc / collapse.tc = 1e0 / 1e-4 = 1.00e4",
+            "jammed or settled bed",
+            "raise collapse.max_events_per_tc",
+        ],
+    );
 }
 
 /// Every result names its provenance in summary.json (the `--set` overrides too); the

@@ -18,13 +18,14 @@ fn header(text: &str, key: &str) -> Option<f64> {
         .map(|v| v.trim().parse().expect("a number after the budget"))
 }
 
-fn run_hard(name: &str) {
+/// A hard scene's text, its event budget, the scene and its simulation under the strict
+/// checker every 10⁵ events.
+fn load_hard(name: &str) -> (String, u64, Scene, Box<dyn engine::Simulation>) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/scenes/hard")
         .join(name);
     let text = std::fs::read_to_string(&path).unwrap();
     let budget = header(&text, "events").expect("an event budget") as u64;
-    let rest_by = header(&text, "rest_by");
     let s = Scene::load(&path, &[]).unwrap();
     let f0 = init::initial_state(&s);
     let opts = SimOptions {
@@ -32,7 +33,13 @@ fn run_hard(name: &str) {
         strict: true,
         ..SimOptions::default()
     };
-    let mut sim = engine::build(&s, &f0, opts).unwrap();
+    let sim = engine::build(&s, &f0, opts).unwrap();
+    (text, budget, s, sim)
+}
+
+fn run_hard(name: &str) {
+    let (text, budget, s, mut sim) = load_hard(name);
+    let rest_by = header(&text, "rest_by");
     let t_end = s.run.warmup + s.run.sampling;
     let wall = std::time::Instant::now();
     sim.run_until(t_end, &mut |_| {})
@@ -60,7 +67,7 @@ fn run_hard(name: &str) {
             panic!(
                 "{name}: not at rest by t = {t_end} ({} of {} asleep)",
                 r.count,
-                f0.len()
+                s.n_total()
             )
         });
         assert!(at <= t, "{name}: at rest at {at} > {t}");
@@ -94,17 +101,7 @@ fn every_hard_scene_has_a_budget_or_a_test() {
 /// still ends the test.
 #[test]
 fn hard_settle_ends_with_the_event_rate_bound() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenes/hard/settle.toml");
-    let text = std::fs::read_to_string(&path).unwrap();
-    let budget = header(&text, "events").expect("an event budget") as u64;
-    let s = Scene::load(&path, &[]).unwrap();
-    let f0 = init::initial_state(&s);
-    let opts = SimOptions {
-        check_every: 100_000,
-        strict: true,
-        ..SimOptions::default()
-    };
-    let mut sim = engine::build(&s, &f0, opts).unwrap();
+    let (_, budget, s, mut sim) = load_hard("settle.toml");
     let wall = std::time::Instant::now();
     let err = match sim.run_events(budget + 1) {
         Ok(()) => panic!(
