@@ -257,22 +257,23 @@ fn fake_setup() -> Fake {
     }
 }
 
+/// `nutcracker CMD SCENE ARGS… -q --out OUT EXTRA…` on the fake's tiny scene, PATH holding
+/// only the fake's directory and TMPDIR the fake's.
+fn fake_command(f: &Fake, cmd: &str, args: &[&str], extra: &[&str]) -> Command {
+    let mut c = bin();
+    c.args([cmd, f.scene.to_str().unwrap()])
+        .args(args)
+        .args(["-q", "--out"])
+        .arg(&f.out)
+        .args(extra)
+        .env("PATH", &f.bindir)
+        .env("TMPDIR", &f.tmpdir);
+    c
+}
+
 /// Run the tiny scene with `--engine lammps`, PATH holding only the fake's directory.
 fn run_fake(f: &Fake, extra: &[&str]) -> Out {
-    let mut c = bin();
-    c.args([
-        "run",
-        f.scene.to_str().unwrap(),
-        "--engine",
-        "lammps",
-        "-q",
-        "--out",
-    ])
-    .arg(&f.out)
-    .args(extra)
-    .env("PATH", &f.bindir)
-    .env("TMPDIR", &f.tmpdir);
-    output(c)
+    output(fake_command(f, "run", &["--engine", "lammps"], extra))
 }
 
 /// The real LAMMPS, for fakes that run it and then spoil its output.
@@ -892,23 +893,8 @@ fn engine_timeout_under(cmd: &str, extra: &[&str], run_dir: &str, reports: &[&st
             pidfile.display()
         ),
     );
-    let mut c = bin();
-    c.args([
-        cmd,
-        f.scene.to_str().unwrap(),
-        "--engines",
-        "lammps",
-        "--timeout",
-        "1",
-        "-q",
-        "--out",
-    ])
-    .arg(&f.out)
-    .args(extra)
-    .env("PATH", &f.bindir)
-    .env("TMPDIR", &f.tmpdir)
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped());
+    let mut c = fake_command(&f, cmd, &["--engines", "lammps", "--timeout", "1"], extra);
+    c.stdout(Stdio::piped()).stderr(Stdio::piped());
     let t0 = Instant::now();
     let o = wait_or_kill(c.spawn().unwrap(), 60.0, &format!("{cmd} past --timeout 1"));
     let took = t0.elapsed();

@@ -707,6 +707,10 @@ fn read_init(ck: &Keys, raw: &RawScene) -> Result<Init, SceneError> {
     Ok(init)
 }
 
+/// Smallest default ceiling of the automatic warm-up (`run.max_warmup`, else
+/// max(10·run.warmup, this)).
+const MIN_AUTO_CEILING: f64 = 2000.0;
+
 /// The `[run]` table.
 fn read_run(
     ck: &Keys,
@@ -724,6 +728,9 @@ fn read_run(
     // fixed one, so a new scene's window does not silently hold its transient. Without a
     // steady state (an inelastic bed on a static floor cools and settles) there is nothing
     // to detect, so such a scene keeps its fixed warm-up unless it asks for "auto".
+    // The default ceiling saturates rather than overflows: a huge warm-up is then refused
+    // by the size limits under its own key.
+    let default_ceiling = (10.0 * warmup).max(MIN_AUTO_CEILING).min(f64::MAX);
     let mode = r
         .equilibrate
         .as_deref()
@@ -741,11 +748,7 @@ fn read_run(
         // An explicit "fixed" may keep a ceiling from the file (compare's DEM runs).
         "fixed" => None,
         "auto" => {
-            // The default ceiling saturates rather than overflows: a huge warm-up is then
-            // refused by the size limits under its own key.
-            let m = r
-                .max_warmup
-                .unwrap_or((10.0 * warmup).max(2000.0).min(f64::MAX));
+            let m = r.max_warmup.unwrap_or(default_ceiling);
             if !(m.is_finite() && m >= warmup && m > 0.0) {
                 return Err(ck.bad(
                     "run.max_warmup",
@@ -764,7 +767,7 @@ fn read_run(
     let run = Run {
         warmup,
         auto_warmup,
-        ceiling_key: if r.max_warmup.is_none() && 10.0 * warmup > 2000.0 {
+        ceiling_key: if r.max_warmup.is_none() && default_ceiling > MIN_AUTO_CEILING {
             "run.warmup"
         } else {
             "run.max_warmup"

@@ -110,8 +110,10 @@ pub struct RawRun {
     pub gr_rmax: Option<f64>,
     pub gr_bin: Option<f64>,
     pub gr_every: Option<u32>,
-    /// "auto" (default): warm up at least `warmup`, then until every Z_i and T_i passes
-    /// its stationarity test, at most `max_warmup`; "fixed": warm up for `warmup`.
+    /// "auto": warm up at least `warmup`, then until every Z_i and T_i passes its
+    /// stationarity test, at most `max_warmup`; "fixed": warm up for `warmup`. Default
+    /// "auto" when a steady state exists (a vibrating floor, or nothing dissipates),
+    /// else "fixed".
     /// Left out of the serialised scene when absent, so older scenes keep their hash.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub equilibrate: Option<String>,
