@@ -470,6 +470,7 @@ fn run_entries(
                 vec![]
             },
             floor_energy_deficit: deficit,
+            stored_energy_fraction: d.stored_fraction.clone(),
         });
     }
     entries

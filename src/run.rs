@@ -241,6 +241,21 @@ pub fn run_replicas_to_dir(
     }
     let cpu: f64 = infos.iter().map(|i| i.wall_seconds).sum();
     extra.replica_wall_seconds_total = Some(cpu);
+    // A DEM ensemble's stored-energy fraction: the mean over its replicas.
+    if let Some(serde_json::Value::Object(first)) = &infos[0].extra.stored_energy_fraction {
+        let mean = first
+            .keys()
+            .map(|name| {
+                let v: Vec<f64> = infos
+                    .iter()
+                    .filter_map(|i| i.extra.stored_energy_fraction.as_ref()?.get(name)?.as_f64())
+                    .collect();
+                let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
+                (name.clone(), serde_json::json!(m))
+            })
+            .collect();
+        extra.stored_energy_fraction = Some(serde_json::Value::Object(mean));
+    }
     let total = |f: fn(&Extras) -> Option<u64>| infos.iter().map(|i| f(&i.extra)).sum();
     // Kept from the first replica when a replica lacks the count (as before).
     if let Some(t) = total(|x| x.collisions) {
@@ -446,6 +461,14 @@ fn run_dem(
         // runs, so `run.equilibrate = "auto"` does not apply (the window's stationarity
         // record says whether the warm-up was long enough).
         warmup_used: Some(scene.run.warmup),
+        stored_energy_fraction: Some(serde_json::Value::Object(
+            scene
+                .species
+                .iter()
+                .zip(&res.meta.stored_fraction)
+                .map(|(s, &f)| (s.name.clone(), serde_json::json!(f)))
+                .collect(),
+        )),
         ..Default::default()
     };
     Ok((

@@ -918,7 +918,8 @@ fn engine_timeout_under(cmd: &str, extra: &[&str], run_dir: &str, reports: &[&st
     assert_eq!(o.status.code(), Some(2), "{cmd}: {stderr}");
     assert!(!shows_panic(&stderr), "{cmd}: {stderr}");
     assert!(
-        first.contains("LAMMPS") && first.contains("timed out after 1.0 s"),
+        // The time printed is the measured one: 1.0 s on a quiet machine, more under load.
+        first.contains("LAMMPS") && first.contains("timed out after "),
         "{cmd}: first line names no LAMMPS timeout: {stderr}"
     );
     assert!(left.is_empty(), "{cmd}: survived the timeout: {left:?}");

@@ -27,6 +27,7 @@ pub fn frame(species: Vec<u8>, x: Vec<f64>, z: Vec<f64>, vx: Vec<f64>, vz: Vec<f
         z,
         vx,
         vz,
+        stored: Vec::new(),
     }
 }
 

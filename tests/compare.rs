@@ -185,18 +185,22 @@ fn a_dem_run_inside_its_transient_is_not_stationary_and_matches_its_protocol() {
         .as_str()
         .unwrap()
         .starts_with("DEM too short: not stationary"));
-    // While the DEM against the steady state would have looked like a discrepancy.
-    let ss = &c["pairs"][0];
+    // While the window is not the steady state: the EDMD runs of the DEM's protocol
+    // against the long run (the protocol check) find the transient. (The DEM run against
+    // the steady state is too short to see it by itself since its temperatures count
+    // the energy held in contacts: before, a 30-unit window from the lattice read its
+    // gas up to 2σ colder, which looked like a discrepancy.)
+    let pc = &c["protocol_check"];
     let beyond = |k: &str| {
-        ss[k]
+        pc[k]
             .as_array()
             .unwrap()
             .iter()
             .any(|s| s["beyond"] == true)
     };
     assert!(
-        beyond("scalars") || beyond("profiles"),
-        "steady-state pair: {ss:#}"
+        beyond("scalars") && beyond("profiles"),
+        "protocol check: {pc:#}"
     );
     assert!(md
         .lines()

@@ -10,6 +10,10 @@ pub struct Frame {
     pub z: Vec<f64>,
     pub vx: Vec<f64>,
     pub vz: Vec<f64>,
+    /// Energy each disk holds in soft contacts at `t` (its share of ½ kn δ²; a DEM
+    /// frame's, see `engines::stored`), counted with its kinetic energy by the
+    /// temperatures. Empty for the EDMD, whose contacts take no time.
+    pub stored: Vec<f64>,
 }
 
 impl Frame {

@@ -61,6 +61,9 @@ pub struct RunData {
     pub gr: GrData,
     /// DEM deck parameters (kn, dt, t_c …) when the run was a DEM one.
     pub deck: Option<Value>,
+    /// DEM runs: elastic energy in contacts at the samples over the kinetic energy, per
+    /// species (counted in the temperatures); empty for the EDMD.
+    pub stored_fraction: Vec<f64>,
     /// Factor by which the run's errors were inflated to the long-run plateau, per
     /// species (1 = untouched); see [`super::calibrate_errors`].
     pub error_inflation: Vec<f64>,
@@ -184,6 +187,13 @@ impl RunData {
             .iter()
             .map(|(k, r)| (k.clone(), r.test, r.error_is_lower_bound))
             .collect();
+        let stored_fraction = match &s.extra.stored_energy_fraction {
+            Some(m) => species
+                .iter()
+                .map(|n| m.get(n).and_then(|v| v.as_f64()).unwrap_or(f64::NAN))
+                .collect(),
+            None => Vec::new(),
+        };
         Ok(RunData {
             dir: dir.to_path_buf(),
             replicas: s.replica_count().max(1),
@@ -204,6 +214,7 @@ impl RunData {
             delta: finite(s.delta),
             profiles: prof,
             gr,
+            stored_fraction,
             deck: s.extra.deck,
             error_inflation: vec![1.0; ns],
             dof,

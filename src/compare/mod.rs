@@ -407,6 +407,7 @@ mod tests {
                 temperature_ratio: vec![],
             },
             gr: Default::default(),
+            stored_fraction: Vec::new(),
             deck: None,
             error_inflation: vec![1.0],
             replicas: 1,

@@ -43,6 +43,11 @@ pub struct RunEntry {
     /// Predicted relative deficit of the energy a soft floor contact returns, per
     /// species (DEM runs with a moving floor only).
     pub floor_energy_deficit: Vec<f64>,
+    /// DEM runs: the elastic energy held in contacts at the sample instants as a fraction
+    /// of the kinetic energy, per species; the temperatures count it (the dumped
+    /// velocities alone would read that much colder). Empty for the EDMD.
+    #[serde(default)]
+    pub stored_energy_fraction: Vec<f64>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]

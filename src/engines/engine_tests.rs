@@ -118,6 +118,47 @@ fn two_disk_restitution_both_engines() {
     }
 }
 
+/// Elastic head-on contacts sampled every 4 steps through the contact: the kinetic energy
+/// dips by up to the whole relative part while the spring holds it, and kinetic plus the
+/// frames' `stored` energy stays the initial energy (to the Verlet error), so the
+/// temperatures that count `stored` see a contact as the hard-disk limit does.
+#[test]
+fn stored_energy_closes_the_energy_of_contacts_both_engines() {
+    for engine in Engine::ALL {
+        if !available(engine) {
+            continue;
+        }
+        let mut s = pair_scene(1.0, 50.0);
+        s.run.interval = 5e-4;
+        s.run.sampling = 0.2;
+        let (state, pairs) = heads_on(&s);
+        let res = run_with_state(engine, &s, &state, opts()).unwrap();
+        for &(i, j) in &pairs {
+            let m = |k: usize| s.species[state.species[k] as usize].mass;
+            let kin = |f: &Frame, k: usize| 0.5 * m(k) * (f.vx[k].powi(2) + f.vz[k].powi(2));
+            let e0 = kin(&state, i) + kin(&state, j);
+            let (mut worst, mut held) = (0.0f64, 0.0f64);
+            for f in &res.frames {
+                let k = kin(f, i) + kin(f, j);
+                let st = f.stored[i] + f.stored[j];
+                held = held.max(st / e0);
+                worst = worst.max(((k + st) - e0).abs() / e0);
+            }
+            eprintln!("{engine} pair {i}-{j}: stored up to {held:.3} of E, |K + stored − E| ≤ {worst:.2e} E");
+            assert!(
+                held > 0.3,
+                "{engine}: the contact was sampled (stored {held})"
+            );
+            assert!(
+                worst < 2e-3,
+                "{engine}: kinetic + stored off by {worst} of E"
+            );
+        }
+        // The run's record: A's and B's mean stored fraction is positive.
+        assert!(res.meta.stored_fraction.iter().all(|&f| f > 0.0));
+    }
+}
+
 /// Two disks of unequal mass dropped (no gravity) on a static floor of restitution 0.7.
 fn floor_scene(waveform: &str) -> Scene {
     scene(&floor_scene_text(waveform))

@@ -13,6 +13,7 @@ mod deckgen;
 pub mod lammps;
 pub mod liggghts;
 pub mod runner;
+pub mod stored;
 
 /// Engine sessions, kept here for callers outside the library; the bottom layer holds
 /// them so that the signal handler can end them.

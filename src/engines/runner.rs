@@ -74,6 +74,9 @@ pub struct RunMeta {
     pub mpi_ranks: u32,
     /// The run directory, when it was kept.
     pub dir: Option<PathBuf>,
+    /// Mean elastic energy in contacts over the frames, as a fraction of the kinetic
+    /// energy, per species (filled by [`run_with_state`]; empty from [`run_deck`]).
+    pub stored_fraction: Vec<f64>,
 }
 
 #[derive(Debug, Clone)]
@@ -115,7 +118,9 @@ pub fn run_with_state(
     opts: RunOptions,
 ) -> Result<RunResult, EngineError> {
     let deck = generate_with_state(engine, scene, state, &opts.gen)?;
-    run_deck(&deck, opts)
+    let mut res = run_deck(&deck, opts)?;
+    res.meta.stored_fraction = super::stored::add_stored_energy(&mut res.frames, scene);
+    Ok(res)
 }
 
 /// Last `n` lines of a file ("" if unreadable).
@@ -233,6 +238,7 @@ pub fn run_deck(deck: &Deck, mut opts: RunOptions) -> Result<RunResult, EngineEr
             params: deck.params.clone(),
             mpi_ranks: opts.mpi_ranks.max(1),
             dir: kept,
+            stored_fraction: Vec::new(),
         },
     })
 }

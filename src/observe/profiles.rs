@@ -251,7 +251,10 @@ impl Observer {
         let n = f.x.len();
         let ns = self.names.len();
         let finite = |v: &[f64]| v.iter().fold(true, |ok, x| ok & x.is_finite());
+        let stored_ok = f.stored.is_empty() || f.stored.len() == n;
         if [f.species.len(), f.z.len(), f.vx.len(), f.vz.len()] == [n; 4]
+            && stored_ok
+            && finite(&f.stored)
             && f.species
                 .iter()
                 .fold(true, |ok, &s| ok & ((s as usize) < ns))
@@ -267,6 +270,7 @@ impl Observer {
             ("z", f.z.len()),
             ("vx", f.vx.len()),
             ("vz", f.vz.len()),
+            ("stored", if stored_ok { n } else { f.stored.len() }),
         ] {
             if got != n {
                 return Err(ObserveError::FrameLength {
@@ -291,6 +295,7 @@ impl Observer {
                 ("z", f.z[k]),
                 ("vx", f.vx[k]),
                 ("vz", f.vz[k]),
+                ("stored", f.stored.get(k).copied().unwrap_or(0.0)),
             ] {
                 if !v.is_finite() {
                     return Err(ObserveError::NonFinite {
@@ -331,12 +336,20 @@ impl Observer {
         let n = f.len();
         let (spv, zv, vxv, vzv) = (&f.species[..n], &f.z[..n], &f.vx[..n], &f.vz[..n]);
         let (fine, coarse) = (&self.fine[..n], &self.coarse_of[..n]);
+        // A DEM frame's contact energy counts as kinetic energy of its disk: v² gains
+        // 2E/m (m the species' mass, as the temperature's ½ m v²). Loop-invariant test.
+        let stored = &f.stored[..];
+        let masses = &self.masses;
         // One pass in frame order: every sum receives its terms in the order the plain
         // loop gave them, so the values are the same to the bit.
         for k in 0..n {
             let (sp, z, vx, vz) = (spv[k], zv[k], vxv[k], vzv[k]);
             let s = sp as usize;
-            let v2 = vx * vx + vz * vz;
+            let v2 = if stored.is_empty() {
+                vx * vx + vz * vz
+            } else {
+                vx * vx + vz * vz + 2.0 * stored[k] / masses[s]
+            };
             let t = &mut sums[sp as usize];
             t[0] += z;
             t[1] += vx;
@@ -489,7 +502,9 @@ impl Observer {
             let v = &mut vsum[s];
             v[0] += f.vx[k];
             v[1] += f.vz[k];
-            v[2] += f.vx[k] * f.vx[k] + f.vz[k] * f.vz[k];
+            let e2 = f.stored.get(k).map_or(0.0, |e| 2.0 * e / self.masses[s]);
+            let v2 = f.vx[k] * f.vx[k] + f.vz[k] * f.vz[k] + e2;
+            v[2] += v2;
             if s < 2 && ns >= 2 {
                 let cb = ((f.z[k] - self.binning.z0) / coarse_dz).floor();
                 if cb.abs() <= MAX_BINS as f64 {
@@ -507,7 +522,7 @@ impl Observer {
                     a.c += 1.0;
                     a.sx += f.vx[k];
                     a.sz += f.vz[k];
-                    a.s2 += f.vx[k] * f.vx[k] + f.vz[k] * f.vz[k];
+                    a.s2 += v2;
                 }
                 None => self.out_of_range += 1,
             }

@@ -165,6 +165,11 @@ pub struct Extras {
     // A DEM engine.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub deck: Option<Value>,
+    /// Elastic energy held in contacts at the sample instants, as a fraction of the
+    /// kinetic energy, per species name; the temperatures include it
+    /// (`engines::stored`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stored_energy_fraction: Option<Value>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub steps: Option<u64>,
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -483,6 +483,18 @@ fn md_runs_and_method(s: &mut String, c: &Comparison) {
         let _ = writeln!(s, "- {n}");
     }
     for e in &c.runs {
+        if !e.stored_energy_fraction.is_empty() {
+            let _ = writeln!(
+                s,
+                "- {}: temperatures count the elastic energy its contacts hold at the sample instants (the hard-disk limit keeps it kinetic), per species {} of the kinetic energy",
+                e.label,
+                e.stored_energy_fraction
+                    .iter()
+                    .map(|d| format!("{:.2}%", 100.0 * d))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
         if !e.floor_energy_deficit.is_empty() {
             let _ = writeln!(
                 s,
@@ -998,6 +1010,7 @@ pub fn rerender(dir: &Path, out: &Path) -> Result<(), RerenderError> {
             delta: scalar(&e.label, "δ"),
             profiles: prof,
             gr: Default::default(),
+            stored_fraction: e.stored_energy_fraction.clone(),
             deck: e.deck.clone(),
             error_inflation: e.error_inflation.clone(),
             replicas: e.replicas,

@@ -60,6 +60,7 @@ pub fn initial_state(scene: &Scene) -> Frame {
         z: Vec::with_capacity(n),
         vx: Vec::with_capacity(n),
         vz: Vec::with_capacity(n),
+        stored: Vec::new(),
     };
     for i in 0..n {
         let (r, c) = (i / cols, i % cols);
