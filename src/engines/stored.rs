@@ -44,19 +44,19 @@ pub fn add_stored_energy(frames: &mut [Frame], scene: &Scene) -> StoredFraction 
         let n = f.len();
         let mut e = vec![0.0; n];
         // Walls: the floor at its position at the frame's time, the ceiling at its height.
-        for k in 0..n {
-            let s = f.species[k] as usize;
-            let r = rad[s];
-            if let Some(fm) = &floor {
-                let d = fm.state(f.t).0 - (f.z[k] - r);
+        let yf = floor.as_ref().map(|fm| fm.state(f.t).0);
+        for (k, ek) in e.iter_mut().enumerate() {
+            let r = rad[f.species[k] as usize];
+            if let Some(y) = yf {
+                let d = y - (f.z[k] - r);
                 if d > 0.0 {
-                    e[k] += 0.5 * kn * d * d;
+                    *ek += 0.5 * kn * d * d;
                 }
             }
             if let Some(h) = ceiling {
                 let d = f.z[k] + r - h;
                 if d > 0.0 {
-                    e[k] += 0.5 * kn * d * d;
+                    *ek += 0.5 * kn * d * d;
                 }
             }
         }
@@ -94,10 +94,10 @@ pub fn add_stored_energy(frames: &mut [Frame], scene: &Scene) -> StoredFraction 
                 }
             }
         }
-        for k in 0..n {
+        for (k, &ek) in e.iter().enumerate() {
             let s = f.species[k] as usize;
             kin[s] += 0.5 * mass[s] * (f.vx[k] * f.vx[k] + f.vz[k] * f.vz[k]);
-            sto[s] += e[k];
+            sto[s] += ek;
         }
         f.stored = e;
     }
