@@ -47,8 +47,11 @@ fn stress(stem: &str, sets: &[&str]) {
     let v = edmd(&s);
     let per_t = v["events_per_time_unit"].as_f64().unwrap();
     let n = s.n_total() as f64;
-    // Bounded: each disk can collide at most about once per t_c elastically (TC model),
-    // so events per unit time stay below a few N / t_c.
+    // A loose, not a general, bound: TC makes a disk's repeat collisions within t_c
+    // elastic, which keeps a gas's event rate near a few N / t_c; it does not bound a
+    // jammed bed, whose disks rattle TC-elastically far faster (the event-rate bound
+    // `collapse.max_events_per_tc` ends those runs; reference/robustness.md). The stress
+    // scenes run here stop before they jam.
     let bound = 5.0 * n / s.tc;
     println!(
         "{stem}: {per_t:.3e} events per time unit (bound {bound:.1e}), max overlap {:.2e}, {} TC-elastic, {:.2} s",
