@@ -188,6 +188,7 @@ pub fn compare(
         twin_discrepancies(t, &mut discrepancies);
     }
     let mdd = verdict_power(&matched);
+    tc_notes(&tasks, &data, &mdd, &mut notes);
     let tests: usize = matched
         .iter()
         .map(|p| p.scalars.len() + p.profiles.len())
@@ -372,6 +373,35 @@ fn run_tasks(tasks: &[Task], runs_dir: &Path, opts: &Options) -> Result<Vec<bool
 
 /// Notes on single runs whose windows are too short for their errors to be more than
 /// lower bounds.
+/// A note for each EDMD run whose TC model shifts its temperatures by a third of the
+/// smallest relative difference the temperature tests could detect, or more: the
+/// EDMD side then carries a model error the verdict may see.
+fn tc_notes(tasks: &[Task], data: &[RunData], mdd: &[Mdd], notes: &mut Vec<String>) {
+    let smallest = mdd
+        .iter()
+        .filter(|m| m.quantity.starts_with("T_") && m.rel.is_finite() && m.rel > 0.0)
+        .map(|m| m.rel)
+        .fold(f64::INFINITY, f64::min);
+    if !smallest.is_finite() {
+        return;
+    }
+    for (t, d) in tasks.iter().zip(data) {
+        let (Some(kept), Some(tc)) = (d.tc_kept, d.tc) else {
+            continue;
+        };
+        let bias = crate::compare::record::TC_BIAS_PER_KEPT * kept;
+        if bias >= smallest / 3.0 {
+            notes.push(format!(
+                "{}: the TC model (collapse.tc = {tc:e}) kept {:.2} % of the collisional dissipation, which raises the EDMD's temperatures by about {:.2} %, against a smallest detectable temperature difference of {:.2} %: lower collapse.tc until the kept fraction is negligible",
+                t.label,
+                100.0 * kept,
+                100.0 * bias,
+                100.0 * smallest
+            ));
+        }
+    }
+}
+
 fn lower_bound_notes(data: &[RunData]) -> Vec<String> {
     let mut notes = Vec::new();
     for d in data {
@@ -471,6 +501,7 @@ fn run_entries(
             },
             floor_energy_deficit: deficit,
             stored_energy_fraction: d.stored_fraction.clone(),
+            tc_kept_dissipation: d.tc_kept,
         });
     }
     entries
@@ -983,7 +1014,14 @@ fn run_task(
     multi: &indicatif::MultiProgress,
 ) -> Result<bool, CompareError> {
     let dir: PathBuf = runs_dir.join(&t.label);
-    if !opts.fresh && completed(&dir, t.which.id(), &t.scene.hash, t.replicas) {
+    if !opts.fresh
+        && completed(
+            &dir,
+            t.which.id(),
+            t.scene.run_hash(t.which.id()),
+            t.replicas,
+        )
+    {
         return Ok(true);
     }
     std::fs::create_dir_all(&dir).map_err(|e| OutputError::io(&dir, e))?;

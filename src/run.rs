@@ -241,20 +241,27 @@ pub fn run_replicas_to_dir(
     }
     let cpu: f64 = infos.iter().map(|i| i.wall_seconds).sum();
     extra.replica_wall_seconds_total = Some(cpu);
-    // A DEM ensemble's stored-energy fraction: the mean over its replicas.
-    if let Some(serde_json::Value::Object(first)) = &infos[0].extra.stored_energy_fraction {
+    // A DEM ensemble's stored-energy fraction and an EDMD ensemble's TC-kept
+    // dissipation: the mean over its replicas.
+    if let Some(first) = &infos[0].extra.stored_energy_fraction {
         let mean = first
             .keys()
             .map(|name| {
                 let v: Vec<f64> = infos
                     .iter()
-                    .filter_map(|i| i.extra.stored_energy_fraction.as_ref()?.get(name)?.as_f64())
+                    .filter_map(|i| i.extra.stored_energy_fraction.as_ref()?.get(name).copied())
                     .collect();
-                let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
-                (name.clone(), serde_json::json!(m))
+                (name.clone(), v.iter().sum::<f64>() / v.len().max(1) as f64)
             })
             .collect();
-        extra.stored_energy_fraction = Some(serde_json::Value::Object(mean));
+        extra.stored_energy_fraction = Some(mean);
+    }
+    let kept: Vec<f64> = infos
+        .iter()
+        .filter_map(|i| i.extra.tc_kept_dissipation)
+        .collect();
+    if !kept.is_empty() {
+        extra.tc_kept_dissipation = Some(kept.iter().sum::<f64>() / kept.len() as f64);
     }
     let total = |f: fn(&Extras) -> Option<u64>| infos.iter().map(|i| f(&i.extra)).sum();
     // Kept from the first replica when a replica lacks the count (as before).
@@ -384,6 +391,8 @@ fn edmd_extra(scene: &Scene, o: &engine::RunOutcome) -> Extras {
         max_overlap: Some(o.stats.max_overlap),
         overlap_checks: Some(o.stats.overlap_checks),
         tc_elastic_collisions: Some(o.stats.tc_elastic),
+        tc_kept_dissipation: (scene.tc > 0.0 && o.stats.tc_dissipation > 0.0)
+            .then(|| o.stats.tc_kept / o.stats.tc_dissipation),
         tc: Some(scene.tc),
         rest_time: Some(scene.rest_time),
         simulated_time: Some(o.stats.sim_time),
@@ -461,14 +470,14 @@ fn run_dem(
         // runs, so `run.equilibrate = "auto"` does not apply (the window's stationarity
         // record says whether the warm-up was long enough).
         warmup_used: Some(scene.run.warmup),
-        stored_energy_fraction: Some(serde_json::Value::Object(
+        stored_energy_fraction: Some(
             scene
                 .species
                 .iter()
                 .zip(&res.meta.stored_fraction)
-                .map(|(s, &f)| (s.name.clone(), serde_json::json!(f)))
+                .map(|(s, &f)| (s.name.clone(), f))
                 .collect(),
-        )),
+        ),
         ..Default::default()
     };
     Ok((

@@ -452,9 +452,9 @@ fn report_row(c: &serde_json::Value, injected: &str, size: f64) -> (f64, u64) {
 /// of the scene as it is now — same physics hash, same DEM protocol and replica counts —
 /// with ≥ 20 seeds at zero injection and for a 10 % heavier B, and the harness sees a
 /// restitution offset of 0.02 on at least 80 % of its seeds. Changing the scene or its
-/// [compare] protocol fails here until the calibration is run again. (The targets on the
-/// false-alarm rate, ≤ 10 %, and on the B mass, ≥ 80 %, are not met: measured 4/20 and
-/// 15/20, reference/calibration/README.md.)
+/// [compare] protocol fails here until the calibration is run again. It also holds the
+/// issue's targets against LAMMPS: ≤ 10 % false alarms at zero injection and a 10 %
+/// heavier B seen on ≥ 80 % of the seeds (reference/calibration/README.md).
 #[test]
 fn checked_in_calibration_is_the_scenes_and_sees_a_restitution_offset() {
     let dir = root().join("reference/calibration/calib-small");
@@ -482,10 +482,16 @@ fn checked_in_calibration_is_the_scenes_and_sees_a_restitution_offset() {
     );
     let report = |injected: &str, size: f64| report_row(&c, injected, size);
     let (fa, n) = report("none", 0.0);
-    assert!(n >= 20, "{n} null seeds");
+    assert!(
+        n >= 20 && fa <= 0.10,
+        "false alarms {fa} over {n} null seeds"
+    );
     assert_eq!(c["false_alarm_rate"].as_f64().unwrap(), fa);
-    let (_, n) = report("mass_B", 0.1);
-    assert!(n >= 20, "{n} seeds of the B mass offset");
+    let (p, n) = report("mass_B", 0.1);
+    assert!(
+        n >= 20 && p >= 0.8,
+        "B mass +10 %: detected on {p} of {n} seeds"
+    );
     let (p, n) = report("restitution", 0.02);
     assert!(
         n >= 5 && p >= 0.8,

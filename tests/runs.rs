@@ -388,3 +388,42 @@ fn automatic_warm_up_runs_until_stationary_or_says_it_did_not() {
     assert_eq!(s["warmup_used"], 2.0, "{s:#}");
     assert!(s.get("equilibrated").is_none(), "{s:#}");
 }
+
+/// The TC model's kept dissipation (`tc_kept_dissipation`) predicts how much TC heats
+/// the EDMD: calib-small at collapse.tc = 3e-3 against 1e-5 (the hard-disk limit; 1e-4
+/// and 1e-6 agree with it within 0.3 %). Measured with 8 × 20 000 units: kept 3.15 %,
+/// T_A +4.3 % (ratio 1.37, `compare::record::TC_BIAS_PER_KEPT` = 1.4). Here 4 × 4000
+/// units: T_A to ≈ 0.2 %, so the ratio to ≈ ±0.1.
+#[test]
+fn tc_kept_dissipation_predicts_the_heating_by_tc() {
+    let t_a = |tc: &str| {
+        let s = ref_scene(
+            "calib-small",
+            &[
+                &format!("collapse.tc={tc}"),
+                "run.sampling=4000",
+                "run.equilibrate=fixed",
+                "run.warmup=100",
+            ],
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let v = run::run_replicas_to_dir(&s, Which::Edmd, dir.path(), Default::default(), 4, 2)
+            .unwrap_or_else(|e| panic!("{e}"))
+            .to_value();
+        (
+            v["stationarity"]["T_A"]["mean"].as_f64().unwrap(),
+            v["tc_kept_dissipation"].as_f64().unwrap_or(0.0),
+        )
+    };
+    let (hot, kept) = t_a("3e-3");
+    let (limit, kept_limit) = t_a("1e-5");
+    let ratio = (hot / limit - 1.0) / kept;
+    println!("T_A {hot:.4} (tc 3e-3, kept {kept:.4}) vs {limit:.4} (tc 1e-5, kept {kept_limit:.2e}): bias / kept = {ratio:.2}");
+    assert!((0.02..0.05).contains(&kept), "kept {kept}");
+    assert!(kept_limit < 1e-3, "kept at 1e-5: {kept_limit}");
+    let k = nutcracker::compare::record::TC_BIAS_PER_KEPT;
+    assert!(
+        (ratio - k).abs() < 0.35 * k,
+        "bias / kept = {ratio}, constant {k}"
+    );
+}

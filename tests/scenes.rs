@@ -446,6 +446,17 @@ fn set_overrides_by_dotted_path() {
     // of the scene format that keeps fig1b's physics must not change it. Absent optional
     // keys are not hashed; update this value only when fig1b.toml itself changes.
     assert_eq!(s0.hash, "fcd15bee6b83fa5c", "fig1b's scene hash moved");
+    // DEM runs are keyed without [collapse], which only the EDMD reads: a new TC
+    // setting reuses them, while every other key still re-keys them.
+    let tc = load_with(&["collapse.tc=1e-6"]);
+    assert_ne!(tc.hash, s0.hash);
+    assert_eq!(tc.dem_hash, s0.dem_hash, "collapse.* re-keyed a DEM run");
+    assert_ne!(
+        s.dem_hash, s0.dem_hash,
+        "physics overrides must re-key DEM runs"
+    );
+    assert_eq!(tc.run_hash(nutcracker::base::EngineId::Lammps), s0.dem_hash);
+    assert_eq!(tc.run_hash(nutcracker::base::EngineId::Edmd), tc.hash);
     // A missing table is created; the last override of a key wins.
     let s = load_with(&[
         "box.top=wall",

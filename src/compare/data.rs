@@ -64,6 +64,11 @@ pub struct RunData {
     /// DEM runs: elastic energy in contacts at the samples over the kinetic energy, per
     /// species (counted in the temperatures); empty for the EDMD.
     pub stored_fraction: Vec<f64>,
+    /// EDMD runs with TC: the fraction of the collisional dissipation that TC's elastic
+    /// collisions kept (`tc_kept_dissipation`).
+    pub tc_kept: Option<f64>,
+    /// The run's collapse.tc (EDMD runs).
+    pub tc: Option<f64>,
     /// Factor by which the run's errors were inflated to the long-run plateau, per
     /// species (1 = untouched); see [`super::calibrate_errors`].
     pub error_inflation: Vec<f64>,
@@ -190,7 +195,7 @@ impl RunData {
         let stored_fraction = match &s.extra.stored_energy_fraction {
             Some(m) => species
                 .iter()
-                .map(|n| m.get(n).and_then(|v| v.as_f64()).unwrap_or(f64::NAN))
+                .map(|n| m.get(n).copied().unwrap_or(f64::NAN))
                 .collect(),
             None => Vec::new(),
         };
@@ -215,6 +220,8 @@ impl RunData {
             profiles: prof,
             gr,
             stored_fraction,
+            tc_kept: s.extra.tc_kept_dissipation,
+            tc: s.extra.tc,
             deck: s.extra.deck,
             error_inflation: vec![1.0; ns],
             dof,

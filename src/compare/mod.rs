@@ -408,6 +408,8 @@ mod tests {
             },
             gr: Default::default(),
             stored_fraction: Vec::new(),
+            tc_kept: None,
+            tc: None,
             deck: None,
             error_inflation: vec![1.0],
             replicas: 1,

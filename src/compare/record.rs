@@ -48,7 +48,18 @@ pub struct RunEntry {
     /// velocities alone would read that much colder). Empty for the EDMD.
     #[serde(default)]
     pub stored_energy_fraction: Vec<f64>,
+    /// EDMD runs with TC: the fraction of the collisional dissipation that TC's elastic
+    /// collisions kept; its temperatures read high by about [`TC_BIAS_PER_KEPT`] times it.
+    #[serde(default)]
+    pub tc_kept_dissipation: Option<f64>,
 }
+
+/// Relative temperature bias of the EDMD per unit of TC-kept dissipation, measured on
+/// calib-small (8 replicas × 20 000 units each, against collapse.tc = 1e-5 and 1e-6):
+/// kept 0.11 %, 1.08 %, 3.15 %, 7.0 % at tc = 1e-4, 1e-3, 3e-3, 7e-3 raised T_A by
+/// 0.16 %, 1.43 %, 4.5 %, 10.4 % (ratios 1.3–1.5). A gas heats until its dissipation
+/// again balances the floor's input.
+pub const TC_BIAS_PER_KEPT: f64 = 1.4;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Discrepancy {

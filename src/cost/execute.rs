@@ -248,7 +248,7 @@ impl Ctx<'_> {
     fn execute(&mut self, e: &mut Entry, scene: &Scene, which: Which) -> Result<(), CostError> {
         self.estimate(e, scene);
         let dir = self.runs.join(&e.label);
-        if self.reuse(e, &dir, which.id(), &scene.hash) {
+        if self.reuse(e, &dir, which.id(), scene.run_hash(which.id())) {
             return Ok(());
         }
         if !self.fits(e) {

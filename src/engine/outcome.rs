@@ -52,6 +52,10 @@ pub struct RunStats {
     pub collisions: u64,
     pub events: EventCounts,
     pub tc_elastic: u64,
+    /// With TC: the energy the collisions would dissipate at their own restitutions,
+    /// and the part of it that TC's elastic collisions kept.
+    pub tc_dissipation: f64,
+    pub tc_kept: f64,
     pub max_overlap: f64,
     /// Samples at which the overlap was measured (every tenth, see `Sim::sample`).
     pub overlap_checks: u64,

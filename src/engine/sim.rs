@@ -1208,17 +1208,22 @@ impl<
         let (nx, nz) = (dx / dist, dz / dist);
         let un = (self.d[j].vx - self.d[i].vx) * nx + (self.d[j].vz - self.d[i].vz) * nz;
         let mut alpha = self.alpha_of(si, sj);
+        let (mi, mj) = (self.mass_of(si), self.mass_of(sj));
         if TC {
+            // The energy this collision dissipates at its own restitution, to measure
+            // how much of the dissipation TC's elastic collisions keep (a model error).
+            let loss = 0.5 * mi * mj / (mi + mj) * (1.0 - alpha * alpha) * un * un;
+            self.stats.tc_dissipation += loss;
             if self.now - self.last[i] < self.tc || self.now - self.last[j] < self.tc {
                 if alpha < 1.0 {
                     self.stats.tc_elastic += 1;
+                    self.stats.tc_kept += loss;
                 }
                 alpha = 1.0;
             }
             self.last[i] = self.now;
             self.last[j] = self.now;
         }
-        let (mi, mj) = (self.mass_of(si), self.mass_of(sj));
         let (ki, kj) = if REST && (self.d[i].resting || self.d[j].resting) {
             if Self::STACK && self.d[i].asleep != self.d[j].asleep {
                 let (a, s, sign) = if self.d[j].asleep {
@@ -1291,8 +1296,11 @@ impl<
         }
         let mut e = self.floor_e;
         if TC {
+            let loss = 0.5 * self.mass_of(self.d[i].sp) * (1.0 - e * e) * w.min(0.0).powi(2);
+            self.stats.tc_dissipation += loss;
             if self.now - self.last[i] < self.tc && e < 1.0 {
                 self.stats.tc_elastic += 1;
+                self.stats.tc_kept += loss;
                 e = 1.0;
             }
             self.last[i] = self.now;

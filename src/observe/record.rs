@@ -144,6 +144,10 @@ pub struct Extras {
     pub overlap_checks: Option<u64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tc_elastic_collisions: Option<u64>,
+    /// The fraction of the collisional dissipation that TC's elastic collisions kept
+    /// (EDMD with TC): a model error of about this relative size on temperatures.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tc_kept_dissipation: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tc: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -169,7 +173,7 @@ pub struct Extras {
     /// kinetic energy, per species name; the temperatures include it
     /// (`engines::stored`).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub stored_energy_fraction: Option<Value>,
+    pub stored_energy_fraction: Option<std::collections::BTreeMap<String, f64>>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub steps: Option<u64>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -285,7 +289,7 @@ impl RunSummary {
             engine_version: info.engine_version.clone(),
             scene: SceneRecord {
                 name: scene.name.clone(),
-                hash: scene.hash.clone(),
+                hash: scene.run_hash(info.engine).to_string(),
                 seed: scene.init.seed,
                 sets: scene.sets.clone(),
             },

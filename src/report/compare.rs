@@ -25,6 +25,14 @@ fn ci(e: &Estimate) -> String {
     )
 }
 
+/// Fractions as percentages with `digits` decimals, comma-separated.
+fn pct_list(v: &[f64], digits: usize) -> String {
+    v.iter()
+        .map(|d| format!("{:.digits$}%", 100.0 * d))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// Rows of the results table: (quantity, per-run estimate).
 fn quantities(c: &Comparison, data: &[RunData]) -> Vec<(String, Vec<Option<Estimate>>)> {
     let mut q = Vec::new();
@@ -488,11 +496,7 @@ fn md_runs_and_method(s: &mut String, c: &Comparison) {
                 s,
                 "- {}: temperatures count the elastic energy its contacts hold at the sample instants (the hard-disk limit keeps it kinetic), per species {} of the kinetic energy",
                 e.label,
-                e.stored_energy_fraction
-                    .iter()
-                    .map(|d| format!("{:.2}%", 100.0 * d))
-                    .collect::<Vec<_>>()
-                    .join(", ")
+                pct_list(&e.stored_energy_fraction, 2)
             );
         }
         if !e.floor_energy_deficit.is_empty() {
@@ -500,11 +504,16 @@ fn md_runs_and_method(s: &mut String, c: &Comparison) {
                 s,
                 "- {}: predicted floor energy deficit of the soft contact per species: {}",
                 e.label,
-                e.floor_energy_deficit
-                    .iter()
-                    .map(|d| format!("{:.3}%", 100.0 * d))
-                    .collect::<Vec<_>>()
-                    .join(", ")
+                pct_list(&e.floor_energy_deficit, 3)
+            );
+        }
+        if let Some(k) = e.tc_kept_dissipation {
+            let _ = writeln!(
+                s,
+                "- {}: TC's elastic collisions kept {} of the collisional dissipation (temperatures about {} high)",
+                e.label,
+                pct_list(&[k], 2),
+                pct_list(&[crate::compare::record::TC_BIAS_PER_KEPT * k], 2)
             );
         }
     }
@@ -1011,6 +1020,8 @@ pub fn rerender(dir: &Path, out: &Path) -> Result<(), RerenderError> {
             profiles: prof,
             gr: Default::default(),
             stored_fraction: e.stored_energy_fraction.clone(),
+            tc_kept: e.tc_kept_dissipation,
+            tc: None,
             deck: e.deck.clone(),
             error_inflation: e.error_inflation.clone(),
             replicas: e.replicas,

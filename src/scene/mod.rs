@@ -344,6 +344,10 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
     check_initial_region(ck, width, top, &floor, &species, &init)?;
     let compare = validate_compare(raw.compare.as_ref(), ck)?;
     let hash = scene_hash(&raw);
+    let dem_hash = scene_hash(&raw::RawScene {
+        collapse: None,
+        ..raw.clone()
+    });
     let scene = Scene {
         name: raw.name.clone().unwrap_or_else(|| "scene".into()),
         width,
@@ -360,6 +364,7 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
         dem,
         compare,
         hash,
+        dem_hash,
         raw,
         sets: Vec::new(),
     };

@@ -162,6 +162,9 @@ pub struct Scene {
     pub compare: CompareSpec,
     /// Stable 64-bit hash (hex) of the canonical raw scene after overrides.
     pub hash: String,
+    /// The same without `[collapse]`, which only the EDMD reads: a DEM run is keyed by
+    /// it, so changing the EDMD's TC model reuses the (slow) DEM runs.
+    pub dem_hash: String,
     /// The raw scene after overrides, for provenance.
     #[serde(skip)]
     pub raw: RawScene,
@@ -173,6 +176,14 @@ pub struct Scene {
 impl Scene {
     pub fn n_total(&self) -> usize {
         self.species.iter().map(|s| s.count).sum()
+    }
+    /// The hash a run of `engine` is keyed by (what that engine reads of the scene).
+    pub fn run_hash(&self, engine: EngineId) -> &str {
+        if engine.is_dem() {
+            &self.dem_hash
+        } else {
+            &self.hash
+        }
     }
     pub fn max_diameter(&self) -> f64 {
         self.species.iter().map(|s| s.diameter).fold(0.0, f64::max)

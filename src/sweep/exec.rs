@@ -99,7 +99,8 @@ fn point_dir(out: &Path, id: &str) -> PathBuf {
 /// the same engine.
 pub fn finished(sweep: &Sweep, out: &Path, p: &Point) -> Option<RunSummary> {
     let s = RunDir::new(point_dir(out, &p.id)).complete()?;
-    (s.made_by(sweep.engine.id(), &p.scene.hash) && s.replica_count() >= sweep.point_replicas)
+    (s.made_by(sweep.engine.id(), p.scene.run_hash(sweep.engine.id()))
+        && s.replica_count() >= sweep.point_replicas)
         .then_some(s)
 }
 
