@@ -175,7 +175,7 @@ pub fn compare(
         &mut notes,
     );
     let k_matched = matched_idx.map_or(0, |m| data[m].replicas);
-    let (mut discrepancies, explained) = judge_pairs(
+    let mut discrepancies = judge_pairs(
         &matched,
         &entries,
         &verdict_counts,
@@ -229,7 +229,6 @@ pub fn compare(
         family_false_alarm_rate: family,
         pairs,
         discrepancies,
-        explained,
         notes,
         method: METHOD.into(),
         wall_seconds: t0.elapsed().as_secs_f64(),
@@ -773,8 +772,14 @@ fn twin_check(
     }
 }
 
-/// The discrepancies of the verdict's pairs (verdicts, scalars, profiles) and those the
-/// soft-contact bias explains; informative findings are added to `notes`.
+/// The discrepancies of the verdict's pairs (verdicts, scalars, profiles); informative
+/// findings are added to `notes`. None is excused by a soft-contact bias: the harness
+/// once let a DEM Z or T lower than the EDMD's by up to twice the soft floor's predicted
+/// per-drop energy deficit pass as "explained", but measured in a gas the soft floor
+/// heats it (T_A +0.5–0.6 % at kn = 1e5) and leaves the bed's height unchanged within
+/// 0.13 % (reference/calibration/README.md, session 13), so the excuse had the wrong sign.
+/// (It applied in none of session 14's 505 calibration comparisons.) The
+/// prediction is still quoted in the discrepancy, as the scale of the floor's softness.
 fn judge_pairs(
     matched: &[PairComparison],
     entries: &[RunEntry],
@@ -783,9 +788,8 @@ fn judge_pairs(
     species: &[String],
     tol: f64,
     notes: &mut Vec<String>,
-) -> (Vec<Discrepancy>, Vec<Discrepancy>) {
+) -> Vec<Discrepancy> {
     let mut discrepancies = Vec::new();
-    let mut explained = Vec::new();
     let entry = |l: &str| entries.iter().find(|e| e.label == l);
     for p in matched {
         let name = format!("{} vs {}", p.a, p.b);
@@ -819,47 +823,38 @@ fn judge_pairs(
                 });
             }
         }
-        // The soft-contact bias applies to an EDMD-vs-DEM pair: DEM lower, by no more
-        // than twice the predicted floor energy deficit beyond the tolerance.
+        // The soft floor's predicted deficit, quoted for an EDMD-vs-DEM pair's Z and T.
         let dem_entry = if p.a.starts_with("edmd") {
             entry(&p.b)
         } else {
             None
         };
         for s in p.scalars.iter().filter(|s| s.beyond) {
-            let d = Discrepancy {
+            let sp = species
+                .iter()
+                .position(|n| s.name == format!("Z_{n}") || s.name == format!("T_{n} (mean)"));
+            let floor = match (dem_entry, sp) {
+                (Some(e), Some(k)) => e
+                    .floor_energy_deficit
+                    .get(k)
+                    .map(|eps| {
+                        format!(
+                            "; not excused by the soft floor (it returns {:.2}% less energy per drop at this kn, dt, but heats a gas: reference/calibration/README.md)",
+                            100.0 * eps
+                        )
+                    })
+                    .unwrap_or_default(),
+                _ => String::new(),
+            };
+            discrepancies.push(Discrepancy {
                 kind: "scalar".into(),
                 pair: name.clone(),
                 what: s.name.clone(),
                 detail: format!(
-                    "{} = {:.4} ± {:.4} vs {:.4} ± {:.4}: z = {:.2} (t = {:.2}, {:.0} dof; detectable at 80%: {:.4})",
+                    "{} = {:.4} ± {:.4} vs {:.4} ± {:.4}: z = {:.2} (t = {:.2}, {:.0} dof; detectable at 80%: {:.4}){floor}",
                     s.name, s.a.value, s.a.stderr, s.b.value, s.b.stderr, s.z, s.t, s.dof, s.mdd
                 ),
-            };
-            let sp = species
-                .iter()
-                .position(|n| s.name == format!("Z_{n}") || s.name == format!("T_{n} (mean)"));
-            let bias = match (dem_entry, sp) {
-                (Some(e), Some(k)) => e.floor_energy_deficit.get(k).copied(),
-                _ => None,
-            };
-            let sigma = (s.a.stderr.powi(2) + s.b.stderr.powi(2)).sqrt();
-            match bias {
-                Some(eps)
-                    if s.b.value < s.a.value
-                        && (s.a.value - s.b.value) <= 2.0 * eps.abs() * s.a.value.abs() + tol * sigma =>
-                {
-                    explained.push(Discrepancy {
-                        detail: format!(
-                            "{}; lower in the DEM as the soft floor predicts (it returns {:.2}% less energy per bounce at this kn, dt)",
-                            d.detail,
-                            100.0 * eps
-                        ),
-                        ..d
-                    })
-                }
-                _ => discrepancies.push(d),
-            }
+            });
         }
         // Informative only, not in the verdict: on the calibration scene this test saw
         // the soft-contact DEM's own equation of state (the bed 1–2.5 % lower at the
@@ -898,7 +893,7 @@ fn judge_pairs(
             ));
         }
     }
-    (discrepancies, explained)
+    discrepancies
 }
 
 /// The twin check's differences, as discrepancies of kind "twin".
@@ -1053,4 +1048,58 @@ fn run_task(
         }
     })?;
     Ok(false)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A DEM Z or T a little below the EDMD's, beyond the tolerance but within twice the
+    /// soft floor's predicted per-drop deficit, used to pass as "explained" by the soft
+    /// floor. A soft floor heats a gas (reference/calibration/README.md, session 13), so
+    /// each is a discrepancy now, quoting the prediction. On the checked-in fig1b
+    /// comparison (LAMMPS, predicted deficit 0.18 %), made 0.2 % colder or lower.
+    #[test]
+    fn a_colder_or_lower_dem_is_not_excused_by_the_soft_floor() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/reference/fig1b/compare/comparison.json"
+        );
+        let c: Comparison = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+        let mut pair = c.matched[0].clone();
+        assert_eq!(
+            (pair.a.as_str(), pair.b.as_str()),
+            ("edmd-matched", "lammps")
+        );
+        let eps = c
+            .runs
+            .iter()
+            .find(|r| r.label == "lammps")
+            .unwrap()
+            .floor_energy_deficit[0];
+        assert!(eps > 0.001, "the prediction this test relies on: {eps}");
+        for name in ["T_A (mean)", "Z_A"] {
+            let s = pair.scalars.iter_mut().find(|s| s.name == name).unwrap();
+            s.b.value = s.a.value * (1.0 - 0.002);
+            s.beyond = true;
+        }
+        let mut notes = Vec::new();
+        let d = judge_pairs(
+            &[pair],
+            &c.runs,
+            &[],
+            0,
+            &c.species,
+            c.tolerance,
+            &mut notes,
+        );
+        let names: Vec<&str> = d.iter().map(|d| d.what.as_str()).collect();
+        assert_eq!(names, ["Z_A", "T_A (mean)"], "{d:?}");
+        assert!(
+            d.iter().all(|d| d
+                .detail
+                .contains("not excused by the soft floor (it returns 0.18% less")),
+            "{d:?}"
+        );
+    }
 }

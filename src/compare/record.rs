@@ -121,8 +121,6 @@ pub struct Comparison {
     /// judged by `matched`).
     pub pairs: Vec<PairComparison>,
     pub discrepancies: Vec<Discrepancy>,
-    /// Differences beyond the tolerance that the soft-contact floor bias accounts for.
-    pub explained: Vec<Discrepancy>,
     pub notes: Vec<String>,
     pub agree: bool,
     pub method: String,

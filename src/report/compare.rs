@@ -333,16 +333,6 @@ fn md_discrepancies(s: &mut String, c: &Comparison) {
         }
         s.push('\n');
     }
-    if !c.explained.is_empty() {
-        let _ = writeln!(
-            s,
-            "Explained by the known soft-contact bias (not counted):\n"
-        );
-        for d in &c.explained {
-            let _ = writeln!(s, "- {}: {}", d.pair, d.detail);
-        }
-        s.push('\n');
-    }
 }
 
 /// Each run's segregation verdict.
