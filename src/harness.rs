@@ -833,19 +833,16 @@ fn judge_pairs(
             let sp = species
                 .iter()
                 .position(|n| s.name == format!("Z_{n}") || s.name == format!("T_{n} (mean)"));
-            let floor = match (dem_entry, sp) {
-                (Some(e), Some(k)) => e
-                    .floor_energy_deficit
-                    .get(k)
-                    .map(|eps| {
-                        format!(
-                            "; not excused by the soft floor (it returns {:.2}% less energy per drop at this kn, dt, but heats a gas: reference/calibration/README.md)",
-                            100.0 * eps
-                        )
-                    })
-                    .unwrap_or_default(),
-                _ => String::new(),
-            };
+            let floor = dem_entry
+                .zip(sp)
+                .and_then(|(e, k)| e.floor_energy_deficit.get(k))
+                .map(|eps| {
+                    format!(
+                        "; not excused by the soft floor (it returns {:.2}% less energy per drop at this kn, dt, but heats a gas: reference/calibration/README.md)",
+                        100.0 * eps
+                    )
+                })
+                .unwrap_or_default();
             discrepancies.push(Discrepancy {
                 kind: "scalar".into(),
                 pair: name.clone(),
